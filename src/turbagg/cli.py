@@ -1,0 +1,157 @@
+"""The ``turbagg`` command: run | cases | show | bench.
+
+Exit status: 0 success, 2 invalid input (config, files), 3 a run stopped on a numerical
+failure, 130 interrupted (a checkpoint was written; continue with ``--resume``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from turbagg import __version__
+from turbagg.config import ConfigError
+
+__all__ = ["main"]
+
+
+def _write_json(path: str | None, data: dict) -> None:
+    if path:
+        Path(path).write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(o):
+    import numpy as np
+
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+# -- commands ---------------------------------------------------------------------------------
+
+def cmd_cases(args) -> int:
+    from turbagg.config import list_cases
+
+    cases = list_cases()
+    width = max(len(n) for n, _ in cases)
+    for name, desc in cases:
+        print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from turbagg.config import load_config, to_toml
+    from turbagg.derived import fluid_derived
+
+    cfg = load_config(args.case, args.set)
+    print(to_toml(cfg), end="")
+    derived = {"fluid": fluid_derived(cfg)}
+    print("\n# derived")
+    for section, values in derived.items():
+        for k, v in values.items():
+            print(f"# {section}.{k} = {_fmt(v)}")
+    _write_json(args.json, derived)
+    return 0
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def cmd_run(args) -> int:
+    from turbagg.config import load_config, parse_overrides
+    from turbagg.simulation import Simulation
+
+    if args.resume:
+        if args.case:
+            raise ConfigError("give either a case or --resume DIR, not both")
+        sim = Simulation.resume(args.resume, parse_overrides(args.set), progress=False if args.quiet else None)
+        out = Path(args.resume)
+    else:
+        if not args.case or not args.out:
+            raise ConfigError("usage: turbagg run NAME_OR_FILE --out DIR  (or turbagg run --resume DIR)")
+        cfg = load_config(args.case, args.set)
+        sim = Simulation.create(cfg, args.out, overwrite=args.overwrite, progress=False if args.quiet else None)
+        out = Path(args.out)
+    summary = sim.run()
+    state = "finished" if summary["finished"] else "interrupted" if summary["interrupted"] else "stopped"
+    print(f"{state} at t = {summary['t']:.6g} after {summary['steps']} steps "
+          f"({summary['wall_s']:.1f} s wall, {summary['s_per_step'] or 0:.4g} s/step); output in {out}/")
+    return 130 if summary["interrupted"] else 0
+
+
+def cmd_bench(args) -> int:
+    if args.what == "fluid":
+        from turbagg.bench.fluid import bench_fluid
+
+        res = bench_fluid(n=args.n, dtype=args.dtype, threads=args.threads or None, fft=args.fft,
+                          repeats=args.repeats)
+        print(f"fluid step at N={res['n']} {res['dtype']} threads={res['threads']} fft={res['backend']}:")
+        print(f"  step_s      {res['step_s'] * 1e3:9.2f} ms (median)")
+        print(f"  fft_floor_s {res['fft_floor_s'] * 1e3:9.2f} ms (9 transforms, median)")
+        print(f"  ratio       {res['ratio']:9.2f}")
+        print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}")
+        _write_json(args.json, res)
+        return 0
+    raise ConfigError(f"unknown benchmark {args.what!r}")
+
+
+# -- parser -----------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="turbagg", description="Turbulent agglomeration of adhesive particles.")
+    p.add_argument("--version", action="version", version=f"turbagg {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("cases", help="list the shipped presets")
+    s.set_defaults(func=cmd_cases)
+
+    s = sub.add_parser("show", help="print a resolved config and derived quantities")
+    s.add_argument("case", help="preset name or TOML file")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field (repeatable)")
+    s.add_argument("--json", metavar="FILE", help="write the derived quantities as JSON")
+    s.set_defaults(func=cmd_show)
+
+    s = sub.add_parser("run", help="run a case, or continue one with --resume")
+    s.add_argument("case", nargs="?", help="preset name or TOML file")
+    s.add_argument("--out", help="run directory")
+    s.add_argument("--resume", metavar="DIR", help="continue the run in DIR (optionally with --set time.t_end=...)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field (repeatable)")
+    s.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("bench", help="benchmarks")
+    s.add_argument("what", choices=["fluid"])
+    s.add_argument("--n", type=int, default=128, help="grid size N")
+    s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
+    s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
+    s.add_argument("--fft", default="auto", choices=["auto", "pyfftw", "scipy", "numpy"])
+    s.add_argument("--repeats", type=int, default=20, help="timed steps")
+    s.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    s.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from turbagg.simulation import RunError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"turbagg: error: {err}", file=sys.stderr)
+        return 2
+    except RunError as err:
+        print(f"turbagg: run stopped: {err}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

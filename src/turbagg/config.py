@@ -1,0 +1,379 @@
+"""Typed, validated run configuration.
+
+A run is described by one TOML file whose sections mirror the parts of the code: ``[fluid]``,
+``[forcing]``, ``[particles]``, ``[contact]``, ``[coupling]``, ``[time]`` and ``[output]``.
+Every field, its unit and its default is defined exactly once, here. Unknown keys, wrong types
+and out-of-range values are all reported together in one :class:`ConfigError` that names each
+offending field by its dotted path (``fluid.nu``).
+
+Units are the paper's dimensionless ones (Dizaji & Marshall, §2.3 and Table 1): box side
+L = 2π, fluid density ρ_f = 1, so the kinematic viscosity ν equals the dynamic viscosity μ.
+
+Which parts run is decided by the sections present:
+
+* no ``[particles]`` section: a fluid-only run (the turbulence spin-up);
+* ``[particles]`` with ``coupling.mode = "none"``: particles without fluid (pure DEM);
+* ``[particles]`` with ``coupling.mode = "one-way"`` or ``"two-way"``: the coupled system.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+__all__ = [
+    "ConfigError",
+    "RunConfig",
+    "FluidConfig",
+    "ForcingConfig",
+    "ParticlesConfig",
+    "ContactConfig",
+    "CouplingConfig",
+    "TimeConfig",
+    "OutputConfig",
+    "load_config",
+    "parse_overrides",
+    "apply_overrides",
+    "validate_config",
+    "to_toml",
+    "config_reference_markdown",
+]
+
+
+class ConfigError(ValueError):
+    """Invalid configuration. The message names every offending field by its dotted path."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class FluidConfig(_Section):
+    """Pseudo-spectral DNS of the carrier fluid (paper §2.2)."""
+
+    n: int = Field(64, ge=8, description="Grid points per direction (N of the N³ grid); even, ≥ 8.")
+    nu: float = Field(0.001, gt=0, description="Kinematic viscosity ν (= dynamic viscosity μ, ρ_f = 1).")
+    dt: float = Field(0.005, gt=0, description="Fluid time step Δt_f (the outer step of every run).")
+    dealias: Literal["2/3", "none"] = Field("2/3", description="Dealiasing of the nonlinear term: 2/3 rule or none.")
+    init: str = Field(
+        "random",
+        description='Initial velocity: "random" (seeded solenoidal field with spectrum E(k) ∝ k⁴exp(−2(k/k_peak)²)), '
+        '"taylor-green", "taylor-green-2d", "abc" (Beltrami), or a path to an HDF5 field or checkpoint.',
+    )
+    seed: int = Field(0, ge=0, description="Seed of the random initial field.")
+    init_energy: float = Field(0.1, gt=0, description='Kinetic energy ½⟨u·u⟩ of the "random" initial field.')
+    init_k_peak: float = Field(3.0, gt=0, description='Peak wavenumber of the "random" initial spectrum.')
+    amplitude: float = Field(1.0, gt=0, description='Velocity amplitude of the "taylor-green"/"abc" initial fields.')
+    dtype: Literal["float64", "float32"] = Field("float64", description="Floating-point precision of the fields.")
+    fft: Literal["auto", "pyfftw", "scipy", "numpy"] = Field(
+        "auto", description="FFT backend; a backend that is asked for and missing raises."
+    )
+    threads: int = Field(0, ge=0, description="Threads for FFTs and kernels; 0 = all cores.")
+    cfl_max: float = Field(1.0, gt=0, description="The run stops with an error when the CFL number exceeds this.")
+
+    @field_validator("n")
+    @classmethod
+    def _even(cls, n: int) -> int:
+        if n % 2:
+            raise ValueError("must be even")
+        return n
+
+
+class ForcingConfig(_Section):
+    """Linear low-wavenumber forcing at constant power (eq. 18; physics.md §1)."""
+
+    power: float = Field(0.0, ge=0, description="Injected power P; C = P/(2 E_low). 0 switches forcing off.")
+    k_f: float = Field(5.0, gt=0, description="Forcing acts on modes with 0 < |k| < k_f (strict).")
+
+
+class ParticlesConfig(_Section):
+    """Initial particle set (paper §3: a uniform lattice)."""
+
+    layout: Literal["lattice", "file"] = Field("lattice", description="Initial positions: n³ lattice or a file.")
+    n_per_side: int = Field(36, ge=1, description="Lattice particles per side (36 → 46,656 as in the paper).")
+    init: str | None = Field(None, description='Particle file (.csv or .h5) when layout = "file".')
+    radius: float = Field(0.02, gt=0, description="Particle radius r_p.")
+    density: float = Field(10.0, gt=0, description="Particle density ρ_p (fluid density is 1).")
+
+    @model_validator(mode="after")
+    def _file_needs_init(self) -> "ParticlesConfig":
+        if self.layout == "file" and not self.init:
+            raise ValueError('layout = "file" needs init = "path/to/particles.csv"')
+        return self
+
+
+class ContactConfig(_Section):
+    """Adhesive contact law (paper eqs. 9–14; physics.md §2.2), composed from named sub-models."""
+
+    normal: Literal["hertz", "jkr"] = Field("jkr", description="Normal elastic(-adhesive) model.")
+    damping: Literal["none", "tsuji"] = Field("tsuji", description="Normal dissipation model.")
+    sliding: Literal["none", "marshall"] = Field("marshall", description="Sliding resistance model.")
+    rolling: Literal["none", "marshall"] = Field("marshall", description="Rolling resistance model.")
+    twisting: Literal["none", "marshall"] = Field("marshall", description="Twisting resistance model.")
+    young_modulus: float = Field(1.0e6, gt=0, description="Particle Young's modulus E_p.")
+    poisson: float = Field(0.3, gt=-1, lt=0.5, description="Particle Poisson ratio σ.")
+    surface_energy: float = Field(0.2, ge=0, description="Surface energy γ per surface (pull-off force 3πγR).")
+    friction: float = Field(0.3, ge=0, description="Sliding friction coefficient μ_f.")
+    restitution: float = Field(0.0, ge=0, le=1, description="Restitution coefficient e of the Tsuji damping.")
+    rolling_angle_crit: float = Field(0.01, gt=0, description="Critical rolling angle θ_crit (rad).")
+    jkr_break: Literal["delta_c", "max_tension"] = Field(
+        "delta_c", description="JKR separation: at δ = −δ_c (default) or at maximum tension δ = −0.4807δ_c."
+    )
+
+
+class CouplingConfig(_Section):
+    """Fluid–particle coupling (paper eqs. 6–8, 19; physics.md §2.1, §3)."""
+
+    mode: Literal["none", "one-way", "two-way"] = Field(
+        "one-way", description="none: particles without fluid; one-way; two-way (point-force reaction, eq. 19)."
+    )
+    kernel: Literal["roma", "uniform"] = Field("roma", description="Force-spreading kernel of two-way coupling.")
+    interpolation: Literal["trilinear", "lagrange4"] = Field(
+        "lagrange4", description="Interpolation of fluid quantities to particle centres."
+    )
+    lift: bool = Field(True, description="Saffman and Magnus lift forces on.")
+    drag_crowding: bool = Field(True, description="Di Felice crowding correction of the drag (eq. 7).")
+
+
+class TimeConfig(_Section):
+    """Run length and the multiple-time-step levels Δt_p = Δt_f/n_p, Δt_c = Δt_p/n_c."""
+
+    t_end: float = Field(1.0, gt=0, description="Simulated end time.")
+    particle_substeps: int = Field(10, ge=1, description="Particle steps per fluid step (n_p).")
+    collision_substeps: int = Field(40, ge=1, description="Collision sub-steps per particle step (n_c).")
+
+
+class OutputConfig(_Section):
+    """Output schedules (simulated-time intervals are rounded to whole fluid steps)."""
+
+    interval: float = Field(0.1, gt=0, description="Simulated time between timeseries samples.")
+    spectrum_interval: float = Field(1.0, gt=0, description="Simulated time between energy spectra.")
+    snapshot_interval: float = Field(1.0, gt=0, description="Simulated time between particle snapshots.")
+    checkpoint_interval: float = Field(10.0, gt=0, description="Simulated time between checkpoints.")
+    checkpoint_wall: float = Field(600.0, gt=0, description="Wall-clock seconds between checkpoints.")
+    average_from: float = Field(0.0, ge=0, description="Start of the averaging window of summary.json.")
+    progress: bool = Field(True, description="Show a progress bar (simulated time, steps/s, ETA).")
+
+
+class RunConfig(_Section):
+    """A whole run. Sections absent from the file take their defaults; ``particles`` and
+    ``contact`` are absent for a fluid-only run."""
+
+    description: str = Field("", description="One-line description (shown by `turbagg cases`).")
+    fluid: FluidConfig = Field(default_factory=FluidConfig)
+    forcing: ForcingConfig = Field(default_factory=ForcingConfig)
+    particles: ParticlesConfig | None = None
+    contact: ContactConfig | None = None
+    coupling: CouplingConfig = Field(default_factory=CouplingConfig)
+    time: TimeConfig = Field(default_factory=TimeConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "RunConfig":
+        if self.particles is not None and self.contact is None:
+            self.contact = ContactConfig()
+        return self
+
+    @property
+    def kind(self) -> Literal["fluid", "dem", "coupled"]:
+        """Which parts run: fluid only, particles only, or both."""
+        if self.particles is None:
+            return "fluid"
+        return "dem" if self.coupling.mode == "none" else "coupled"
+
+
+# --------------------------------------------------------------------------------------------
+# Loading, overrides and error messages
+# --------------------------------------------------------------------------------------------
+
+def _format_errors(err: ValidationError, source: str) -> str:
+    lines = [f"invalid configuration ({source}): {err.error_count()} problem(s)"]
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        else:
+            msg = e["msg"]
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, "):]
+        got = e.get("input")
+        if e["type"] != "extra_forbidden" and not isinstance(got, dict):
+            msg += f" (got {got!r})"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def validate_config(data: dict[str, Any], source: str = "config") -> RunConfig:
+    """Validate a nested dict into a :class:`RunConfig`; raise :class:`ConfigError` naming
+    every offending field."""
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_errors(err, source)) from None
+
+
+def parse_overrides(items: list[str] | None) -> list[tuple[str, Any]]:
+    """Parse ``key.path=value`` strings; the value is read as a TOML value (numbers, booleans,
+    quoted strings, arrays) and otherwise taken as a bare string."""
+    out: list[tuple[str, Any]] = []
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key or any(not p for p in key.split(".")):
+            raise ConfigError(f"--set {item!r}: empty key")
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        out.append((key, value))
+    return out
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[tuple[str, Any]]) -> dict[str, Any]:
+    """Return a copy of the nested dict with the dotted-key overrides applied."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for key, value in overrides:
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {key}: {p} is not a section")
+            node = child
+        node[parts[-1]] = value
+    return data
+
+
+def cases_dir() -> Path:
+    """Folder of the presets shipped inside the package."""
+    return Path(__file__).parent / "cases"
+
+
+def list_cases() -> list[tuple[str, str]]:
+    """(name, description) of every shipped preset, sorted naturally (case2 before case10)."""
+    import re
+
+    def natural(p: Path):
+        return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.stem)]
+
+    out = []
+    for p in sorted(cases_dir().glob("*.toml"), key=natural):
+        with open(p, "rb") as fh:
+            out.append((p.stem, tomllib.load(fh).get("description", "")))
+    return out
+
+
+def resolve_source(name_or_file: str | Path) -> Path:
+    """A preset name (``hit128``) or a path to a TOML file."""
+    p = Path(name_or_file)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ConfigError(f"no such config file: {p}")
+        return p
+    preset = cases_dir() / f"{name_or_file}.toml"
+    if not preset.is_file():
+        names = ", ".join(n for n, _ in list_cases())
+        raise ConfigError(f"unknown case {name_or_file!r}; presets: {names}")
+    return preset
+
+
+def load_raw(name_or_file: str | Path) -> tuple[dict[str, Any], str]:
+    """Read the TOML of a preset or file without validating it; returns (data, source)."""
+    path = resolve_source(name_or_file)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return data, str(path)
+
+
+def load_config(name_or_file: str | Path, overrides: list[str] | None = None) -> RunConfig:
+    """Load a preset or TOML file, apply ``--set`` overrides, and validate the result."""
+    data, source = load_raw(name_or_file)
+    data = apply_overrides(data, parse_overrides(overrides))
+    return validate_config(data, source)
+
+
+# --------------------------------------------------------------------------------------------
+# TOML output and the reference table
+# --------------------------------------------------------------------------------------------
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v) or math.isnan(v):
+            raise ValueError("non-finite value in config")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(cfg: RunConfig) -> str:
+    """The fully resolved config as TOML (every field written; ``tomllib`` reads it back to an
+    equal :class:`RunConfig`)."""
+    data = cfg.model_dump()
+    lines = []
+    top = {k: v for k, v in data.items() if not isinstance(v, dict) and v is not None}
+    for k, v in top.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    for section, values in data.items():
+        if not isinstance(values, dict):
+            continue
+        lines.append("")
+        lines.append(f"[{section}]")
+        for k, v in values.items():
+            if v is None:
+                continue
+            lines.append(f"{k} = {_toml_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def config_from_toml_text(text: str, source: str = "config") -> RunConfig:
+    """Validate a TOML string (e.g. the ``config`` attribute of an output file)."""
+    return validate_config(tomllib.loads(text), source)
+
+
+def config_reference_markdown() -> str:
+    """The table of every config field, type, default and meaning (docs/config.md is this)."""
+    sections = [
+        ("", RunConfig),
+        ("fluid", FluidConfig),
+        ("forcing", ForcingConfig),
+        ("particles", ParticlesConfig),
+        ("contact", ContactConfig),
+        ("coupling", CouplingConfig),
+        ("time", TimeConfig),
+        ("output", OutputConfig),
+    ]
+    out = []
+    for name, model in sections:
+        out.append(f"### `[{name}]`" if name else "### top level")
+        out.append("")
+        out.append(" ".join((model.__doc__ or "").strip().split("\n\n")[0].split()))
+        out.append("")
+        out.append("| key | type | default | meaning |")
+        out.append("|---|---|---|---|")
+        for key, f in model.model_fields.items():
+            if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
+                continue
+            if key in ("particles", "contact") and model is RunConfig:
+                continue
+            ann = str(f.annotation).replace("typing.", "").replace("<class '", "").replace("'>", "")
+            default = f.get_default(call_default_factory=True)
+            out.append(f"| `{key}` | `{ann}` | `{default!r}` | {f.description or ''} |")
+        out.append("")
+    return "\n".join(out)

@@ -1,0 +1,310 @@
+"""Assemble a run from a config and own its main loop.
+
+A run directory holds ``config.toml`` (the resolved config), ``run.h5`` (timeseries, spectra,
+snapshots; :mod:`turbagg.io.h5`), ``checkpoint.h5`` (:mod:`turbagg.io.checkpoint`) and
+``summary.json``. The loop advances whole outer (fluid) steps; the time is always
+``t = step · dt`` (never accumulated), so schedules and restarts are exact.
+
+Interrupts: SIGINT (Ctrl-C) only sets a flag; the loop finishes the step in progress, writes a
+checkpoint and returns, so an interrupted run resumes bit-for-bit with ``turbagg run --resume``.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from turbagg.config import ConfigError, RunConfig, config_from_toml_text, to_toml
+from turbagg.io.checkpoint import read_checkpoint, write_checkpoint
+from turbagg.io.h5 import RunWriter, read_timeseries
+from turbagg.io.provenance import provenance_attrs
+from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
+
+__all__ = ["Simulation", "RunError", "RESUMABLE_KEYS"]
+
+#: Config keys a resume may change: the end time and output schedules. Anything else would
+#: make the continued run a different run.
+RESUMABLE_KEYS = ("time.t_end", "output.")
+
+
+class RunError(RuntimeError):
+    """A run stopped on a physical or numerical failure (non-finite field, CFL too large)."""
+
+
+@dataclass
+class _Clock:
+    wall_start: float = field(default_factory=time.perf_counter)
+    steps: int = 0
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.wall_start
+
+
+class FluidPart:
+    """The fluid solver and its state inside a run (no particles)."""
+
+    def __init__(self, cfg: RunConfig, wisdom=None):
+        from turbagg.fluid.solver import FluidSolver
+
+        fc = cfg.fluid
+        self.cfg = cfg
+        self.solver = FluidSolver(
+            fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
+            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=wisdom,
+        )
+
+    def initial_state(self):
+        from turbagg.fluid import initial
+
+        fc = self.cfg.fluid
+        grid = self.solver.grid
+        if fc.init == "random":
+            u_hat = initial.random_field(grid, seed=fc.seed, energy=fc.init_energy, k_peak=fc.init_k_peak)
+        elif fc.init == "taylor-green":
+            u_hat = initial.taylor_green(grid, amplitude=fc.amplitude)
+        elif fc.init == "taylor-green-2d":
+            u_hat = initial.taylor_green_2d(grid, amplitude=fc.amplitude)
+        elif fc.init == "abc":
+            u_hat = initial.abc(grid, A=fc.amplitude, B=fc.amplitude, C=fc.amplitude)
+        else:
+            path = Path(fc.init)
+            if not path.is_file():
+                raise ConfigError(f"fluid.init: {fc.init!r} is neither a known initial field nor an existing file")
+            u_hat = initial.from_hdf5(path, grid)
+        return self.solver.make_state(u_hat)
+
+    def sample(self, state) -> dict[str, float]:
+        d = self.solver.diagnostics(state)
+        d["cfl"] = self.solver.cfl(state)
+        return d
+
+    def checkpoint_arrays(self, state) -> dict[str, np.ndarray]:
+        out = {"fluid/u_hat": state.u_hat}
+        if state.rhs_prev is not None:
+            out["fluid/rhs_prev"] = state.rhs_prev
+        return out
+
+    def restore(self, arrays: dict[str, np.ndarray], step: int, t: float):
+        from turbagg.fluid.solver import FluidState
+
+        return FluidState(u_hat=arrays["fluid/u_hat"], rhs_prev=arrays.get("fluid/rhs_prev"), t=t, step=step)
+
+
+#: The timeseries quantities of a fluid run, in file order after ``t``.
+FLUID_SERIES = ("q", "epsilon", "u0", "l0", "lambda", "eta", "re_lambda", "re_lambda_q", "t_l", "tau_eta",
+                "u_eta", "power_in", "cfl")
+
+
+class Simulation:
+    """One run: config → solver state → outputs in ``out_dir``.
+
+    Use :meth:`create` for a new run and :meth:`resume` to continue one; then :meth:`run`.
+    """
+
+    def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
+                 step: int = 0, wisdom=None, append: bool = False, wall_before: float = 0.0,
+                 progress: bool | None = None):
+        if cfg.kind != "fluid":
+            raise ConfigError(
+                f"runs with particles ({cfg.kind}) are not available yet in this version; "
+                "remove the [particles] section for a fluid run"
+            )
+        self.cfg = cfg
+        self.out = Path(out_dir)
+        self.dt = cfg.fluid.dt
+        self.n_end = steps_for(cfg.time.t_end, self.dt)
+        self.fluid = FluidPart(cfg, wisdom=wisdom)
+        if checkpoint is None:
+            self.state = self.fluid.initial_state()
+        else:
+            self.state = self.fluid.restore(checkpoint, step, step * self.dt)
+        self.step = step
+        self.append = append
+        self.wall_before = wall_before
+        self.progress = cfg.output.progress if progress is None else progress
+        self._stop_requested = False
+
+    # -- construction -----------------------------------------------------------------------
+    @classmethod
+    def create(cls, cfg: RunConfig, out_dir: str | Path, *, overwrite: bool = False, **kw) -> "Simulation":
+        """A new run in ``out_dir`` (refuses a folder that already holds a run unless
+        ``overwrite``). Nothing is written until :meth:`run`."""
+        out = Path(out_dir)
+        if (out / "run.h5").exists() and not overwrite:
+            raise ConfigError(f"{out} already holds a run; use --resume to continue it or --overwrite")
+        return cls(cfg, out, **kw)
+
+    @classmethod
+    def resume(cls, out_dir: str | Path, overrides: list[tuple[str, Any]] | None = None, **kw) -> "Simulation":
+        """Continue the run in ``out_dir`` from its checkpoint, optionally with a later
+        ``time.t_end`` or other output settings."""
+        from turbagg.config import apply_overrides
+        import tomllib
+
+        out = Path(out_dir)
+        cfg_path = out / "config.toml"
+        if not cfg_path.is_file():
+            raise ConfigError(f"cannot resume: {cfg_path} not found")
+        overrides = overrides or []
+        bad = [k for k, _ in overrides if not any(k == r or (r.endswith(".") and k.startswith(r))
+                                                   for r in RESUMABLE_KEYS)]
+        if bad:
+            raise ConfigError(f"cannot change {', '.join(bad)} on resume (only time.t_end and output.*)")
+        data = tomllib.loads(cfg_path.read_text())
+        from turbagg.config import validate_config
+
+        cfg = validate_config(apply_overrides(data, overrides), str(cfg_path))
+        arrays, attrs = read_checkpoint(out / "checkpoint.h5")
+        step = int(attrs["step"])
+        if float(attrs["dt"]) != cfg.fluid.dt:
+            raise ConfigError("checkpoint dt differs from config fluid.dt")
+        wisdom = tuple(bytes(arrays[f"fft/wisdom{i}"].tobytes()) for i in range(3)) if "fft/wisdom0" in arrays else None
+        return cls(cfg, out, checkpoint=arrays, step=step, wisdom=wisdom, append=True,
+                   wall_before=float(attrs.get("wall_s", 0.0)), **kw)
+
+    # -- main loop --------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Advance to ``time.t_end``, writing outputs on their schedules; returns the summary."""
+        cfg = self.cfg
+        self.out.mkdir(parents=True, exist_ok=True)
+        text = to_toml(cfg)
+        attrs = provenance_attrs(text)
+        (self.out / "config.toml").write_text(text)
+        writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
+        try:
+            if self.append:
+                writer.truncate_after(self.step * self.dt)
+            return self._loop(writer, attrs)
+        finally:
+            writer.close()
+
+    def _loop(self, writer: RunWriter, attrs: dict[str, str]) -> dict[str, Any]:
+        cfg, dt = self.cfg, self.dt
+        every_ts = StepSchedule(steps_for(cfg.output.interval, dt))
+        every_spec = StepSchedule(steps_for(cfg.output.spectrum_interval, dt))
+        every_ckpt = StepSchedule(steps_for(cfg.output.checkpoint_interval, dt))
+        wall_ckpt = WallSchedule(cfg.output.checkpoint_wall)
+        clock = _Clock()
+
+        if self.step == 0:
+            self._checkpoint(attrs, clock)
+            self._output(writer, every_ts, every_spec, force=True)
+
+        bar = self._progress_bar()
+        previous = signal.signal(signal.SIGINT, self._request_stop) if _main_thread() else None
+        interrupted = False
+        try:
+            while self.step < self.n_end:
+                self.fluid.solver.step(self.state)
+                self.step += 1
+                clock.steps += 1
+                self.state.t = self.step * dt
+                self._output(writer, every_ts, every_spec)
+                if every_ckpt.due(self.step) or wall_ckpt.due() or self.step == self.n_end:
+                    self._checkpoint(attrs, clock)
+                    wall_ckpt.reset()
+                if bar is not None:
+                    bar.update(1)
+                    if every_ts.due(self.step):
+                        bar.set_postfix_str(f"t={self.state.t:.3f}/{cfg.time.t_end:g}", refresh=False)
+                if self._stop_requested:
+                    interrupted = True
+                    self._checkpoint(attrs, clock)
+                    break
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+            if bar is not None:
+                bar.close()
+        summary = self._summary(clock, interrupted)
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
+
+    def _request_stop(self, signum, frame) -> None:
+        if self._stop_requested:  # a second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self._stop_requested = True
+        print("\ninterrupt: finishing the current step and writing a checkpoint...", file=sys.stderr)
+
+    def _progress_bar(self):
+        if not self.progress or self.step >= self.n_end:
+            return None
+        from tqdm import tqdm
+
+        return tqdm(total=self.n_end, initial=self.step, unit="step", dynamic_ncols=True, mininterval=1.0,
+                    desc=f"t_end={self.cfg.time.t_end:g}", file=sys.stderr)
+
+    # -- outputs ----------------------------------------------------------------------------
+    def _guard(self, sample: dict[str, float]) -> None:
+        for name in ("q", "epsilon"):
+            if not np.isfinite(sample[name]):
+                raise RunError(f"non-finite {name} at step {self.step}, t = {self.state.t:.6g}; "
+                               f"the last good checkpoint is {self.out / 'checkpoint.h5'}")
+        if not np.isfinite(sample["cfl"]) or sample["cfl"] > self.cfg.fluid.cfl_max:
+            raise RunError(f"CFL = {sample['cfl']:.4g} exceeds fluid.cfl_max = {self.cfg.fluid.cfl_max:g} at step "
+                           f"{self.step}, t = {self.state.t:.6g}; reduce fluid.dt. The last good checkpoint is "
+                           f"{self.out / 'checkpoint.h5'}")
+
+    def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule, force=False) -> None:
+        if force or every_ts.due(self.step) or self.step == self.n_end:
+            sample = self.fluid.sample(self.state)
+            self._guard(sample)
+            row = {"t": self.state.t}
+            row.update({k: sample[k] for k in FLUID_SERIES})
+            writer.append_timeseries(row)
+        if force or every_spec.due(self.step) or self.step == self.n_end:
+            k, e = self.fluid.solver.spectrum(self.state)
+            writer.append_spectrum(self.state.t, k, e)
+
+    def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
+        from turbagg.fluid.solver import FluidInstabilityError
+
+        try:
+            self.fluid.solver.check_finite(self.state)
+        except FluidInstabilityError as err:
+            raise RunError(f"{err}; checkpoint not overwritten: the last good one is "
+                           f"{self.out / 'checkpoint.h5'}") from None
+        arrays = self.fluid.checkpoint_arrays(self.state)
+        for i, w in enumerate(self.fluid.solver.export_wisdom() or ()):
+            arrays[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
+        ck_attrs = dict(attrs)
+        ck_attrs.update(step=self.step, t=self.state.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
+        write_checkpoint(self.out / "checkpoint.h5", arrays, ck_attrs)
+
+    def _summary(self, clock: _Clock, interrupted: bool) -> dict[str, Any]:
+        ts = read_timeseries(self.out / "run.h5")
+        t = ts["t"]
+        window = t >= self.cfg.output.average_from - 1e-12
+        final = {k: float(v[-1]) for k, v in ts.items() if v.ndim == 1 and k != "t"}
+        means = {k: float(np.mean(v[window])) for k, v in ts.items() if v.ndim == 1 and k != "t" and window.any()}
+        wall = clock.elapsed()
+        return {
+            "t": float(t[-1]),
+            "steps": self.step,
+            "finished": self.step >= self.n_end,
+            "interrupted": interrupted,
+            "final": final,
+            "mean": means,
+            "average_from": self.cfg.output.average_from,
+            "average_samples": int(window.sum()),
+            "wall_s": wall,
+            "wall_total_s": self.wall_before + wall,
+            "s_per_step": wall / clock.steps if clock.steps else None,
+        }
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def load_run_config(out_dir: str | Path) -> RunConfig:
+    """The resolved config of an existing run directory."""
+    return config_from_toml_text((Path(out_dir) / "config.toml").read_text(), str(out_dir))

@@ -1,0 +1,36 @@
+"""Shared fixtures: tiny run configs that exercise the whole run machinery in seconds."""
+import os
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+TINY_FORCED = """
+description = "tiny forced run for tests"
+[fluid]
+n = 16
+nu = 0.02
+dt = 0.01
+init = "random"
+seed = 7
+init_energy = 0.1
+init_k_peak = 2.0
+[forcing]
+power = 0.01
+k_f = 2.5
+[time]
+t_end = 0.2
+[output]
+interval = 0.05
+spectrum_interval = 0.1
+checkpoint_interval = 0.1
+progress = false
+"""
+
+
+@pytest.fixture
+def tiny_case(tmp_path):
+    """Path of a 16³ forced-turbulence config (20 steps)."""
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY_FORCED)
+    return p
