@@ -1,4 +1,4 @@
-"""The ``turbagg`` command: run | cases | show | bench.
+"""The ``turbagg`` command: run | cases | show | analyze | plot | bench.
 
 Exit status: 0 success, 2 invalid input (config, files), 3 a run stopped on a numerical
 failure, 130 interrupted (a checkpoint was written; continue with ``--resume``).
@@ -86,6 +86,45 @@ def cmd_run(args) -> int:
     return 130 if summary["interrupted"] else 0
 
 
+def cmd_analyze(args) -> int:
+    from turbagg.postprocess import analyze_file, analyze_run, summary_json
+
+    target = Path(args.target)
+    if target.is_dir():
+        if args.box is not None:
+            raise ConfigError("--box is for external particle files; a run directory knows its box")
+        results, out = analyze_run(target)
+    else:
+        if args.box is None:
+            raise ConfigError(f"{target} is a particle file: give its periodic box side with --box L")
+        results, out = analyze_file(target, args.box, args.tolerance)
+    print(f"{'t':>10} {'N_agg':>7} {'mean N':>8} {'max N':>7} {'Rgyr/rp':>8} {'d_f':>7} {'V_par':>7} {'V_rel':>7}")
+    for r in results:
+        def f(v, w=7, p=3):
+            return f"{'-':>{w}}" if v is None or (isinstance(v, float) and v != v) else f"{v:>{w}.{p}f}"
+        print(f"{f(r.get('t'), 10, 4)} {r['n_agglomerates']:>7d} {f(r['mean_n'], 8, 2)} {r['max_n'] or 0:>7d} "
+              f"{f(r['rgyr_weighted'], 8, 2)} {f(r['d_f'])} {f(r['v_par'])} {f(r['v_rel'])}")
+    if results[-1]["d_f"] is None and results[-1].get("d_f_reason"):
+        print(f"d_f at the last snapshot: {results[-1]['d_f_reason']}")
+    print(f"wrote {out}")
+    _write_json(args.json, summary_json(results))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from turbagg.plots import plot_all
+
+    for d in args.runs:
+        if not (Path(d) / "run.h5").is_file():
+            raise ConfigError(f"{d} is not a run directory (no run.h5)")
+    written, skipped = plot_all(args.runs, args.out)
+    for p in written:
+        print(f"wrote {p}")
+    for fig, why in skipped:
+        print(f"skipped {fig}: {why}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     if args.what == "fluid":
         from turbagg.bench.fluid import bench_fluid
@@ -126,6 +165,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("analyze", help="agglomerate analysis of a run directory or a particle file")
+    s.add_argument("target", help="run directory, or a CSV/HDF5 particle file (then give --box)")
+    s.add_argument("--box", type=float, help="periodic box side of an external particle file")
+    s.add_argument("--tolerance", type=float, default=0.0,
+                   help="contact inference for external files: touching when distance <= r_i + r_j + tolerance")
+    s.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    s.set_defaults(func=cmd_analyze)
+
+    s = sub.add_parser("plot", help="draw the paper's Figures 1-10 from run directories")
+    s.add_argument("runs", nargs="+", help="run directories (one-way and two-way runs are overlaid)")
+    s.add_argument("--out", required=True, help="folder for the PNG and CSV files")
+    s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("bench", help="benchmarks")
     s.add_argument("what", choices=["fluid"])

@@ -177,12 +177,9 @@ class Simulation:
         attrs = provenance_attrs(text)
         (self.out / "config.toml").write_text(text)
         writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
-        try:
-            if self.append:
-                writer.truncate_after(self.step * self.dt)
-            return self._loop(writer, attrs)
-        finally:
-            writer.close()
+        if self.append:
+            writer.truncate_after(self.step * self.dt)
+        return self._loop(writer, attrs)
 
     def _loop(self, writer: RunWriter, attrs: dict[str, str]) -> dict[str, Any]:
         cfg, dt = self.cfg, self.dt

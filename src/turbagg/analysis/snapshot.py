@@ -1,0 +1,182 @@
+"""Every agglomerate measure of one snapshot, in one call (paper §3.2; physics.md §4).
+
+:func:`analyze_snapshot` is what ``turbagg analyze`` runs per stored snapshot; :mod:`.store` writes
+a list of its results to ``analysis.h5``. The result is a plain dict (keys listed in
+:data:`SCALAR_KEYS`, :data:`DISTRIBUTION_KEYS`, and ``"agglomerates"``; see docs/analysis.md).
+A measure whose input is absent is ``None``; a fit that cannot be made is ``None`` and its
+``*_reason`` key says why.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .agglomerates import SPHERE_GYRATION_FACTOR, agglomerate_table
+from .fractal import DEFAULT_MIN_COUNT, InsufficientDataError, fit_fractal_dimension, fit_volume_fraction
+from .measures import (
+    agglomerated_velocity_means,
+    mean_particles_per_agglomerate,
+    moment_by_size,
+    phi_distribution,
+    rgyr_distribution,
+    rgyr_eq27,
+    rgyr_weighted,
+    second_moment,
+    size_distribution_log2,
+)
+
+#: Per-snapshot scalars (float, int or None). rgyr_* are normalised by r_p (R̄_gyr / r_p).
+SCALAR_KEYS = (
+    "t",
+    "n_particles",
+    "n_agglomerates",
+    "n_in_agglomerates",
+    "n_spanning",
+    "mean_n",
+    "max_n",
+    "r_p",
+    "rgyr_weighted",
+    "rgyr_eq27",
+    "v_par",
+    "v_rel",
+    "penetration",
+    "d_f",
+    "k_f",
+    "d_f_stderr",
+    "fit_count",
+    "fit_rgyr_min",
+    "fit_rgyr_max",
+    "phi_0",
+    "phi_slope",
+)
+#: Reason strings, "" when the fit was made.
+REASON_KEYS = ("d_f_reason", "phi_fit_reason")
+#: Binned distributions (dicts of equal-length arrays, or None).
+DISTRIBUTION_KEYS = ("size_bins", "rgyr_bins", "phi_bins", "moment_slip_bins", "moment_strain_bins")
+#: Columns of the per-agglomerate table (ids ordered by decreasing N).
+TABLE_KEYS = ("n", "centroid", "r_gyr", "r_gyr_over_rp", "phi", "spanning", "mu_slip", "mu_strain")
+
+
+def analyze_snapshot(
+    x,
+    radius,
+    contacts,
+    box_length: float,
+    v=None,
+    u=None,
+    strain_rate=None,
+    *,
+    t: float | None = None,
+    r_p: float | None = None,
+    min_size: int = 2,
+    min_fit_count: int = DEFAULT_MIN_COUNT,
+    fit_n_min: int = 2,
+    rgyr_bin_width: float = 1.0,
+    gyration_factor: float = SPHERE_GYRATION_FACTOR,
+    n_largest: int = 5,
+) -> dict:
+    """Analyse one snapshot.
+
+    x (N, 3) centres; radius (N,) or scalar; contacts (M, 2) bonded pairs; box_length L;
+    v (N, 3) particle velocity; u (N, 3) fluid velocity at the particles; strain_rate (N,)
+    S = (2 D:D)^½ at the particles. ``t`` is copied into the result. r_p normalises R_gyr
+    (default mean radius). ``min_fit_count``: fewest agglomerates a fit is made on; ``fit_n_min``:
+    smallest N_i included in the fits; ``rgyr_bin_width``: width of the R_gyr/r_p bins.
+
+    Scalars: n_agglomerates, mean_n, max_n, rgyr_weighted (Σ N_i R_i / Σ N_i, the default, physics.md
+    §4) and rgyr_eq27 (eq. 27 literally), both / r_p; v_par, v_rel, penetration (eq. 30; None
+    without v / u); d_f, k_f, fit_count, fit_rgyr_min/max (eq. 28); phi_0, phi_slope (eq. 29).
+    Distributions: size_bins (log₂ N), rgyr_bins, phi_bins (mean φ per R_gyr/r_p bin), and mean μ
+    per log₂ N bin of F = |v − u| (moment_slip_bins) and F = S (moment_strain_bins).
+    ``agglomerates``: per-agglomerate table (TABLE_KEYS); ``agglomerate_id`` (N,) per particle
+    (-1 single); ``largest``: ids of the ``n_largest`` largest agglomerates.
+    """
+    x = np.asarray(x, dtype=float)
+    tab = agglomerate_table(
+        x, radius, contacts, box_length, r_p=r_p, min_size=min_size, gyration_factor=gyration_factor
+    )
+    n_agg = tab.n_agglomerates
+    r_over = tab.r_gyr_over_rp
+    res: dict = {k: None for k in SCALAR_KEYS}
+    res.update({k: "" for k in REASON_KEYS})
+    res.update({k: None for k in DISTRIBUTION_KEYS})
+    res.update(
+        t=None if t is None else float(t),
+        n_particles=int(len(x)),
+        n_agglomerates=int(n_agg),
+        n_in_agglomerates=int(tab.n.sum()),
+        n_spanning=int(tab.spanning.sum()),
+        mean_n=mean_particles_per_agglomerate(tab.n),
+        max_n=int(tab.n.max()) if n_agg else 0,
+        r_p=tab.r_p,
+        rgyr_weighted=rgyr_weighted(tab.n, r_over),
+        rgyr_eq27=rgyr_eq27(tab.n, r_over),
+    )
+    if v is not None:
+        res["v_par"], res["v_rel"], res["penetration"] = agglomerated_velocity_means(v, tab.labels, u)
+
+    # Fits on agglomerates whose unwrapping is unambiguous (a box-spanning one has no R_gyr).
+    ok = ~tab.spanning
+    try:
+        ff = fit_fractal_dimension(tab.n[ok], r_over[ok], min_count=min_fit_count, n_min=fit_n_min)
+        res.update(
+            d_f=ff.d_f, k_f=ff.k, d_f_stderr=ff.stderr, fit_count=ff.count,
+            fit_rgyr_min=ff.rgyr_range[0], fit_rgyr_max=ff.rgyr_range[1],
+        )
+    except InsufficientDataError as e:
+        res["d_f_reason"] = str(e)
+        res["fit_count"] = e.count
+    try:
+        pf = fit_volume_fraction(tab.phi[ok], r_over[ok], tab.n[ok], min_count=min_fit_count, n_min=fit_n_min)
+        res.update(phi_0=pf.prefactor, phi_slope=pf.exponent)
+    except InsufficientDataError as e:
+        res["phi_fit_reason"] = str(e)
+
+    res["size_bins"] = size_distribution_log2(tab.n)
+    res["rgyr_bins"] = rgyr_distribution(r_over, rgyr_bin_width)
+    res["phi_bins"] = phi_distribution(tab.phi, r_over, rgyr_bin_width)
+
+    mu_slip = mu_strain = None
+    if v is not None and u is not None:
+        slip = np.linalg.norm(np.asarray(v, dtype=float) - np.asarray(u, dtype=float), axis=1)
+        mu_slip = second_moment(tab.x_unwrapped, tab.labels, slip, n_agg)
+        res["moment_slip_bins"] = moment_by_size(tab.n, mu_slip)
+    if strain_rate is not None:
+        mu_strain = second_moment(tab.x_unwrapped, tab.labels, np.asarray(strain_rate, dtype=float), n_agg)
+        res["moment_strain_bins"] = moment_by_size(tab.n, mu_strain)
+
+    res["agglomerates"] = {
+        "n": tab.n,
+        "centroid": tab.centroid,
+        "r_gyr": tab.r_gyr,
+        "r_gyr_over_rp": r_over,
+        "phi": tab.phi,
+        "spanning": tab.spanning,
+        "mu_slip": mu_slip,
+        "mu_strain": mu_strain,
+    }
+    res["agglomerate_id"] = tab.labels
+    res["largest"] = tab.largest(n_largest)
+    return res
+
+
+def to_jsonable(result: dict, *, per_particle: bool = False) -> dict:
+    """A JSON-serialisable copy of an :func:`analyze_snapshot` result (arrays → lists, NaN → None).
+    The per-particle ``agglomerate_id`` is dropped unless ``per_particle``."""
+
+    def conv(o):
+        if isinstance(o, dict):
+            return {k: conv(v) for k, v in o.items()}
+        if isinstance(o, np.ndarray):
+            return conv(o.tolist())
+        if isinstance(o, (list, tuple)):
+            return [conv(v) for v in o]
+        if isinstance(o, (np.floating, float)):
+            return None if not np.isfinite(o) else float(o)
+        if isinstance(o, (np.integer,)):
+            return int(o)
+        if isinstance(o, np.bool_):
+            return bool(o)
+        return o
+
+    out = {k: v for k, v in result.items() if per_particle or k != "agglomerate_id"}
+    return conv(out)

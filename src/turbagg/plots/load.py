@@ -1,0 +1,171 @@
+"""Run records: what the figures need from one run directory, read from its output files only.
+
+A run directory holds ``run.h5`` (written by the simulation: root attribute ``config`` with the
+resolved TOML, groups ``timeseries``, ``spectra``, ``snapshots/<index>``) and optionally
+``analysis.h5`` (written by ``turbagg analyze``; see :mod:`turbagg.analysis.store`). Agglomerate
+measures come from ``analysis.h5`` when present and are otherwise computed from the snapshots with
+:func:`turbagg.analysis.analyze_snapshot` (default parameters).
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from turbagg.analysis import analyze_snapshot, read_analysis
+
+RUN_FILE = "run.h5"
+ANALYSIS_FILE = "analysis.h5"
+#: Box side when the config does not give one (the paper's domain is [0, 2π)³).
+DEFAULT_BOX_LENGTH = 2 * np.pi
+
+
+@dataclass
+class RunRecord:
+    """One run: its config, time series, spectra, snapshot index and (optional) analysis results.
+
+    ``snapshots`` lists (group name, t) in time order; arrays of a snapshot are read on demand by
+    :func:`load_snapshot`. ``analysis`` is the :func:`~turbagg.analysis.read_analysis` dict or None.
+    """
+
+    run_dir: Path
+    config: dict
+    coupling_mode: str
+    case_name: str
+    box_length: float
+    timeseries: dict
+    spectra: dict | None
+    snapshots: list
+    analysis: dict | None
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def label(self) -> str:
+        return f"{self.case_name} ({self.coupling_mode})"
+
+    def param(self, section: str, key: str, default=None):
+        sec = self.config.get(section, {})
+        return sec.get(key, default) if isinstance(sec, dict) else default
+
+
+def _case_name(config: dict, run_dir: Path) -> str:
+    for key in ("case", "name"):
+        v = config.get(key)
+        if isinstance(v, str):
+            return v
+        if isinstance(v, dict) and isinstance(v.get("name"), str):
+            return v["name"]
+    run = config.get("run")
+    if isinstance(run, dict) and isinstance(run.get("case"), str):
+        return run["case"]
+    return run_dir.name
+
+
+def _str(v) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def load_run(run_dir) -> RunRecord:
+    """Read ``RUN_DIR/run.h5`` (and ``analysis.h5`` if present) into a :class:`RunRecord`."""
+    import h5py
+
+    run_dir = Path(run_dir)
+    path = run_dir / RUN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {RUN_FILE}")
+    with h5py.File(path, "r") as f:
+        text = _str(f.attrs["config"]) if "config" in f.attrs else ""
+        config = tomllib.loads(text) if text else {}
+        ts = {k: np.asarray(d[()]) for k, d in f["timeseries"].items()} if "timeseries" in f else {}
+        spectra = None
+        if "spectra" in f and all(k in f["spectra"] for k in ("t", "k", "e")):
+            spectra = {k: np.asarray(f["spectra"][k][()]) for k in ("t", "k", "e")}
+            spectra["e"] = spectra["e"].reshape(len(spectra["t"]), len(spectra["k"]))
+        snaps = []
+        if "snapshots" in f:
+            for name, g in f["snapshots"].items():
+                snaps.append((name, float(g.attrs.get("t", np.nan))))
+        snaps.sort(key=lambda s: (s[1], s[0]))
+    mode = config.get("coupling", {}).get("mode", "unknown") if isinstance(config.get("coupling"), dict) else "unknown"
+    if "particles" not in config:
+        mode = "fluid only"
+    fluid = config.get("fluid", {}) if isinstance(config.get("fluid"), dict) else {}
+    box = float(fluid.get("box_length", fluid.get("length", DEFAULT_BOX_LENGTH)))
+    analysis = read_analysis(run_dir / ANALYSIS_FILE) if (run_dir / ANALYSIS_FILE).is_file() else None
+    return RunRecord(run_dir, config, str(mode), _case_name(config, run_dir), box, ts, spectra, snaps, analysis)
+
+
+def load_snapshot(record: RunRecord, name: str) -> dict:
+    """Arrays of snapshot ``name``: x, v, radius, contacts and, when stored, omega, u_fluid,
+    strain_rate, agglomerate_id; plus t."""
+    import h5py
+
+    with h5py.File(record.run_dir / RUN_FILE, "r") as f:
+        g = f["snapshots"][name]
+        out = {k: np.asarray(d[()]) for k, d in g.items() if isinstance(d, h5py.Dataset)}
+        out["t"] = float(g.attrs.get("t", np.nan))
+    if "contacts" not in out:
+        out["contacts"] = np.zeros((0, 2), dtype=np.int64)
+    return out
+
+
+def _radius(record: RunRecord, snap: dict):
+    if "radius" in snap:
+        return snap["radius"]
+    r = record.param("particles", "radius")
+    if r is None:
+        raise KeyError("snapshot has no radius and the config no [particles] radius")
+    return float(r)
+
+
+def computed_result(record: RunRecord, name: str) -> dict:
+    """analyze_snapshot of snapshot ``name``, cached on the record."""
+    key = ("result", name)
+    if key not in record._cache:
+        s = load_snapshot(record, name)
+        record._cache[key] = analyze_snapshot(
+            s["x"], _radius(record, s), s["contacts"], record.box_length,
+            v=s.get("v"), u=s.get("u_fluid"), strain_rate=s.get("strain_rate"), t=s["t"],
+        )
+    return record._cache[key]
+
+
+def last_result(record: RunRecord) -> dict | None:
+    """Agglomerate measures of the last snapshot: from analysis.h5 when it holds the table of its
+    last snapshot, else computed from run.h5's last snapshot; None when neither exists."""
+    a = record.analysis
+    if a is not None and a["last_snapshot"] in a["snapshots"]:
+        s = a["snapshots"][a["last_snapshot"]]
+        if "agglomerates" in s:
+            ts = a["timeseries"]
+            out = {k: (None if isinstance(v[-1], float) and np.isnan(v[-1]) else v[-1]) for k, v in ts.items()
+                   if len(v) and not isinstance(v, list)}
+            out.update({k: v for k, v in s.items()})
+            tab = dict(s["agglomerates"])
+            out["agglomerates"] = tab
+            return out
+    if record.snapshots:
+        return computed_result(record, record.snapshots[-1][0])
+    return None
+
+
+def series(record: RunRecord, name: str):
+    """(t, values) of a per-snapshot agglomerate quantity or a run time series, or None.
+
+    Order of preference: analysis.h5 time series, run.h5 ``timeseries``, then computed from every
+    snapshot (slow for long runs; run ``turbagg analyze`` first)."""
+    a = record.analysis
+    if a is not None and name in a["timeseries"]:
+        return np.asarray(a["timeseries"]["t"]), np.asarray(a["timeseries"][name], dtype=float)
+    if name in record.timeseries and "t" in record.timeseries:
+        return np.asarray(record.timeseries["t"]), np.asarray(record.timeseries[name], dtype=float)
+    if not record.snapshots:
+        return None
+    results = [computed_result(record, nm) for nm, _ in record.snapshots]
+    if name not in results[0]:
+        return None
+    t = np.array([r["t"] for r in results])
+    y = np.array([np.nan if r[name] is None else float(r[name]) for r in results])
+    return t, y
