@@ -49,7 +49,13 @@ def cmd_show(args) -> int:
 
     cfg = load_config(args.case, args.set)
     print(to_toml(cfg), end="")
-    derived = {"fluid": fluid_derived(cfg)}
+    derived = {}
+    if cfg.kind != "dem":
+        derived["fluid"] = fluid_derived(cfg)
+    if cfg.particles is not None:
+        from turbagg.dem_part import dem_derived
+
+        derived["particles"] = dem_derived(cfg)
     print("\n# derived")
     for section, values in derived.items():
         for k, v in values.items():

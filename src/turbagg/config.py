@@ -95,8 +95,13 @@ class ParticlesConfig(_Section):
     layout: Literal["lattice", "file"] = Field("lattice", description="Initial positions: n³ lattice or a file.")
     n_per_side: int = Field(36, ge=1, description="Lattice particles per side (36 → 46,656 as in the paper).")
     init: str | None = Field(None, description='Particle file (.csv or .h5) when layout = "file".')
-    radius: float = Field(0.02, gt=0, description="Particle radius r_p.")
+    radius: float = Field(0.02, gt=0, description="Particle radius r_p (a file's radius column overrides it).")
     density: float = Field(10.0, gt=0, description="Particle density ρ_p (fluid density is 1).")
+    velocity_std: float = Field(
+        0.0, ge=0, description="Lattice only, runs without fluid: Gaussian initial velocities of this standard "
+        "deviation per component (mean removed); coupled runs start at the fluid velocity."
+    )
+    seed: int = Field(0, ge=0, description="Seed of the random initial particle velocities.")
 
     @model_validator(mode="after")
     def _file_needs_init(self) -> "ParticlesConfig":
@@ -113,15 +118,38 @@ class ContactConfig(_Section):
     sliding: Literal["none", "marshall"] = Field("marshall", description="Sliding resistance model.")
     rolling: Literal["none", "marshall"] = Field("marshall", description="Rolling resistance model.")
     twisting: Literal["none", "marshall"] = Field("marshall", description="Twisting resistance model.")
-    young_modulus: float = Field(1.0e6, gt=0, description="Particle Young's modulus E_p.")
+    young_modulus: float | None = Field(
+        None, gt=0, description="Particle Young's modulus E_p; default 1.82e6, i.e. effective modulus "
+        "E = E_p/(2(1−σ²)) ≈ 1e6 (physics.md §2.2). Give either this and surface_energy, or el and ad."
+    )
     poisson: float = Field(0.3, gt=-1, lt=0.5, description="Particle Poisson ratio σ.")
-    surface_energy: float = Field(0.2, ge=0, description="Surface energy γ per surface (pull-off force 3πγR).")
+    surface_energy: float | None = Field(
+        None, ge=0, description="Surface energy γ per surface (pull-off force 3πγR); default 0.2."
+    )
+    el: float | None = Field(None, gt=0, description="Elasticity number El = E/(ρ_p U²) (eq. 24), E effective.")
+    ad: float | None = Field(None, ge=0, description="Adhesion number Ad = 2γ/(ρ_p U² d) (eq. 22).")
+    velocity_scale: float | None = Field(None, gt=0, description="U of el and ad (u0 for Ad_0, u_η for Ad_K).")
+    impact_velocity: float = Field(
+        1.0, gt=0, description="Largest expected impact speed; the collision step must resolve the Hertz "
+        "contact time at this speed with ≥ 20 sub-steps."
+    )
     friction: float = Field(0.3, ge=0, description="Sliding friction coefficient μ_f.")
     restitution: float = Field(0.0, ge=0, le=1, description="Restitution coefficient e of the Tsuji damping.")
     rolling_angle_crit: float = Field(0.01, gt=0, description="Critical rolling angle θ_crit (rad).")
     jkr_break: Literal["delta_c", "max_tension"] = Field(
         "delta_c", description="JKR separation: at δ = −δ_c (default) or at maximum tension δ = −0.4807δ_c."
     )
+
+
+    @model_validator(mode="after")
+    def _one_material_form(self) -> "ContactConfig":
+        dimless = [k for k in ("el", "ad", "velocity_scale") if getattr(self, k) is not None]
+        physical = [k for k in ("young_modulus", "surface_energy") if getattr(self, k) is not None]
+        if dimless and len(dimless) < 3:
+            raise ValueError("el, ad and velocity_scale go together")
+        if dimless and physical:
+            raise ValueError(f"give either {' and '.join(physical)} or el/ad/velocity_scale, not both")
+        return self
 
 
 class CouplingConfig(_Section):

@@ -25,6 +25,7 @@ from turbagg.io.checkpoint import read_checkpoint, write_checkpoint
 from turbagg.io.h5 import RunWriter, read_timeseries
 from turbagg.io.provenance import provenance_attrs
 from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
+from turbagg.dem_part import DEM_SERIES, DEMPart
 
 __all__ = ["Simulation", "RunError", "RESUMABLE_KEYS"]
 
@@ -110,25 +111,30 @@ class Simulation:
     def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
                  step: int = 0, wisdom=None, append: bool = False, wall_before: float = 0.0,
                  progress: bool | None = None):
-        if cfg.kind != "fluid":
+        if cfg.kind == "coupled":
             raise ConfigError(
-                f"runs with particles ({cfg.kind}) are not available yet in this version; "
-                "remove the [particles] section for a fluid run"
+                f"coupling.mode = {cfg.coupling.mode!r} is not available yet in this version; use "
+                'coupling.mode = "none" (particles without fluid) or remove [particles] (fluid only)'
             )
         self.cfg = cfg
         self.out = Path(out_dir)
         self.dt = cfg.fluid.dt
         self.n_end = steps_for(cfg.time.t_end, self.dt)
-        self.fluid = FluidPart(cfg, wisdom=wisdom)
-        if checkpoint is None:
-            self.state = self.fluid.initial_state()
-        else:
-            self.state = self.fluid.restore(checkpoint, step, step * self.dt)
+        self.fluid = FluidPart(cfg, wisdom=wisdom) if cfg.kind in ("fluid", "coupled") else None
+        self.particles = DEMPart(cfg, checkpoint) if cfg.particles is not None else None
+        if self.fluid is not None:
+            self.state = (self.fluid.initial_state() if checkpoint is None
+                          else self.fluid.restore(checkpoint, step, step * self.dt))
         self.step = step
         self.append = append
         self.wall_before = wall_before
         self.progress = cfg.output.progress if progress is None else progress
         self._stop_requested = False
+
+    @property
+    def t(self) -> float:
+        """Simulated time, step · dt (never accumulated)."""
+        return self.step * self.dt
 
     # -- construction -----------------------------------------------------------------------
     @classmethod
@@ -185,31 +191,30 @@ class Simulation:
         cfg, dt = self.cfg, self.dt
         every_ts = StepSchedule(steps_for(cfg.output.interval, dt))
         every_spec = StepSchedule(steps_for(cfg.output.spectrum_interval, dt))
+        every_snap = StepSchedule(steps_for(cfg.output.snapshot_interval, dt))
         every_ckpt = StepSchedule(steps_for(cfg.output.checkpoint_interval, dt))
         wall_ckpt = WallSchedule(cfg.output.checkpoint_wall)
         clock = _Clock()
 
         if self.step == 0:
             self._checkpoint(attrs, clock)
-            self._output(writer, every_ts, every_spec, force=True)
+            self._output(writer, every_ts, every_spec, every_snap, force=True)
 
         bar = self._progress_bar()
         previous = signal.signal(signal.SIGINT, self._request_stop) if _main_thread() else None
         interrupted = False
         try:
             while self.step < self.n_end:
-                self.fluid.solver.step(self.state)
-                self.step += 1
+                self._advance()
                 clock.steps += 1
-                self.state.t = self.step * dt
-                self._output(writer, every_ts, every_spec)
+                self._output(writer, every_ts, every_spec, every_snap)
                 if every_ckpt.due(self.step) or wall_ckpt.due() or self.step == self.n_end:
                     self._checkpoint(attrs, clock)
                     wall_ckpt.reset()
                 if bar is not None:
                     bar.update(1)
                     if every_ts.due(self.step):
-                        bar.set_postfix_str(f"t={self.state.t:.3f}/{cfg.time.t_end:g}", refresh=False)
+                        bar.set_postfix_str(f"t={self.t:.3f}/{cfg.time.t_end:g}", refresh=False)
                 if self._stop_requested:
                     interrupted = True
                     self._checkpoint(attrs, clock)
@@ -238,40 +243,72 @@ class Simulation:
                     desc=f"t_end={self.cfg.time.t_end:g}", file=sys.stderr)
 
     # -- outputs ----------------------------------------------------------------------------
-    def _guard(self, sample: dict[str, float]) -> None:
-        for name in ("q", "epsilon"):
-            if not np.isfinite(sample[name]):
-                raise RunError(f"non-finite {name} at step {self.step}, t = {self.state.t:.6g}; "
-                               f"the last good checkpoint is {self.out / 'checkpoint.h5'}")
-        if not np.isfinite(sample["cfl"]) or sample["cfl"] > self.cfg.fluid.cfl_max:
-            raise RunError(f"CFL = {sample['cfl']:.4g} exceeds fluid.cfl_max = {self.cfg.fluid.cfl_max:g} at step "
-                           f"{self.step}, t = {self.state.t:.6g}; reduce fluid.dt. The last good checkpoint is "
-                           f"{self.out / 'checkpoint.h5'}")
+    def _advance(self) -> None:
+        """One outer step Δt_f of every part."""
+        if self.fluid is not None:
+            self.fluid.solver.step(self.state)
+        if self.particles is not None and self.fluid is None:
+            self.particles.advance_without_fluid()
+        self.step += 1
+        if self.fluid is not None:
+            self.state.t = self.t
 
-    def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule, force=False) -> None:
-        if force or every_ts.due(self.step) or self.step == self.n_end:
-            sample = self.fluid.sample(self.state)
+    def _where(self) -> str:
+        return f"the last good checkpoint is {self.out / 'checkpoint.h5'}"
+
+    def _guard(self, sample: dict[str, float]) -> None:
+        if self.fluid is not None:
+            for name in ("q", "epsilon"):
+                if not np.isfinite(sample[name]):
+                    raise RunError(f"non-finite {name} at step {self.step}, t = {self.t:.6g}; {self._where()}")
+            if not np.isfinite(sample["cfl"]) or sample["cfl"] > self.cfg.fluid.cfl_max:
+                raise RunError(f"CFL = {sample['cfl']:.4g} exceeds fluid.cfl_max = {self.cfg.fluid.cfl_max:g} at "
+                               f"step {self.step}, t = {self.t:.6g}; reduce fluid.dt. {self._where()}")
+        if self.particles is not None:
+            msg = self.particles.check_finite(self.step, self.t)
+            if msg:
+                raise RunError(f"{msg}; {self._where()}")
+
+    def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule,
+                every_snap: StepSchedule, force=False) -> None:
+        last = self.step == self.n_end
+        if force or last or every_ts.due(self.step):
+            row: dict[str, Any] = {"t": self.t}
+            sample: dict[str, Any] = {}
+            if self.fluid is not None:
+                sample.update(self.fluid.sample(self.state))
+                row.update({k: sample[k] for k in FLUID_SERIES})
+            if self.particles is not None:
+                psample = self.particles.sample()
+                sample.update(psample)
+                row.update({k: psample[k] for k in DEM_SERIES})
             self._guard(sample)
-            row = {"t": self.state.t}
-            row.update({k: sample[k] for k in FLUID_SERIES})
             writer.append_timeseries(row)
-        if force or every_spec.due(self.step) or self.step == self.n_end:
+        if self.fluid is not None and (force or last or every_spec.due(self.step)):
             k, e = self.fluid.solver.spectrum(self.state)
-            writer.append_spectrum(self.state.t, k, e)
+            writer.append_spectrum(self.t, k, e)
+        if self.particles is not None and (force or last or every_snap.due(self.step)):
+            writer.write_snapshot(self.t, self.particles.snapshot())
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
-        from turbagg.fluid.solver import FluidInstabilityError
+        arrays: dict[str, np.ndarray] = {}
+        if self.fluid is not None:
+            from turbagg.fluid.solver import FluidInstabilityError
 
-        try:
-            self.fluid.solver.check_finite(self.state)
-        except FluidInstabilityError as err:
-            raise RunError(f"{err}; checkpoint not overwritten: the last good one is "
-                           f"{self.out / 'checkpoint.h5'}") from None
-        arrays = self.fluid.checkpoint_arrays(self.state)
-        for i, w in enumerate(self.fluid.solver.export_wisdom() or ()):
-            arrays[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
+            try:
+                self.fluid.solver.check_finite(self.state)
+            except FluidInstabilityError as err:
+                raise RunError(f"{err}; checkpoint not overwritten: {self._where()}") from None
+            arrays.update(self.fluid.checkpoint_arrays(self.state))
+            for i, w in enumerate(self.fluid.solver.export_wisdom() or ()):
+                arrays[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
+        if self.particles is not None:
+            msg = self.particles.check_finite(self.step, self.t)
+            if msg:
+                raise RunError(f"{msg}; checkpoint not overwritten: {self._where()}")
+            arrays.update(self.particles.checkpoint_arrays())
         ck_attrs = dict(attrs)
-        ck_attrs.update(step=self.step, t=self.state.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
+        ck_attrs.update(step=self.step, t=self.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
         write_checkpoint(self.out / "checkpoint.h5", arrays, ck_attrs)
 
     def _summary(self, clock: _Clock, interrupted: bool) -> dict[str, Any]:

@@ -1,1 +1,5 @@
-"""turbagg.particles.contact."""
+"""turbagg.particles.contact: contact sub-models, one module per axis, and their composition.
+
+Tables (config keyword -> point function): normal.NORMAL, damping.DAMPING, sliding.SLIDING,
+rolling.ROLLING, twisting.TWISTING; compose.FAMILIES maps the axis names to them.
+"""

@@ -1,0 +1,156 @@
+"""Fluid step benchmark: wall time of one step against the floor set by its 9 FFTs.
+
+``turbagg bench fluid`` calls :func:`bench_fluid`.  The floor is measured on the solver's own
+FFT plans and buffers (same library, threads, dtype and plans as the step), so the ratio shows
+what the step spends outside the transforms (memory passes of the fused kernels, overheads).
+"""
+from __future__ import annotations
+
+import resource
+import sys
+import time
+
+import numpy as np
+
+
+def _peak_rss_mb() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / 1024.0 ** 2 if sys.platform == "darwin" else r / 1024.0  # bytes on macOS, KiB else
+
+
+def _time_transforms(bwd, fwd, refill, repeats):
+    out = []
+    for _ in range(repeats):
+        refill()  # the c2r inputs are overwritten by the transforms; not timed
+        t = time.perf_counter()
+        for run in bwd:
+            run()
+        for run in fwd:
+            run()
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None,
+                fft: str = "auto", repeats: int = 20) -> dict:
+    """Time a forced-turbulence step (nu = 0.001, dt = 0.005, P = 0.015, k_f = 5, as the paper).
+
+    Returns a dict with ``step_s`` (median wall time of one full step after 3 warm-up steps),
+    ``fft_floor_s`` (median wall time of the 9 full 3-D transforms of one step, 6 inverse + 3
+    forward, back to back, planned by the same backend with the same threads and dtype on the
+    solver's buffers), ``ratio = step_s / fft_floor_s``, ``fft_step_s`` and ``ratio_step_ffts``
+    (the same for the transforms the step really runs: pruned ones with the 2/3 rule, see
+    turbagg.fluid.fft), ``peak_rss_mb`` (peak resident memory of the process so far, from
+    getrusage, taken after the timed steps), ``setup_s`` (solver construction including
+    FFTW planning), and ``n``, ``dtype``, ``threads``, ``backend``, ``repeats``.
+    """
+    from turbagg.fluid import initial
+    from turbagg.fluid.solver import FluidSolver, FluidState
+
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    t0 = time.perf_counter()
+    solver = FluidSolver(n, 0.001, 0.005, dtype=dtype, forcing_power=0.015, k_f=5.0, fft=fft,
+                         threads=threads)
+    setup_s = time.perf_counter() - t0
+    state = FluidState(u_hat=initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0))
+    for _ in range(3):
+        solver.step(state)
+
+    step_t = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        solver.step(state)
+        step_t.append(time.perf_counter() - t)
+    solver.check_finite(state)
+    peak_rss_mb = _peak_rss_mb()  # before the extra floor plans below
+
+    s = solver
+    spec_in = s._spec.copy()  # the six c2r inputs of the last step
+
+    # the transforms the step runs (pruned for band-limited data with the 2/3 rule)
+    def refill_step():
+        s._spec[...] = spec_in
+
+    ffts_t = _time_transforms(s._bwd, s._fwd, refill_step, repeats)
+
+    # the floor: 9 full 3-D transforms planned by the same backend (same library, threads,
+    # dtype, planner flags) on buffers of its own (planning scribbles on its buffers)
+    b = s.fft
+    f_spec, f_phys, f_lamb, f_out = (b.empty_spectral(6), b.empty_real(6), b.empty_real(3),
+                                     b.empty_spectral(3))
+    full_bwd = [b.plan_backward(f_spec[c], f_phys[c]) for c in range(6)]
+    full_fwd = [b.plan_forward(f_lamb[c], f_out[c]) for c in range(3)]
+    f_lamb[...] = s._lamb
+
+    def refill_full():
+        f_spec[...] = spec_in
+
+    floor_t = _time_transforms(full_bwd, full_fwd, refill_full, repeats)
+
+    step_s = float(np.median(step_t))
+    floor_s = float(np.median(floor_t))
+    ffts_s = float(np.median(ffts_t))
+    return {
+        "n": int(n),
+        "dtype": solver.dtype,
+        "threads": solver.threads,
+        "backend": solver.fft.name,
+        "repeats": int(repeats),
+        "step_s": step_s,
+        "fft_floor_s": floor_s,
+        "ratio": step_s / floor_s,
+        "fft_step_s": ffts_s,
+        "ratio_step_ffts": step_s / ffts_s,
+        "peak_rss_mb": peak_rss_mb,
+        "setup_s": setup_s,
+    }
+
+
+def bench_fft_backends(n: int = 128, dtype: str = "float64", threads: int | None = None,
+                       repeats: int = 10) -> dict:
+    """Median wall time of one full 3-D forward (r2c) and backward (c2r) transform per backend.
+
+    Returns ``{backend: {"forward_s": .., "backward_s": ..}}`` for the importable backends (the
+    measurement behind ``fft="auto"``, see turbagg.fluid.fft).
+    """
+    from turbagg.fluid.fft import BACKEND_NAMES, make_backend
+
+    rng = np.random.default_rng(0)
+    out = {}
+    for name in BACKEND_NAMES:
+        try:
+            b = make_backend(name, n, dtype, threads)
+        except ImportError:
+            continue
+        x, xh, y = b.empty_real(), b.empty_spectral(), b.empty_real()
+        fwd = b.plan_forward(x, xh)
+        spec = b.empty_spectral()
+        bwd = b.plan_backward(spec, y)
+        x[...] = rng.standard_normal(x.shape)
+        fwd()
+        ref = xh * b.scale
+        tf, tb = [], []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fwd()
+            tf.append(time.perf_counter() - t)
+            spec[...] = ref
+            t = time.perf_counter()
+            bwd()
+            tb.append(time.perf_counter() - t)
+        out[name] = {"forward_s": float(np.median(tf)), "backward_s": float(np.median(tb)),
+                     "threads": b.threads}
+    return out
+
+
+if __name__ == "__main__":  # python -m turbagg.bench.fluid [n] [dtype] [threads] [--backends]
+    import json
+
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    kw = dict(n=int(args[0]) if args else 128, dtype=args[1] if len(args) > 1 else "float64",
+              threads=int(args[2]) if len(args) > 2 else None)
+    if "--backends" in sys.argv:
+        print(json.dumps(bench_fft_backends(**kw), indent=1))
+    else:
+        print(json.dumps(bench_fluid(**kw), indent=1))

@@ -1,0 +1,144 @@
+"""Local particle volume fraction phi at each particle, for the crowding factor of eq. 7.
+
+**physics.md [choice]** - the paper does not say how phi is measured.  Default: the volume of the
+*other* particles whose centres lie in the closed ball of radius ``R_phi`` (default 4 r_p, the
+particle's own radius) around the particle's centre, divided by the ball's volume::
+
+    phi_i = sum_{j != i, |x_j - x_i| <= R_phi,i} (4/3) pi r_j^3  /  ((4/3) pi R_phi,i^3)
+          = sum_{j ...} r_j^3 / R_phi,i^3
+
+with the periodic minimum-image distance.  A neighbour counts with its whole volume even if it
+straddles the ball's surface, and the particle itself is excluded, so an isolated particle has
+phi = 0 exactly and hence f = 1 (pure Stokes drag).  Both the ball radius and this counting are a
+reproduction uncertainty of the paper's results: the crowding factor (1 - phi)^(-2.7) at low Re_p
+is sensitive to them inside dense agglomerates (e.g. phi = 0.3 gives f = 2.6).  The counting is
+not capped: phi can exceed 1 only for strongly overlapping particles (then
+:func:`turbagg.coupling.forces.fluid_forces` refuses it).
+
+Neighbours are found with a periodic cell list (cells at least ``max R_phi`` wide, 27-cell
+search; numba, parallel over particles, each writes only its own phi - a gather, no races).
+The twin :func:`turbagg.coupling.reference.local_volume_fraction` uses
+``scipy.spatial.cKDTree(boxsize=2*pi)``; measured at 46,656 particles its periodic
+``query_pairs`` alone took ~100 ms, the cell list a few ms.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+BOX = 2.0 * np.pi
+R_PHI_FACTOR = 4.0  # default R_phi / r_p
+
+
+def wrap_positions(x: np.ndarray, box: float = BOX) -> np.ndarray:
+    """Positions wrapped into [0, box) (a copy).  ``np.mod`` alone can return ``box`` for tiny
+    negative inputs (np.mod(-1e-17, L) == L), which cKDTree(boxsize=L) rejects: such values
+    are the periodic image of 0 and are set to 0."""
+    x = np.mod(np.asarray(x, dtype=np.float64), box)
+    x[x >= box] = 0.0
+    return x
+
+
+def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FACTOR,
+                          box: float = BOX) -> np.ndarray:
+    """phi (M,) at each particle (module docstring).
+
+    x : (M, 3) centres (wrapped here).   radius : (M,) or scalar particle radii.
+    r_phi_factor : R_phi / r_i.   box : periodic cube side.
+    The ball must be smaller than half the box (a unique minimum image): ValueError otherwise.
+    """
+    x, radius, r_phi = _check(x, radius, r_phi_factor, box)
+    m = x.shape[0]
+    phi = np.zeros(m)
+    if m < 2:
+        return phi
+    r_max = float(r_phi.max())
+    nc = int(box // r_max)  # cells at least r_max wide
+    nc = min(nc, max(3, 2 * int(np.ceil(m ** (1.0 / 3.0)))))  # bounded memory for tiny balls
+    if nc < 3:  # the 27 neighbour cells would repeat: one cell holding everything
+        nc = 1
+    start, order, cell = _cell_sort(x, box, nc)
+    _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi)
+    return phi
+
+
+def _check(x, radius, r_phi_factor, box):
+    x = wrap_positions(x, box)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"positions must have shape (M, 3), got {x.shape}")
+    m = x.shape[0]
+    radius = np.ascontiguousarray(np.broadcast_to(radius, (m,)), dtype=np.float64)
+    if m and not radius.min() > 0.0:
+        raise ValueError("particle radii must be > 0")
+    if not r_phi_factor > 0.0:
+        raise ValueError(f"r_phi_factor must be > 0, got {r_phi_factor}")
+    r_phi = r_phi_factor * radius
+    if m and not r_phi.max() < 0.5 * box:
+        raise ValueError(f"R_phi = {r_phi.max()} must be smaller than half the box "
+                         f"({0.5 * box})")
+    return np.ascontiguousarray(x), radius, r_phi
+
+
+@njit(cache=True)
+def _cell_sort(x, box, nc):
+    """Counting sort of particles into nc^3 cells: (start (nc^3+1,), order (M,), cell (M,))."""
+    m = x.shape[0]
+    cell = np.empty(m, dtype=np.int64)
+    start = np.zeros(nc * nc * nc + 1, dtype=np.int64)
+    for p in range(m):
+        ix = min(int(x[p, 0] / box * nc), nc - 1)
+        iy = min(int(x[p, 1] / box * nc), nc - 1)
+        iz = min(int(x[p, 2] / box * nc), nc - 1)
+        cell[p] = (ix * nc + iy) * nc + iz
+        start[cell[p] + 1] += 1
+    for c in range(nc * nc * nc):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for p in range(m):
+        order[fill[cell[p]]] = p
+        fill[cell[p]] += 1
+    return start, order, cell
+
+
+@njit(cache=True, parallel=True)
+def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
+    """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3."""
+    reach = 1 if nc >= 3 else 0
+    for i in prange(x.shape[0]):
+        c = cell[i]
+        ix = c // (nc * nc)
+        iy = (c // nc) % nc
+        iz = c % nc
+        r2 = r_phi[i] * r_phi[i]
+        acc = 0.0
+        for ox in range(-reach, reach + 1):
+            cx = (ix + ox) % nc
+            for oy in range(-reach, reach + 1):
+                cy = (iy + oy) % nc
+                for oz in range(-reach, reach + 1):
+                    cz = (iz + oz) % nc
+                    cc = (cx * nc + cy) * nc + cz
+                    for q in range(start[cc], start[cc + 1]):
+                        j = order[q]
+                        if j == i:
+                            continue
+                        d0 = x[j, 0] - x[i, 0]
+                        d1 = x[j, 1] - x[i, 1]
+                        d2 = x[j, 2] - x[i, 2]
+                        d0 -= box * math.floor(d0 / box + 0.5)
+                        d1 -= box * math.floor(d1 / box + 0.5)
+                        d2 -= box * math.floor(d2 / box + 0.5)
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                            rj = radius[j]
+                            acc += rj * rj * rj
+        phi[i] = acc / (r2 * r_phi[i])
+
+
+def minimum_image_distance2(a: np.ndarray, b: np.ndarray, box: float = BOX) -> np.ndarray:
+    """Squared periodic minimum-image distance between rows of a and b (..., 3)."""
+    d = b - a
+    d -= box * np.floor(d / box + 0.5)
+    return (d * d).sum(axis=-1)

@@ -1,0 +1,229 @@
+"""Fused numba kernels for the hot path of one fluid step (one memory pass each).
+
+Each kernel has a plain NumPy twin of the same expressions in :mod:`turbagg.fluid.reference`
+(tests/unit/test_fluid_kernels.py checks they agree for both dtypes).  All kernels are
+``parallel=True`` with ``prange`` over the outermost spatial axis only; every iteration writes
+its own slab, so there are no races, and no kernel reduces across threads (results do not depend
+on the thread count).  No ``fastmath``: operation order is fixed, so a step is bit-reproducible.
+
+Conventions: spectral arrays ``(c, N, N, N//2+1)`` in the normalisation ``u_hat = FFT(u)/N^3``;
+``kx, ky, kz`` 1-D integer-valued wavenumbers of the real dtype; the dealias mask is separable,
+``keep_x[i] & keep_y[j] & (l < nz_keep)`` (both rules keep a prefix of kz, see grid.py);
+the viscous integrating factor is separable too:
+``exp(-nu k^2 dt) = ex[i] * ey[j] * ez[l]`` with ``ex = exp(-nu kx^2 dt)`` etc., so no 3-D
+factor array is read (memory traffic is what limits these kernels).  Scalars arrive already
+cast to the real dtype so float32 runs stay in float32 arithmetic.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+
+@njit(parallel=True, cache=True)
+def build_inverse_inputs(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, iu, out):
+    """Dealiased velocity and vorticity spectra, the six c2r inputs, in one pass.
+
+    out[0:3] = mask * u_hat;  out[3:6] = mask * (i k x u_hat)   (omega_hat = i k x u_hat),
+    written for ``l < nz_end`` only (``nz_end >= nz_keep``); ``iu`` is the imaginary unit in the
+    complex dtype.  Discarded modes with ``l < nz_end`` are written as 0 because the inverse
+    transforms overwrite them; entries ``l >= nz_end`` are left alone (the pruned transforms
+    preserve them, so they stay zero from one step to the next, see fft.py).
+    """
+    n0, n1 = u_hat.shape[1], u_hat.shape[2]
+    for i in prange(n0):
+        kxi = kx[i]
+        for j in range(n1):
+            kyj = ky[j]
+            if keep_x[i] and keep_y[j]:
+                for l in range(nz_keep):
+                    kzl = kz[l]
+                    ux = u_hat[0, i, j, l]
+                    uy = u_hat[1, i, j, l]
+                    uz = u_hat[2, i, j, l]
+                    out[0, i, j, l] = ux
+                    out[1, i, j, l] = uy
+                    out[2, i, j, l] = uz
+                    out[3, i, j, l] = iu * (kyj * uz - kzl * uy)
+                    out[4, i, j, l] = iu * (kzl * ux - kxi * uz)
+                    out[5, i, j, l] = iu * (kxi * uy - kyj * ux)
+                for c in range(6):
+                    for l in range(nz_keep, nz_end):
+                        out[c, i, j, l] = 0
+            else:
+                for c in range(6):
+                    for l in range(nz_end):
+                        out[c, i, j, l] = 0
+
+
+@njit(parallel=True, cache=True)
+def cross_product(uw, out):
+    """Physical-space Lamb vector u x omega, one pass.
+
+    uw : (6, N, N, N) real, ``uw[0:3] = u``, ``uw[3:6] = omega``;  out : (3, N, N, N), distinct
+    from ``uw``.
+    """
+    n0, n1, n2 = uw.shape[1], uw.shape[2], uw.shape[3]
+    for i in prange(n0):
+        for j in range(n1):
+            for l in range(n2):
+                ux = uw[0, i, j, l]
+                uy = uw[1, i, j, l]
+                uz = uw[2, i, j, l]
+                wx = uw[3, i, j, l]
+                wy = uw[4, i, j, l]
+                wz = uw[5, i, j, l]
+                out[0, i, j, l] = uy * wz - uz * wy
+                out[1, i, j, l] = uz * wx - ux * wz
+                out[2, i, j, l] = ux * wy - uy * wx
+
+
+@njit(parallel=True, cache=True)
+def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
+                    kx, ky, kz, keep_x, keep_y, nz_keep, ex, ey, ez,
+                    scale, c_force, kf2, dt, dt_ab1, dt_ab2):
+    """The whole spectral update of eq. 15 (Dizaji & Marshall), in place, one pass.
+
+    Per retained mode k (discarded modes only decay: u_hat <- e u_hat, rhs_prev untouched):
+
+        F   = scale * f_raw                      (forward FFT of u x omega, scale = 1/N^3)
+        F   = 0                                  at k = 0 (<u x omega> = 0 in a periodic box)
+        F  += c_force * u_hat^n                  for 0 < k^2 < kf2 (linear forcing, eq. 18)
+        F   = P F,  P = I - k k / k^2             (physics.md [fix]; P = I at k = 0)
+        e   = exp(-nu k^2 dt)
+        first step:  u_hat = e u_hat + (dt e) F                                 (Euler + IF)
+        otherwise:   u_hat = e u_hat + (dt_ab1 e) F - (dt_ab2 e e) rhs_prev      (AB2 + IF)
+        if has_fp:   u_hat += (dt e) P fp_hat    (own Euler weight, not AB2-extrapolated)
+        rhs_prev = F
+
+    with dt_ab1 = 3/2 dt, dt_ab2 = 1/2 dt.  ``fp_hat`` is only read when ``has_fp``.
+    """
+    n0, n1, n2 = u_hat.shape[1], u_hat.shape[2], u_hat.shape[3]
+    for i in prange(n0):
+        kxi = kx[i]
+        for j in range(n1):
+            kyj = ky[j]
+            exy = ex[i] * ey[j]
+            if keep_x[i] and keep_y[j]:
+                lo = nz_keep
+                for l in range(nz_keep):
+                    kzl = kz[l]
+                    k2 = kxi * kxi + kyj * kyj + kzl * kzl
+                    e = exy * ez[l]
+                    ux = u_hat[0, i, j, l]
+                    uy = u_hat[1, i, j, l]
+                    uz = u_hat[2, i, j, l]
+                    fx = scale * f_raw[0, i, j, l]
+                    fy = scale * f_raw[1, i, j, l]
+                    fz = scale * f_raw[2, i, j, l]
+                    if k2 == 0:
+                        fx = 0 * fx
+                        fy = 0 * fy
+                        fz = 0 * fz
+                    else:
+                        if k2 < kf2:
+                            fx = fx + c_force * ux
+                            fy = fy + c_force * uy
+                            fz = fz + c_force * uz
+                        s = (kxi * fx + kyj * fy + kzl * fz) / k2
+                        fx = fx - kxi * s
+                        fy = fy - kyj * s
+                        fz = fz - kzl * s
+                    if first:
+                        a = dt * e
+                        nx = e * ux + a * fx
+                        ny = e * uy + a * fy
+                        nz = e * uz + a * fz
+                    else:
+                        a = dt_ab1 * e
+                        b = dt_ab2 * e * e
+                        nx = e * ux + a * fx - b * rhs_prev[0, i, j, l]
+                        ny = e * uy + a * fy - b * rhs_prev[1, i, j, l]
+                        nz = e * uz + a * fz - b * rhs_prev[2, i, j, l]
+                    if has_fp:
+                        px = fp_hat[0, i, j, l]
+                        py = fp_hat[1, i, j, l]
+                        pz = fp_hat[2, i, j, l]
+                        if k2 != 0:
+                            s = (kxi * px + kyj * py + kzl * pz) / k2
+                            px = px - kxi * s
+                            py = py - kyj * s
+                            pz = pz - kzl * s
+                        a = dt * e
+                        nx = nx + a * px
+                        ny = ny + a * py
+                        nz = nz + a * pz
+                    u_hat[0, i, j, l] = nx
+                    u_hat[1, i, j, l] = ny
+                    u_hat[2, i, j, l] = nz
+                    rhs_prev[0, i, j, l] = fx
+                    rhs_prev[1, i, j, l] = fy
+                    rhs_prev[2, i, j, l] = fz
+            else:
+                lo = 0
+            for c in range(3):
+                for l in range(lo, n2):
+                    v = u_hat[c, i, j, l]
+                    if v != 0:  # skip the write where the discarded mode is already zero
+                        u_hat[c, i, j, l] = (exy * ez[l]) * v
+
+
+@njit(cache=True)
+def low_mode_energy(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, weight_z, kf2):
+    """E_low = 1/2 sum_{retained, 0 < k^2 < kf2} w |u_hat|^2  (eq. 18 with physics.md's fix).
+
+    Serial (fixed summation order, float64 accumulator) so the forcing coefficient, which feeds
+    the state, is independent of the thread count.  Visits only the low-k corners.
+    """
+    n0, n1 = u_hat.shape[1], u_hat.shape[2]
+    acc = 0.0
+    for i in range(n0):
+        kxi = kx[i]
+        if not keep_x[i] or kxi * kxi >= kf2:
+            continue
+        for j in range(n1):
+            kyj = ky[j]
+            if not keep_y[j] or kxi * kxi + kyj * kyj >= kf2:
+                continue
+            for l in range(nz_keep):
+                kzl = kz[l]
+                k2 = kxi * kxi + kyj * kyj + kzl * kzl
+                if k2 >= kf2:
+                    break
+                if k2 > 0:
+                    s = 0.0
+                    for c in range(3):
+                        v = u_hat[c, i, j, l]
+                        re = np.float64(v.real)
+                        im = np.float64(v.imag)
+                        s += re * re + im * im
+                    acc += np.float64(weight_z[l]) * s
+    return 0.5 * acc
+
+
+@njit(parallel=True, cache=True)
+def max_abs_sum(u):
+    """max over the grid of |u_x| + |u_y| + |u_z| (for the CFL number), float64."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    best = np.zeros(n0)
+    for i in prange(n0):
+        m = 0.0
+        for j in range(n1):
+            for l in range(n2):
+                s = (abs(np.float64(u[0, i, j, l])) + abs(np.float64(u[1, i, j, l]))
+                     + abs(np.float64(u[2, i, j, l])))
+                if s > m:
+                    m = s
+        best[i] = m
+    return best.max()
+
+
+def set_threads(n: int) -> int:
+    """Set numba's thread count for the calling thread (clamped to NUMBA_NUM_THREADS).
+
+    Returns the previous count so the caller can restore it.
+    """
+    prev = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    return prev

@@ -1,0 +1,336 @@
+"""Pseudo-spectral Navier-Stokes solver, Dizaji & Marshall section 2.2 (eqs. 15-18, 20).
+
+Equations (rho_f = 1, box side 2*pi, triply periodic)::
+
+    du/dt = u x omega - grad(p + |u|^2/2) + nu lap u + f_F + f_P,     div u = 0
+
+in Fourier space, with ``F = u x omega + f_F`` (rotational form, eq. 16) and the projection
+``P_ij = delta_ij - k_i k_j / k^2`` (physics.md [fix]: the paper prints the negative; P = I at
+k = 0) removing the pressure gradient and enforcing ``k.u_hat = 0`` (eq. 17).
+
+Time stepping (eq. 15), AB2 with the exact viscous integrating factor ``e = exp(-nu k^2 dt)``::
+
+    u_hat^{n+1} = e u_hat^n + dt P [ 3/2 F^n e - 1/2 F^{n-1} e^2 ] + dt e P f_P_hat^n
+
+The first step (``state.rhs_prev is None``) uses explicit Euler with the same integrating factor,
+``u_hat^1 = e u_hat^0 + dt e P F^0`` (first order, one step only), and AB2 from the second step.
+The particle force ``f_P`` is *not* AB2-extrapolated: it enters with its own Euler weight
+``dt e`` so that the fluid momentum (k = 0, where e = 1 and P = I) changes over a step by exactly
+``dt f_P_hat(0)``, the impulse the particles gave up (physics.md section 3).  ``rhs_prev``
+stores only ``P F^n = P [u x omega + f_F]^n``.
+
+Nonlinear term: ``u`` and ``omega = curl u`` are dealiased in spectral space, transformed to
+physical space (6 c2r FFTs), ``u x omega`` is formed pointwise and transformed back (3 r2c FFTs):
+9 transforms a step.  Its k = 0 component is set to exactly 0: ``<u x omega> = <-div(uu) +
+grad(|u|^2/2)> = 0`` in a periodic box, so only round-off would change the mean momentum.
+``f_P_hat`` is truncated to the retained modes like everything else (the state stays in the
+dealiased subspace; k = 0 is always retained).
+
+The solver owns FFT plans and work buffers but no state: two solvers coexist in one process and
+a :class:`FluidState` can be stepped by any solver built with the same parameters.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import diagnostics as diag
+from . import kernels
+from .fft import make_backend
+from .forcing import forcing_coefficient
+from .grid import Grid
+
+
+class FluidInstabilityError(FloatingPointError):
+    """A non-finite value appeared in the fluid state (blow-up, usually dt too large)."""
+
+    def __init__(self, step: int, t: float, quantity: str):
+        self.step = step
+        self.t = t
+        self.quantity = quantity
+        super().__init__(f"fluid solution is not finite at step {step}, t = {t:.6g}: "
+                         f"{quantity} (check the CFL number and dt)")
+
+
+@dataclass
+class FluidState:
+    """Plain fluid state.
+
+    u_hat : (3, N, N, N//2+1) complex, ``FFT(u)/N^3``; ``u_hat[:, 0, 0, 0]`` is the mean velocity.
+    rhs_prev : same shape, ``P F^{n}`` of the previous step (AB2 history; its entries on
+        discarded modes are never read or written), ``None`` before the first step.
+    t : simulated time.   step : number of steps taken.
+    """
+
+    u_hat: np.ndarray
+    rhs_prev: np.ndarray | None = None
+    t: float = 0.0
+    step: int = 0
+
+    def copy(self) -> "FluidState":
+        return copy.deepcopy(self)
+
+
+class FluidSolver:
+    """Pseudo-spectral DNS in a 2*pi periodic box (see module docstring for the scheme).
+
+    Parameters
+    ----------
+    n : grid points per side (even, >= 8).        nu : kinematic viscosity.    dt : time step.
+    dealias : ``"2/3"`` (default) or ``"none"`` (Nyquist planes still removed, see grid.py).
+    dtype : ``"float64"`` or ``"float32"``.
+    forcing_power : P of the linear forcing (eq. 18 with physics.md's fix); 0 disables it.
+    k_f : forcing band 0 < |k| < k_f (strict).
+    fft : FFT backend name (``"auto"``, ``"pyfftw"``, ``"scipy"``, ``"numpy"``).
+    threads : threads for the FFTs and the numba kernels; default ``os.cpu_count()`` (numba's
+        share is capped at NUMBA_NUM_THREADS).
+    wisdom : FFTW wisdom from :meth:`export_wisdom` of an earlier run, imported before planning
+        so a resumed run re-uses exactly the same FFT plans (bit-for-bit restarts).
+    """
+
+    def __init__(self, n: int, nu: float, dt: float, *, dealias: str = "2/3",
+                 dtype: str = "float64", forcing_power: float = 0.0, k_f: float = 5.0,
+                 fft: str = "auto", threads: int | None = None, wisdom=None):
+        self.grid = grid = Grid(n, dtype, dealias)
+        if not (nu >= 0.0 and np.isfinite(nu)):
+            raise ValueError(f"nu must be finite and >= 0, got {nu}")
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        if not forcing_power >= 0.0:
+            raise ValueError(f"forcing_power must be >= 0, got {forcing_power}")
+        if not k_f > 0.0:
+            raise ValueError(f"k_f must be > 0, got {k_f}")
+        self.n, self.nu, self.dt = grid.n, float(nu), float(dt)
+        self.dealias, self.dtype = dealias, grid.dtype
+        self.forcing_power, self.k_f = float(forcing_power), float(k_f)
+        self.fft = make_backend(fft, n, grid.dtype, threads, wisdom)
+        self.threads = self.fft.threads
+        rt, ct = grid.real_dtype.type, grid.complex_dtype.type
+
+        # kernel constants, cast to the working dtype (float32 runs stay float32)
+        self._kx, self._ky, self._kz = grid.kx, grid.ky, grid.kz
+        self._keep_x, self._keep_y = grid.keep_x, grid.keep_y
+        self._nz_keep = int(grid.keep_z.sum())
+        self._weight_z = grid.weight_z
+        fac = [np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype)
+               for k in (self._kx, self._ky, self._kz)]
+        self._ex, self._ey, self._ez = fac
+        self._iu = ct(1j)
+        self._scale = rt(self.fft.scale)
+        self._kf2 = self.k_f ** 2
+        self._dt = rt(self.dt)
+        self._dt_ab1 = rt(1.5 * self.dt)
+        self._dt_ab2 = rt(0.5 * self.dt)
+
+        # work buffers: 6 spectral c2r inputs, 6 real (u, omega), 3 real (u x omega), 3 spectral
+        # r2c outputs (kept apart so the c2r inputs keep their zeros, see below)
+        self._spec = self.fft.empty_spectral(6)
+        self._phys = self.fft.empty_real(6)
+        self._lamb = self.fft.empty_real(3)
+        self._fhat = self.fft.empty_spectral(3)
+        if dealias == "2/3":  # band-limited data: pruned transforms (see fft.py)
+            k_max = grid.k_keep_max
+            self._bwd = [self.fft.plan_backward_truncated(self._spec[c], self._phys[c], k_max)
+                         for c in range(6)]
+            self._fwd = [self.fft.plan_forward_truncated(self._lamb[c], self._fhat[c], k_max)
+                         for c in range(3)]
+            # the pruned c2r never writes kz > k_max of its input: zero it once (after all
+            # planning, which scribbles on the buffers) and build_inverse_inputs skips it
+            self._nz_end = self._nz_keep
+        else:
+            self._bwd = [self.fft.plan_backward(self._spec[c], self._phys[c]) for c in range(6)]
+            self._fwd = [self.fft.plan_forward(self._lamb[c], self._fhat[c]) for c in range(3)]
+            self._nz_end = grid.spectral_shape[2]
+        self._spec[...] = 0
+        self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
+        self._diag_cache = None
+        self._numba_threads = max(1, min(self.threads, kernels.numba.config.NUMBA_NUM_THREADS))
+
+    # ------------------------------------------------------------------ state handling
+    def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
+        """A fresh state from a velocity spectrum: cast, truncated to the retained modes and
+        projected onto k.u_hat = 0 (exactly solenoidal fields are unchanged)."""
+        shape = (3,) + self.grid.spectral_shape
+        if u_hat.shape != shape:
+            raise ValueError(f"u_hat must have shape {shape}, got {u_hat.shape}")
+        u = np.array(u_hat, dtype=self.grid.complex_dtype, order="C", copy=True)
+        u *= self.grid.dealias_mask()
+        kx, ky, kz = self.grid.k_vectors()
+        k2 = self.grid.k2()
+        k2[0, 0, 0] = 1
+        s = (kx * u[0] + ky * u[1] + kz * u[2]) / k2
+        u[0] -= kx * s
+        u[1] -= ky * s
+        u[2] -= kz * s
+        return FluidState(u_hat=u, rhs_prev=None, t=float(t), step=int(step))
+
+    def _check_state(self, state: FluidState):
+        shape = (3,) + self.grid.spectral_shape
+        u = state.u_hat
+        if u.shape != shape or u.dtype != self.grid.complex_dtype or not u.flags.c_contiguous:
+            raise ValueError(f"state.u_hat must be C-contiguous {self.grid.complex_dtype} of "
+                             f"shape {shape}, got {u.dtype} {u.shape}")
+        r = state.rhs_prev
+        if r is not None and (r.shape != shape or r.dtype != u.dtype or not r.flags.c_contiguous):
+            raise ValueError(f"state.rhs_prev must match u_hat, got {r.dtype} {r.shape}")
+
+    # ------------------------------------------------------------------ time step
+    def forcing_coefficient(self, state: FluidState) -> float:
+        """C = P/(2 E_low) from the current u_hat (0 without forcing)."""
+        if self.forcing_power == 0.0:
+            return 0.0
+        return forcing_coefficient(self.forcing_power, self._e_low(state.u_hat))
+
+    def _e_low(self, u_hat) -> float:
+        return kernels.low_mode_energy(u_hat, self._kx, self._ky, self._kz, self._keep_x,
+                                       self._keep_y, self._nz_keep, self._weight_z, self._kf2)
+
+    def step(self, state: FluidState, f_p_hat: np.ndarray | None = None) -> FluidState:
+        """Advance ``state`` by one step dt in place (eq. 15) and return it.
+
+        f_p_hat : optional particle force per unit mass, (3, N, N, N//2+1), same normalisation
+            as u_hat; applied with weight dt e (not extrapolated), retained modes only.
+        Does not check for NaN itself: call :meth:`check_finite` at the cadence you want.
+        """
+        self._check_state(state)
+        u_hat = state.u_hat
+        has_fp = f_p_hat is not None
+        if has_fp:
+            if f_p_hat.shape != u_hat.shape:
+                raise ValueError(f"f_p_hat must have shape {u_hat.shape}, got {f_p_hat.shape}")
+            fp = np.ascontiguousarray(f_p_hat, dtype=u_hat.dtype)
+        else:
+            fp = u_hat  # placeholder, not read
+        c_force = self.grid.real_dtype.type(self.forcing_coefficient(state))
+        # nothing may raise between here and the end of the step (the state is mutated)
+        first = state.rhs_prev is None
+        if first:
+            state.rhs_prev = np.zeros_like(u_hat)
+
+        prev = kernels.set_threads(self._numba_threads)
+        try:
+            kernels.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
+                                         self._keep_y, self._nz_keep, self._nz_end, self._iu,
+                                         self._spec)
+            for run in self._bwd:
+                run()
+            kernels.cross_product(self._phys, self._lamb)
+            for run in self._fwd:
+                run()
+            kernels.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,
+                                    self._kx, self._ky, self._kz, self._keep_x, self._keep_y,
+                                    self._nz_keep, self._ex, self._ey, self._ez, self._scale,
+                                    c_force, self._kf2, self._dt, self._dt_ab1, self._dt_ab2)
+        finally:
+            kernels.numba.set_num_threads(prev)
+        state.t = state.t + self.dt
+        state.step += 1
+        return state
+
+    def check_finite(self, state: FluidState) -> None:
+        """Raise :class:`FluidInstabilityError` if the state holds a non-finite value.
+
+        Cheap: inspects only the low-wavenumber block (|k_i| <= 2) of u_hat and rhs_prev, and
+        t.  A NaN/Inf in any retained mode reaches every
+        retained mode within one step (the FFTs mix all modes), so checking after each step
+        catches a blow-up at most one step late.
+        """
+        idx = np.r_[0:3, self.n - 2:self.n]
+        for name, a in (("u_hat", state.u_hat), ("rhs_prev", state.rhs_prev)):
+            if a is None:
+                continue
+            block = a[:, idx][:, :, idx][..., :3]
+            if not np.isfinite(block).all():
+                raise FluidInstabilityError(state.step, state.t, f"{name} has NaN/Inf")
+        if not np.isfinite(state.t):
+            raise FluidInstabilityError(state.step, state.t, "time t")
+
+    # ------------------------------------------------------------------ fields
+    def _to_physical(self, fields_hat: np.ndarray) -> np.ndarray:
+        if self._out_plan is None:
+            spec, phys = self.fft.empty_spectral(), self.fft.empty_real()
+            self._out_plan = (spec, phys, self.fft.plan_backward(spec, phys))
+        spec, phys, run = self._out_plan
+        m = fields_hat.shape[0]
+        out = np.empty((m,) + self.grid.real_shape, dtype=self.grid.real_dtype)
+        for c in range(m):
+            spec[...] = fields_hat[c]
+            run()
+            out[c] = phys
+        return out
+
+    def velocity(self, state: FluidState) -> np.ndarray:
+        """Physical velocity u, (3, N, N, N) real (the full state, no truncation applied)."""
+        return self._to_physical(state.u_hat)
+
+    def vorticity_hat(self, state: FluidState) -> np.ndarray:
+        """omega_hat = i k x u_hat, (3, N, N, N//2+1)."""
+        kx, ky, kz = self.grid.k_vectors()
+        u = state.u_hat
+        iu = self._iu
+        return np.stack([iu * (ky * u[2] - kz * u[1]),
+                         iu * (kz * u[0] - kx * u[2]),
+                         iu * (kx * u[1] - ky * u[0])])
+
+    def vorticity(self, state: FluidState) -> np.ndarray:
+        """Physical vorticity omega = curl u, (3, N, N, N) real."""
+        return self._to_physical(self.vorticity_hat(state))
+
+    def cfl(self, state: FluidState) -> float:
+        """CFL number ``max_x (|u| + |v| + |w|) dt / dx`` (dx = 2*pi/N), over grid points.
+
+        The sum of the component magnitudes is the usual 3-D advective bound (it exceeds
+        ``|u| dt/dx`` along any direction).  Keep it well below 1: AB2 is only weakly stable for
+        pure advection and relies on viscous damping at the grid scale.
+        """
+        return float(kernels.max_abs_sum(self.velocity(state))) * self.dt / self.grid.dx
+
+    # ------------------------------------------------------------------ diagnostics
+    def energy(self, state: FluidState) -> float:
+        """q = <u.u>/2 (Parseval over the half-spectrum with counting weights)."""
+        return diag.kinetic_energy(self.grid, state.u_hat)
+
+    def spectrum(self, state: FluidState) -> tuple[np.ndarray, np.ndarray]:
+        """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q."""
+        return diag.shell_spectrum(self.grid, state.u_hat)
+
+    def diagnostics(self, state: FluidState) -> dict:
+        """q, epsilon, u0, l0, lambda, eta, re_lambda, re_lambda_q, t_l, tau_eta, u_eta, e_low,
+        power_in, forcing_c, e_mean, mean_velocity (3,), t, step (physics.md section 1).
+
+        ``power_in`` is the power injected by the linear forcing, ``<u.f_F> = sum_k
+        Re(u_hat* . f_F_hat) = 2 C E_low`` (= forcing_power by construction); ``e_mean`` is the
+        energy of the k = 0 mode (included in q).  Floats except mean_velocity.
+        """
+        g = self.grid
+        if self._diag_cache is None:  # |k|^2 (float64) and the forced band, built once
+            k2 = g.k2().astype(np.float64)
+            self._diag_cache = (k2, (k2 > 0) & (k2 < self._kf2) & g.dealias_mask())
+        k2, band = self._diag_cache
+        e = diag.mode_energy(g, state.u_hat)
+        q = float(e.sum())
+        eps = float(2.0 * self.nu * (k2 * e).sum())
+        out = diag.turbulence_scales(q, eps, self.nu)
+        e_low = float(e[band].sum())
+        c = self.forcing_coefficient(state)
+        out.update({
+            "e_low": e_low,
+            "forcing_c": c,
+            "power_in": 2.0 * c * e_low,
+            "e_mean": float(e[0, 0, 0]),
+            "mean_velocity": state.u_hat[:, 0, 0, 0].real.astype(np.float64).copy(),
+            "t": float(state.t),
+            "step": int(state.step),
+        })
+        return out
+
+    def export_wisdom(self):
+        """FFT planner wisdom to hand to a resumed run (see turbagg.fluid.fft)."""
+        return self.fft.export_wisdom()
+
+    def __repr__(self):
+        return (f"FluidSolver(n={self.n}, nu={self.nu}, dt={self.dt}, dealias={self.dealias!r}, "
+                f"dtype={self.dtype!r}, forcing_power={self.forcing_power}, k_f={self.k_f}, "
+                f"fft={self.fft.name!r}, threads={self.threads})")

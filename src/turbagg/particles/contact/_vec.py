@@ -1,0 +1,57 @@
+"""Small 3-vector helpers on tuples for the numba point functions.
+
+Vectors are plain ``(x, y, z)`` float tuples so the contact point functions allocate nothing in
+the hot loop. Each helper has the obvious NumPy equivalent, used by :mod:`..reference`.
+"""
+import math
+
+import numba
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def norm(a):
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def to_tangent_plane(xi, n):
+    """Project a stored tangential history vector onto the plane normal to ``n``, keeping |xi|.
+
+    The contact normal rotates between sub-steps; the spring must stay tangent without changing its
+    stored elastic displacement (objectivity, Marshall 2009 sec. 3). A vector parallel to ``n`` has
+    no tangent direction left and is dropped.
+    """
+    mag = norm(xi)
+    if mag == 0.0:
+        return (0.0, 0.0, 0.0)
+    xn = dot(xi, n)
+    p = (xi[0] - xn * n[0], xi[1] - xn * n[1], xi[2] - xn * n[2])
+    pm = norm(p)
+    if pm <= 1e-300:
+        return (0.0, 0.0, 0.0)
+    return scale(mag / pm, p)

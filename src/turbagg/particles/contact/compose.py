@@ -1,0 +1,293 @@
+"""Compose the chosen contact sub-models into one compiled pair law (design rule 3).
+
+:func:`build_contact_law` takes one name per axis (the config keywords ``normal``, ``damping``,
+``sliding``, ``rolling``, ``twisting``), validates the combination and builds, once, a numba pair
+function and the parallel loops over a pair list that call it. numba freezes the closure's
+functions at compile time, so there is no dispatch in the hot loop; compiled code is cached on
+disk per combination (the cache key includes the closure contents).
+
+Sign conventions (paper eq. 9): n = (x_j - x_i)/|x_j - x_i| (minimum image), overlap
+delta = r_i + r_j - |x_j - x_i|, the elastic force F_ne > 0 repels: force on i is
+-(F_ne + eta_N v_n) n + F_s, force on j the opposite.
+
+Torques. The sliding force acts at the contact point at lever arms l_i, l_j from the centres:
+torque on i is l_i n x F_s, on j l_j n x F_s; the rolling and twisting torques on j are minus those
+on i. ``lever_arm="contact_point"`` (default, [choice]) uses l_i = d r_i/(r_i + r_j) with
+l_i + l_j = d, so for every pair x_i x F_i + x_j x F_j + T_i + T_j = 0 exactly (angular momentum
+conserved to round-off). ``lever_arm="radius"`` uses l = r_i, r_j as printed in physics.md 2.2
+(Marshall 2009); it differs by O(delta/r) ~ 1e-3 and leaves a per-pair angular-momentum defect of
+delta n x F_s. The same lever arms enter the slip velocity, so the sliding force does no work on a
+rigid motion.
+
+History row per pair (HIST_FIELDS): xi_s (3), xi_R (3), xi_t, contact radius a, bonded flag.
+Parameter record (PARAM_FIELDS) is a float64 array, so one compiled law serves any material.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from ..material import Material, check_collision_step, contact_scales, largest_separation_distance
+from ._vec import cross, dot, norm, scale
+from .damping import DAMPING, tsuji_alpha
+from .normal import BREAK_RATIOS, NORMAL, jkr_scales
+from .rolling import ROLLING
+from .sliding import SLIDING
+from .twisting import TWISTING
+
+FAMILIES = {"normal": NORMAL, "damping": DAMPING, "sliding": SLIDING, "rolling": ROLLING,
+            "twisting": TWISTING}
+HIST_FIELDS = ("xi_s_x", "xi_s_y", "xi_s_z", "xi_r_x", "xi_r_y", "xi_r_z", "xi_t", "a", "bonded")
+HIST_SIZE = len(HIST_FIELDS)
+PARAM_FIELDS = ("e_eff", "g_eff", "surface_energy", "friction", "alpha", "rolling_angle_crit",
+                "break_ratio")
+LEVER_ARMS = ("contact_point", "radius")
+
+
+def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_fn, contact_point):
+    """Build the compiled pair law from five point functions (fixed order: normal, damping,
+    sliding, rolling, twisting)."""
+
+    @numba.njit(cache=True, error_model="numpy")
+    def pair(dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
+        """One pair: dx = x_j - x_i (minimum image, 3-tuple), velocities, spins, radii, masses,
+        parameter record, incoming history 9-tuple, step dt. Returns (force on i, torque on i,
+        torque on j, new history 9-tuple)."""
+        e_eff = params[0]
+        g_eff = params[1]
+        d = norm(dx)
+        n = scale(1.0 / d, dx)
+        delta = ri + rj - d
+        r_eff = ri * rj / (ri + rj)
+        m_eff = mi * mj / (mi + mj)
+        f_c, a0, delta_c = jkr_scales(r_eff, e_eff, params[2])
+        f_ne, a, bonded = normal_fn(delta, r_eff, e_eff, f_c, a0, delta_c, h[7], h[8], params[6])
+        z = (0.0, 0.0, 0.0)
+        if bonded < 0.5:
+            return z, z, z, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if contact_point:
+            li = d * ri / (ri + rj)
+            lj = d * rj / (ri + rj)
+        else:
+            li = ri
+            lj = rj
+        lw = (li * wi[0] + lj * wj[0], li * wi[1] + lj * wj[1], li * wi[2] + lj * wj[2])
+        c = cross(lw, n)
+        vrel = (vi[0] - vj[0] + c[0], vi[1] - vj[1] + c[1], vi[2] - vj[2] + c[2])
+        vn = dot(vrel, n)
+        vs = (vrel[0] - vn * n[0], vrel[1] - vn * n[1], vrel[2] - vn * n[2])
+        eta_n = damping_fn(a, e_eff, m_eff, params[4])
+        fn = f_ne + eta_n * vn
+        f_crit = params[3] * abs(f_ne + 2.0 * f_c)
+        k_t = 8.0 * g_eff * a
+        fs, xs = sliding_fn((h[0], h[1], h[2]), vs, n, k_t, eta_n, f_crit, dt)
+        f = (fs[0] - fn * n[0], fs[1] - fn * n[1], fs[2] - fn * n[2])
+        nf = cross(n, fs)
+        dw = (wi[0] - wj[0], wi[1] - wj[1], wi[2] - wj[2])
+        vl = scale(-r_eff, cross(dw, n))
+        xa = a / a0 if a0 > 0.0 else 0.0
+        k_r = 4.0 * f_c * xa * math.sqrt(xa)
+        mr, xr = rolling_fn((h[3], h[4], h[5]), vl, n, k_r, params[5] * r_eff, dt)
+        mt, xt = twisting_fn(h[6], dot(dw, n), 0.5 * k_t * a * a, 0.5 * eta_n * a * a, a,
+                             f_crit, dt)
+        ti = (li * nf[0] + mr[0] + mt * n[0], li * nf[1] + mr[1] + mt * n[1],
+              li * nf[2] + mr[2] + mt * n[2])
+        tj = (lj * nf[0] - mr[0] - mt * n[0], lj * nf[1] - mr[1] - mt * n[1],
+              lj * nf[2] - mr[2] - mt * n[2])
+        return f, ti, tj, (xs[0], xs[1], xs[2], xr[0], xr[1], xr[2], xt, a, bonded)
+
+    return pair
+
+
+def make_pair_loop(pair):
+    """Parallel loop over a pair list; each pair writes only its own rows of the output and
+    history arrays (no scatter, so no race). Pairs with neither particle active are skipped and
+    keep their history. A far, unbonded pair is rejected before the law is called."""
+
+    @numba.njit(cache=True, parallel=True, error_model="numpy")
+    def pair_loop(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+                  f_out, ti_out, tj_out):
+        for k in numba.prange(pi.shape[0]):
+            i = pi[k]
+            j = pj[k]
+            for c in range(3):
+                f_out[k, c] = 0.0
+                ti_out[k, c] = 0.0
+                tj_out[k, c] = 0.0
+            if active[i] == 0 and active[j] == 0:
+                continue
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            d0 -= box * math.floor(d0 / box + 0.5)
+            d1 -= box * math.floor(d1 / box + 0.5)
+            d2 -= box * math.floor(d2 / box + 0.5)
+            rr = radius[i] + radius[j]
+            if hist[k, 8] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
+                continue
+            h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
+                 hist[k, 6], hist[k, 7], hist[k, 8])
+            f, ti, tj, hn = pair((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
+                                 (v[j, 0], v[j, 1], v[j, 2]),
+                                 (omega[i, 0], omega[i, 1], omega[i, 2]),
+                                 (omega[j, 0], omega[j, 1], omega[j, 2]),
+                                 radius[i], radius[j], mass[i], mass[j], params, h, dt)
+            for c in range(3):
+                f_out[k, c] = f[c]
+                ti_out[k, c] = ti[c]
+                tj_out[k, c] = tj[c]
+            for c in range(9):
+                hist[k, c] = hn[c]
+
+    return pair_loop
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def gather(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force, torque):
+    """Per-particle sum of the pair results (CSR gather, fixed order: bit-identical for any
+    thread count). Pairs are sorted by i, so particle p's pairs as i are
+    row_ptr[p]:row_ptr[p+1]; its pairs as j are col_pair[col_ptr[p]:col_ptr[p+1]].
+    Inactive particles get zero."""
+    for p in numba.prange(force.shape[0]):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        if active[p] != 0:
+            for k in range(row_ptr[p], row_ptr[p + 1]):
+                f0 += f_pair[k, 0]
+                f1 += f_pair[k, 1]
+                f2 += f_pair[k, 2]
+                t0 += ti_pair[k, 0]
+                t1 += ti_pair[k, 1]
+                t2 += ti_pair[k, 2]
+            for q in range(col_ptr[p], col_ptr[p + 1]):
+                k = col_pair[q]
+                f0 -= f_pair[k, 0]
+                f1 -= f_pair[k, 1]
+                f2 -= f_pair[k, 2]
+                t0 += tj_pair[k, 0]
+                t1 += tj_pair[k, 1]
+                t2 += tj_pair[k, 2]
+        force[p, 0] = f0
+        force[p, 1] = f1
+        force[p, 2] = f2
+        torque[p, 0] = t0
+        torque[p, 1] = t1
+        torque[p, 2] = t2
+
+
+_CACHE = {}
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """A composed contact law: model names, material, parameter record and compiled kernels.
+
+    ``pair`` is the compiled point law (see :func:`make_pair_function`); ``pair_loop`` the
+    parallel loop over a pair list. ``separation_gap(radius)`` is the largest gap at which a
+    bonded pair is still in contact (the neighbour search must cover it).
+    """
+
+    normal: str
+    damping: str
+    sliding: str
+    rolling: str
+    twisting: str
+    jkr_break: str
+    lever_arm: str
+    material: Material
+    params: np.ndarray = field(repr=False, compare=False)
+    pair: object = field(repr=False, compare=False)
+    pair_loop: object = field(repr=False, compare=False)
+
+    @property
+    def names(self):
+        return {"normal": self.normal, "damping": self.damping, "sliding": self.sliding,
+                "rolling": self.rolling, "twisting": self.twisting}
+
+    @property
+    def adhesive(self):
+        return self.normal == "jkr"
+
+    def separation_gap(self, radius):
+        """Gap -delta at which the largest bonded pair separates (0 without adhesion)."""
+        if not self.adhesive:
+            return 0.0
+        return BREAK_RATIOS[self.jkr_break] * largest_separation_distance(self.material, radius)
+
+
+def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall",
+                      rolling="marshall", twisting="marshall", jkr_break="delta_c",
+                      lever_arm="contact_point"):
+    """Validate the model names and build the compiled law. Raises ValueError on an unknown name
+    or an inconsistent combination (JKR without surface energy, rolling resistance without
+    adhesion, tangential models without a normal force)."""
+    names = {"normal": normal, "damping": damping, "sliding": sliding, "rolling": rolling,
+             "twisting": twisting}
+    for axis, name in names.items():
+        if name not in FAMILIES[axis]:
+            raise ValueError(f"unknown {axis} model {name!r}; choose one of "
+                             f"{sorted(FAMILIES[axis])}")
+    if jkr_break not in BREAK_RATIOS:
+        raise ValueError(f"unknown jkr_break {jkr_break!r}; choose one of {sorted(BREAK_RATIOS)}")
+    if lever_arm not in LEVER_ARMS:
+        raise ValueError(f"unknown lever_arm {lever_arm!r}; choose one of {list(LEVER_ARMS)}")
+    if not isinstance(material, Material):
+        raise TypeError("material must be a turbagg.particles.material.Material")
+    if normal == "jkr" and material.surface_energy <= 0:
+        raise ValueError("normal = 'jkr' needs surface_energy > 0 (use normal = 'hertz' for "
+                         "gamma = 0)")
+    if normal == "hertz" and material.surface_energy > 0:
+        raise ValueError("normal = 'hertz' ignores surface_energy > 0; use normal = 'jkr'")
+    if rolling != "none" and normal != "jkr":
+        raise ValueError("rolling resistance k_R = 4 F_c (a/a0)^(3/2) needs adhesion "
+                         "(normal = 'jkr'); set rolling = 'none'")
+    if normal == "none" and (sliding, rolling, twisting) != ("none",) * 3:
+        raise ValueError("tangential models need a normal force; normal = 'none' allows only "
+                         "'none' elsewhere")
+    key = (normal, damping, sliding, rolling, twisting, lever_arm == "contact_point")
+    if key not in _CACHE:
+        pair = make_pair_function(NORMAL[normal], DAMPING[damping], SLIDING[sliding],
+                                  ROLLING[rolling], TWISTING[twisting], key[-1])
+        _CACHE[key] = (pair, make_pair_loop(pair))
+    pair, loop = _CACHE[key]
+    alpha = tsuji_alpha(material.restitution)
+    params = np.array([material.e_eff, material.g_eff, material.surface_energy,
+                       material.friction, alpha, material.rolling_angle_crit,
+                       BREAK_RATIOS[jkr_break]], dtype=np.float64)
+    params.setflags(write=False)
+    return ContactLaw(normal, damping, sliding, rolling, twisting, jkr_break, lever_arm,
+                      material, params, pair, loop)
+
+
+def validate_setup(law, radius, density, search_gap, dt_c=None, v_impact=None,
+                   min_substeps=20, hist=None):
+    """Check a law against a particle set before a run; raise ValueError naming the problem.
+
+    search_gap  neighbour search distance minus r_i + r_j (must cover the separation gap, else
+                bonded pairs would silently drop out of the pair list)
+    dt_c, v_impact  collision step and impact-speed scale; checked against the stiffest pair
+    hist        a history array, checked for HIST_SIZE columns
+    """
+    gap = law.separation_gap(radius)
+    if search_gap < gap:
+        raise ValueError(f"neighbour search gap {search_gap:.3g} is below the JKR separation "
+                         f"distance {gap:.3g}: bonded pairs would be lost")
+    if hist is not None and (hist.ndim != 2 or hist.shape[1] != HIST_SIZE):
+        raise ValueError(f"history array must have shape (P, {HIST_SIZE}), got {hist.shape}")
+    if dt_c is not None:
+        if law.normal == "none":
+            return None
+        if v_impact is None or not v_impact > 0:
+            raise ValueError("checking dt_c needs a positive impact-velocity scale v_impact")
+        radius = np.asarray(radius, float)
+        density = np.broadcast_to(np.asarray(density, float), radius.shape)
+        mass = (4.0 / 3.0) * math.pi * density * radius ** 3
+        k = int(np.argmin(mass))
+        sc = contact_scales(law.material, radius[k], radius[k], mass[k], mass[k])
+        return check_collision_step(dt_c, sc, v_impact, min_substeps)
+    return None

@@ -1,0 +1,40 @@
+"""Rolling resistance models: table ``ROLLING = {name: function}``.
+
+Signature::
+
+    rolling(xi, v_l, n, k_r, xi_crit, dt) -> (m_r, xi_new)
+
+xi      incoming rolling displacement xi_R (3-tuple, length), kept in the tangent plane
+v_l     rolling velocity -R (Omega_i - Omega_j) x n (paper eq. 12), R effective radius
+k_r     rolling stiffness 4 F_c (a/a0)^(3/2) (paper eq. 14)
+xi_crit critical rolling displacement theta_crit R
+m_r     rolling torque on particle i (3-tuple); particle j receives -m_r
+"""
+import numba
+
+from ._vec import cross, norm, scale, to_tangent_plane
+
+
+@numba.njit(cache=True, error_model="numpy")
+def none(xi, v_l, n, k_r, xi_crit, dt):
+    """No rolling resistance."""
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def marshall(xi, v_l, n, k_r, xi_crit, dt):
+    """Paper eqs. 9, 12-14: torque M_r (t_R x n) with M_r = -k_R |xi_R|, i.e. -k_R xi_R x n.
+
+    xi_R = int v_L dt is carried onto the current tangent plane (magnitude kept); beyond
+    |xi_R| = xi_crit the contact rolls freely and xi_R is rescaled to xi_crit (maximum torque
+    k_R xi_crit = 4 F_c theta_crit R at a = a0).
+    """
+    p = to_tangent_plane(xi, n)
+    x = (p[0] + v_l[0] * dt, p[1] + v_l[1] * dt, p[2] + v_l[2] * dt)
+    xm = norm(x)
+    if xm > xi_crit:
+        x = scale(xi_crit / xm, x)
+    return scale(-k_r, cross(x, n)), x
+
+
+ROLLING = {"none": none, "marshall": marshall}

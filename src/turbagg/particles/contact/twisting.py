@@ -1,0 +1,49 @@
+"""Twisting resistance models: table ``TWISTING = {name: function}``.
+
+Signature::
+
+    twisting(xi_t, omega_t, k_q, eta_q, a, f_crit, dt) -> (m_t, xi_t_new)
+
+xi_t     incoming twist angle int Omega_T dt (rad)
+omega_t  twist rate (Omega_i - Omega_j) . n
+k_q      twisting stiffness k_T a^2 / 2 = 4 G a^3;  eta_q = eta_T a^2 / 2
+a        contact radius;  f_crit the sliding limit mu_f |F_ne + 2 F_c|
+m_t      twisting torque on i along n (scalar); particle j receives -m_t n
+"""
+import math
+
+import numba
+
+
+@numba.njit(cache=True, error_model="numpy")
+def none(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
+    """No twisting resistance."""
+    return 0.0, 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _spring_dashpot(xi_t, omega_t, k_q, eta_q, m_crit, dt):
+    x = xi_t + omega_t * dt
+    if k_q * abs(x) > m_crit:
+        x = math.copysign(m_crit / k_q, x)
+    m = -k_q * x - eta_q * omega_t
+    if abs(m) > m_crit:
+        m = math.copysign(m_crit, m)
+    return m, x
+
+
+@numba.njit(cache=True, error_model="numpy")
+def marshall(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
+    """Marshall (2009): M_t = -k_Q int Omega_T dt - eta_Q Omega_T, limit (2/3) a F_s,crit
+    (uniform shear traction over the contact disc; physics.md 2.2)."""
+    return _spring_dashpot(xi_t, omega_t, k_q, eta_q, (2.0 / 3.0) * a * f_crit, dt)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def marshall_mindlin(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
+    """As :func:`marshall` but with the Mindlin-traction limit 3 pi a F_s,crit / 16 (13 % lower;
+    unconfirmed reading of Marshall's eq. 44, kept as an option)."""
+    return _spring_dashpot(xi_t, omega_t, k_q, eta_q, 3.0 * math.pi * a * f_crit / 16.0, dt)
+
+
+TWISTING = {"none": none, "marshall": marshall, "marshall_mindlin": marshall_mindlin}

@@ -1,0 +1,129 @@
+"""Contact bookkeeping for one particle set: composed law, neighbour list, pair history, and the
+pair/particle force buffers. Plain data plus explicit functions; no global state.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact.compose import HIST_SIZE, ContactLaw, gather, validate_setup
+from .history import empty_history, merge_history
+from .neighbors import NeighborList, build_neighbor_list, needs_rebuild
+
+
+def default_skin(radius):
+    """Default neighbour skin: 0.1 of the largest radius (a particle may move 0.05 r before the
+    list is rebuilt)."""
+    return 0.1 * float(np.max(radius))
+
+
+@dataclass
+class ContactSet:
+    """Everything the force evaluation of one particle set needs between steps.
+
+    law        composed ContactLaw
+    gap        search gap beyond r_i + r_j kept in the list (>= the JKR separation gap)
+    skin       extra margin; rebuild once a particle moved skin / 2
+    rebuild_every  also rebuild every this many force evaluations (0 = only on displacement)
+    nlist, hist    current pair list and its (P, HIST_SIZE) history
+    force, torque  (N, 3) contact force/torque on each particle from the last evaluation
+    """
+
+    law: ContactLaw
+    gap: float
+    skin: float
+    rebuild_every: int = 0
+    nlist: NeighborList = None
+    hist: np.ndarray = None
+    force: np.ndarray = field(default=None, repr=False)
+    torque: np.ndarray = field(default=None, repr=False)
+    f_pair: np.ndarray = field(default=None, repr=False)
+    ti_pair: np.ndarray = field(default=None, repr=False)
+    tj_pair: np.ndarray = field(default=None, repr=False)
+    n_rebuilds: int = 0
+    n_evaluations: int = 0
+    _since_rebuild: int = 0
+
+
+def make_contact_set(law, state, skin=None, rebuild_every=0):
+    """ContactSet for ``state`` with the search gap set to the law's separation gap; builds the
+    first neighbour list with empty history."""
+    skin = default_skin(state.radius) if skin is None else float(skin)
+    gap = law.separation_gap(state.radius)
+    validate_setup(law, state.radius, state.density, gap)
+    cs = ContactSet(law, gap, skin, int(rebuild_every))
+    n = state.n
+    cs.force = np.zeros((n, 3))
+    cs.torque = np.zeros((n, 3))
+    rebuild(cs, state)
+    return cs
+
+
+def rebuild(cs, state):
+    """Rebuild the pair list, carrying the history of surviving pairs."""
+    new = build_neighbor_list(state.x, state.radius, state.box, cs.gap, cs.skin)
+    if cs.nlist is None:
+        cs.hist = empty_history(new.n_pairs)
+    else:
+        cs.hist = merge_history(cs.nlist.keys, cs.hist, new.keys)
+    cs.nlist = new
+    p = new.n_pairs
+    cs.f_pair = np.zeros((p, 3))
+    cs.ti_pair = np.zeros((p, 3))
+    cs.tj_pair = np.zeros((p, 3))
+    cs.n_rebuilds += 1
+    cs._since_rebuild = 0
+
+
+def update_list(cs, state, active):
+    """Rebuild if the schedule or the skin criterion asks for it. Returns True if rebuilt."""
+    due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
+    if due or needs_rebuild(cs.nlist, state.x, state.box, active):
+        rebuild(cs, state)
+        return True
+    return False
+
+
+def evaluate(cs, state, active, dt_hist, mass=None, gather_and_kick=None):
+    """Contact forces and torques on the active particles at the current state, written to
+    cs.force / cs.torque (zero rows for inactive particles). Tangential histories advance by
+    ``dt_hist`` (0 re-evaluates forces without integrating the springs). Pairs with neither
+    particle active keep their history untouched. ``gather_and_kick`` = (kernel, v, omega,
+    f_ext, m_ext, inv_m, inv_i, dt) replaces the gather by the integrator's fused gather + kick.
+    """
+    mass = state.mass if mass is None else mass
+    nl = cs.nlist
+    cs.law.pair_loop(state.x, state.v, state.omega, state.radius, mass, state.box, nl.pi, nl.pj,
+                     active, cs.law.params, cs.hist, dt_hist, cs.f_pair, cs.ti_pair, cs.tj_pair)
+    if gather_and_kick is None:
+        gather(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
+               cs.force, cs.torque)
+    else:
+        kernel, *rest = gather_and_kick
+        kernel(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
+               cs.force, cs.torque, *rest)
+    cs.n_evaluations += 1
+    cs._since_rebuild += 1
+
+
+def get_history(cs):
+    """Copy of the pair history: {'keys': (P,) int64 i N + j, 'hist': (P, HIST_SIZE)}."""
+    return {"keys": cs.nlist.keys.copy(), "hist": cs.hist.copy()}
+
+
+def set_history(cs, state, data):
+    """Restore a history saved by :func:`get_history` onto a fresh list for ``state``."""
+    keys = np.asarray(data["keys"], dtype=np.int64)
+    hist = np.asarray(data["hist"], dtype=np.float64)
+    if hist.shape != (keys.shape[0], HIST_SIZE):
+        raise ValueError(f"history must have shape ({keys.shape[0]}, {HIST_SIZE}), "
+                         f"got {hist.shape}")
+    if keys.shape[0] > 1 and np.any(np.diff(keys) <= 0):
+        raise ValueError("history keys must be strictly increasing")
+    new = build_neighbor_list(state.x, state.radius, state.box, cs.gap, cs.skin)
+    cs.hist = merge_history(keys, hist, new.keys)
+    cs.nlist = new
+    p = new.n_pairs
+    cs.f_pair = np.zeros((p, 3))
+    cs.ti_pair = np.zeros((p, 3))
+    cs.tj_pair = np.zeros((p, 3))
+    cs._since_rebuild = 0

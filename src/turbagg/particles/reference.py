@@ -1,0 +1,232 @@
+"""Plain NumPy references of every numba kernel (design rule 6), same expressions, no numba.
+
+Used only by the tests: slow, loop-based where the kernels loop, vectorised elsewhere.
+"""
+import math
+
+import numpy as np
+
+SIXTH_ROOT = 6.0 ** (1.0 / 3.0)
+S_MIN = 6.0 ** (-1.0 / 3.0)
+
+
+# -- vector helpers -------------------------------------------------------------------------
+def to_tangent_plane(xi, n):
+    xi = np.asarray(xi, float)
+    mag = np.linalg.norm(xi)
+    if mag == 0.0:
+        return np.zeros(3)
+    p = xi - np.dot(xi, n) * n
+    pm = np.linalg.norm(p)
+    if pm <= 1e-300:
+        return np.zeros(3)
+    return p * (mag / pm)
+
+
+# -- normal ---------------------------------------------------------------------------------
+def jkr_scales(r_eff, e_eff, gamma):
+    if gamma <= 0.0:
+        return 0.0, 0.0, 0.0
+    f_c = 3.0 * np.pi * gamma * r_eff
+    a0 = np.cbrt(9.0 * np.pi * gamma * r_eff ** 2 / e_eff)
+    return f_c, a0, a0 ** 2 / (2.0 * SIXTH_ROOT * r_eff)
+
+
+def jkr_contact_radius(delta, delta_c, s_prev):
+    d = delta / (SIXTH_ROOT * delta_c)
+    s_hi = max(1.0, np.sqrt(np.sqrt(1.5 * max(d, 0.0))))
+    s = s_prev
+    if s > 1.05 * S_MIN:
+        g = 2.0 * s ** 4 - (4.0 / 3.0) * s - d
+        if g < 0.0:
+            s = min(s - g / (8.0 * s ** 3 - 4.0 / 3.0), s_hi)
+    else:
+        s = s_hi
+    for _ in range(60):
+        g = 2.0 * s ** 4 - (4.0 / 3.0) * s - d
+        if g <= 0.0:
+            break
+        dg = 8.0 * s ** 3 - 4.0 / 3.0
+        if dg <= 0.0:
+            break
+        s_new = max(s - g / dg, S_MIN)
+        if s - s_new <= 1e-15 * s:
+            s = s_new
+            break
+        s = s_new
+    return s
+
+
+def normal_none(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
+    return 0.0, 0.0, 0.0
+
+
+def normal_hertz(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0
+    a = np.sqrt(r_eff * delta)
+    return 4.0 / 3.0 * e_eff * a ** 3 / r_eff, a, 1.0
+
+
+def normal_jkr(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
+    if bonded_prev < 0.5:
+        if delta < 0.0:
+            return 0.0, 0.0, 0.0
+    elif delta <= -break_ratio * delta_c:
+        return 0.0, 0.0, 0.0
+    s = jkr_contact_radius(delta, delta_c, np.sqrt(a_prev / a0) if a_prev > 0 else 0.0)
+    x = s * s
+    return f_c * (4.0 * x ** 3 - 4.0 * x * s), x * a0, 1.0
+
+
+NORMAL = {"none": normal_none, "hertz": normal_hertz, "jkr": normal_jkr}
+
+
+# -- damping --------------------------------------------------------------------------------
+DAMPING = {"none": lambda a, e, m, alpha: 0.0,
+           "tsuji": lambda a, e, m, alpha: alpha * np.sqrt(2.0 * m * 4.0 / 3.0 * e * a)}
+
+
+# -- sliding --------------------------------------------------------------------------------
+def sliding_marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
+    x = to_tangent_plane(xi, n) + np.asarray(v_s) * dt
+    fs = k_t * np.linalg.norm(x)
+    if fs > f_crit:
+        x = x * (f_crit / fs)
+    f = -k_t * x - eta_t * np.asarray(v_s)
+    fm = np.linalg.norm(f)
+    if fm > f_crit:
+        f = f * (f_crit / fm)
+    return f, x
+
+
+SLIDING = {"none": lambda xi, v, n, k, e, fc, dt: (np.zeros(3), np.zeros(3)),
+           "marshall": sliding_marshall}
+
+
+# -- rolling --------------------------------------------------------------------------------
+def rolling_marshall(xi, v_l, n, k_r, xi_crit, dt):
+    x = to_tangent_plane(xi, n) + np.asarray(v_l) * dt
+    xm = np.linalg.norm(x)
+    if xm > xi_crit:
+        x = x * (xi_crit / xm)
+    return -k_r * np.cross(x, n), x
+
+
+ROLLING = {"none": lambda xi, v, n, k, xc, dt: (np.zeros(3), np.zeros(3)),
+           "marshall": rolling_marshall}
+
+
+# -- twisting -------------------------------------------------------------------------------
+def _twist(xi_t, omega_t, k_q, eta_q, m_crit, dt):
+    x = xi_t + omega_t * dt
+    if k_q * abs(x) > m_crit:
+        x = math.copysign(m_crit / k_q, x)
+    m = -k_q * x - eta_q * omega_t
+    if abs(m) > m_crit:
+        m = math.copysign(m_crit, m)
+    return m, x
+
+
+TWISTING = {
+    "none": lambda x, w, k, e, a, fc, dt: (0.0, 0.0),
+    "marshall": lambda x, w, k, e, a, fc, dt: _twist(x, w, k, e, 2.0 / 3.0 * a * fc, dt),
+    "marshall_mindlin": lambda x, w, k, e, a, fc, dt: _twist(x, w, k, e,
+                                                             3.0 * np.pi * a * fc / 16.0, dt),
+}
+
+
+# -- composed pair --------------------------------------------------------------------------
+def pair(names, contact_point, dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
+    """Reference of compose.make_pair_function; names = dict axis -> model name."""
+    dx, vi, vj, wi, wj = (np.asarray(a, float) for a in (dx, vi, vj, wi, wj))
+    e_eff, g_eff, gamma, mu, alpha, theta, brk = params
+    d = np.linalg.norm(dx)
+    n = dx / d
+    delta = ri + rj - d
+    r_eff = ri * rj / (ri + rj)
+    m_eff = mi * mj / (mi + mj)
+    f_c, a0, delta_c = jkr_scales(r_eff, e_eff, gamma)
+    f_ne, a, bonded = NORMAL[names["normal"]](delta, r_eff, e_eff, f_c, a0, delta_c, h[7], h[8],
+                                              brk)
+    if bonded < 0.5:
+        return np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(9)
+    li, lj = (d * ri / (ri + rj), d * rj / (ri + rj)) if contact_point else (ri, rj)
+    vrel = vi - vj + np.cross(li * wi + lj * wj, n)
+    vn = np.dot(vrel, n)
+    vs = vrel - vn * n
+    eta_n = DAMPING[names["damping"]](a, e_eff, m_eff, alpha)
+    f_crit = mu * abs(f_ne + 2.0 * f_c)
+    k_t = 8.0 * g_eff * a
+    fs, xs = SLIDING[names["sliding"]](h[0:3], vs, n, k_t, eta_n, f_crit, dt)
+    f = fs - (f_ne + eta_n * vn) * n
+    dw = wi - wj
+    xa = a / a0 if a0 > 0 else 0.0
+    k_r = 4.0 * f_c * xa * np.sqrt(xa)
+    mr, xr = ROLLING[names["rolling"]](h[3:6], -r_eff * np.cross(dw, n), n, k_r, theta * r_eff,
+                                       dt)
+    mt, xt = TWISTING[names["twisting"]](h[6], np.dot(dw, n), 0.5 * k_t * a * a,
+                                         0.5 * eta_n * a * a, a, f_crit, dt)
+    nf = np.cross(n, fs)
+    ti = li * nf + mr + mt * n
+    tj = lj * nf - mr - mt * n
+    return f, ti, tj, np.concatenate([xs, xr, [xt, a, bonded]])
+
+
+def contact_forces(law, x, v, omega, radius, mass, box, pi, pj, active, hist, dt):
+    """Reference of pair_loop + gather: returns (force (N,3), torque (N,3), new hist)."""
+    n = x.shape[0]
+    force = np.zeros((n, 3))
+    torque = np.zeros((n, 3))
+    hist = hist.copy()
+    cp = law.lever_arm == "contact_point"
+    for k, (i, j) in enumerate(zip(pi, pj)):
+        if not (active[i] or active[j]):
+            continue
+        dx = x[j] - x[i]
+        dx -= box * np.floor(dx / box + 0.5)
+        if hist[k, 8] == 0.0 and np.dot(dx, dx) > (radius[i] + radius[j]) ** 2:
+            continue
+        f, ti, tj, hn = pair(law.names, cp, dx, v[i], v[j], omega[i], omega[j], radius[i],
+                             radius[j], mass[i], mass[j], law.params, hist[k], dt)
+        hist[k] = hn
+        force[i] += f
+        force[j] -= f
+        torque[i] += ti
+        torque[j] += tj
+    force[active == 0] = 0.0
+    torque[active == 0] = 0.0
+    return force, torque, hist
+
+
+# -- neighbours -----------------------------------------------------------------------------
+def neighbor_pairs(x, radius, box, reach):
+    """Brute-force reference of the cell list: sorted (i, j), i < j, with
+    |x_j - x_i| < r_i + r_j + reach (minimum image)."""
+    n = x.shape[0]
+    i, j = np.triu_indices(n, k=1)
+    d = x[j] - x[i]
+    d -= box * np.floor(d / box + 0.5)
+    keep = np.sum(d * d, axis=1) < (radius[i] + radius[j] + reach) ** 2
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
+
+
+# -- integrator -----------------------------------------------------------------------------
+def kick_drift(x, v, omega, image, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt, box):
+    a = active != 0
+    h = 0.5 * dt
+    v[a] += h * (force[a] + f_ext[a]) * inv_m[a, None]
+    omega[a] += h * (torque[a] + m_ext[a]) * inv_i[a, None]
+    xc = x[a] + dt * v[a]
+    s = np.floor(xc / box)
+    xc -= s * box
+    xc = np.where(xc >= box, np.nextafter(box, 0.0), np.where(xc < 0.0, 0.0, xc))
+    x[a] = xc
+    image[a] += s.astype(np.int64)
+
+
+def kick(v, omega, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt):
+    a = active != 0
+    h = 0.5 * dt
+    v[a] += h * (force[a] + f_ext[a]) * inv_m[a, None]
+    omega[a] += h * (torque[a] + m_ext[a]) * inv_i[a, None]

@@ -1,0 +1,77 @@
+"""Local volume fraction at particles (physics.md [choice]) against brute force."""
+import numpy as np
+import pytest
+
+from turbagg.coupling import reference
+from turbagg.coupling import volume_fraction as vf
+
+L = 2.0 * np.pi
+
+
+def _brute(x, radius, factor, box=L):
+    m = x.shape[0]
+    d = x[None, :, :] - x[:, None, :]
+    d -= box * np.floor(d / box + 0.5)
+    dist2 = (d * d).sum(axis=2)
+    r_phi = factor * radius
+    inside = (dist2 <= r_phi[:, None] ** 2) & ~np.eye(m, dtype=bool)
+    return (inside * radius[None, :] ** 3).sum(axis=1) / r_phi**3
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    m = 400
+    # clustered near the box corner so that many pairs cross the periodic boundary
+    x = np.mod(rng.normal(0.0, 0.25, (m, 3)), L)
+    radius = rng.uniform(0.02, 0.05, m) if seed % 2 else np.full(m, 0.04)
+    phi = vf.local_volume_fraction(x, radius)
+    ref = _brute(x, radius, vf.R_PHI_FACTOR)
+    assert (ref > 0).sum() > m // 4  # the test exercises neighbours
+    np.testing.assert_allclose(phi, ref, rtol=1e-13, atol=0)
+    # the k-d tree twin
+    np.testing.assert_allclose(reference.local_volume_fraction(x, radius), ref, rtol=1e-13,
+                               atol=0)
+
+
+@pytest.mark.parametrize("radius", [0.7, 0.5, 0.002])
+def test_cell_list_edge_sizes(radius):
+    """One cell (ball > box/3), exactly three cells, and the capped cell count (tiny balls)."""
+    rng = np.random.default_rng(7)
+    m = 300
+    x = rng.uniform(0.0, L, (m, 3)) if radius > 0.1 else rng.normal(1.0, 0.01, (m, 3))
+    r = np.full(m, radius)
+    factor = 4.0 if radius < 0.6 else 4.4
+    ref = _brute(x, r, factor)
+    assert ref.max() > 0
+    np.testing.assert_allclose(vf.local_volume_fraction(x, r, factor), ref, rtol=1e-13, atol=0)
+
+
+def test_isolated_particles_have_zero_fraction():
+    g = (np.arange(6) + 0.5) * (L / 6)
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    phi = vf.local_volume_fraction(x, 0.05)
+    assert phi.shape == (216,) and np.all(phi == 0.0)
+    assert vf.local_volume_fraction(x[:1], 0.05)[0] == 0.0
+
+
+def test_touching_pair_value_and_periodic_image():
+    r = 0.03
+    x = np.array([[1e-4, 1.0, 1.0], [L - 2 * r + 1e-4 + 1e-9, 1.0, 1.0]])  # touching across x = 0
+    phi = vf.local_volume_fraction(x, r)
+    np.testing.assert_allclose(phi, (1.0 / 4.0) ** 3, rtol=1e-14)  # r^3 / (4r)^3
+
+
+def test_wrapping_clamps_box_edge():
+    x = np.array([[-1e-17, 0.5, 0.5], [0.05, 0.5, 0.5], [3 * L + 0.1, -L + 0.5, 0.5]])
+    w = vf.wrap_positions(x)
+    assert np.all((w >= 0) & (w < L))
+    phi = vf.local_volume_fraction(x, 0.02)
+    np.testing.assert_allclose(phi, _brute(w, np.full(3, 0.02), 4.0), rtol=1e-14)
+
+
+def test_bad_radius_rejected():
+    with pytest.raises(ValueError, match="half the box"):
+        vf.local_volume_fraction(np.zeros((2, 3)), 1.0)
+    with pytest.raises(ValueError, match="> 0"):
+        vf.local_volume_fraction(np.zeros((2, 3)), 0.0)

@@ -1,0 +1,243 @@
+"""Engine: neighbour list, history merge, kernels vs NumPy reference, conservation laws, thread
+independence, checkpoints, subset advance."""
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from turbagg.particles import reference as ref
+from turbagg.particles.contacts import evaluate
+from turbagg.particles.history import merge_history
+from turbagg.particles.integrator import active_mask, advance, kick, kick_drift
+from turbagg.particles.material import Material, contact_scales
+from turbagg.particles.neighbors import build_neighbor_list
+from turbagg.particles.state import ParticleState
+from turbagg.particles.system import DEMSystem
+
+RAD, RHO = 0.02, 10.0
+YOUNG = 2 * (1 - 0.3 ** 2) * 1e6
+ADHESIVE = Material(young_modulus=YOUNG, surface_energy=0.2, restitution=0.3)
+FULL = dict(normal="jkr", damping="tsuji", sliding="marshall", rolling="marshall",
+            twisting="marshall")
+DT = 1.25e-5
+
+
+def cluster(n=10, keep=0.7, vstd=0.1, wstd=5.0, seed=0, margin=1.5):
+    """Diluted simple cubic lattice touching at the JKR equilibrium overlap, in a box ``margin``
+    times larger than the cluster (no contact crosses the periodic boundary)."""
+    mass = 4 / 3 * math.pi * RHO * RAD ** 3
+    d_c = contact_scales(ADHESIVE, RAD, RAD, mass, mass).delta_c
+    h = 2 * RAD - 1.2114 * d_c
+    box = margin * n * h
+    g = (np.arange(n) + 0.5) * h + 0.5 * (box - n * h)
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    rng = np.random.default_rng(seed)
+    x = x[rng.random(len(x)) < keep]
+    v = rng.normal(0, vstd, x.shape)
+    w = rng.normal(0, wstd, x.shape)
+    return ParticleState(x, v, w, RAD, RHO, box)
+
+
+def test_cell_list_matches_brute_force():
+    rng = np.random.default_rng(1)
+    for box, n in ((1.0, 3000), (0.1, 100)):  # cell path and the all-pairs path
+        x = rng.random((n, 3)) * box
+        r = rng.uniform(0.01, 0.02, n)
+        nl = build_neighbor_list(x, r, box, 0.001, 0.004)
+        assert (nl.n_cells >= 3) == (box == 1.0)
+        pi, pj = ref.neighbor_pairs(x, r, box, 0.005)
+        np.testing.assert_array_equal(nl.pi, pi)
+        np.testing.assert_array_equal(nl.pj, pj)
+        np.testing.assert_array_equal(nl.keys, pi * n + pj)
+        # CSR transpose lists every pair of p as j
+        for p in rng.integers(0, n, 20):
+            ks = nl.col_pair[nl.col_ptr[p]:nl.col_ptr[p + 1]]
+            np.testing.assert_array_equal(ks, np.flatnonzero(nl.pj == p))
+
+
+def test_history_merge_carries_rows_and_refuses_lost_bonds():
+    old_keys = np.array([3, 7, 12, 20])
+    old = np.arange(4 * 9, dtype=float).reshape(4, 9)
+    old[:, 8] = [1, 0, 1, 1]
+    new = merge_history(old_keys, old, np.array([1, 3, 7, 12, 20, 25]))
+    np.testing.assert_array_equal(new[1:5], old)
+    assert not new[[0, 5]].any()
+    merge_history(old_keys, old, np.array([3, 12, 20]))  # unbonded key 7 may go
+    with pytest.raises(ValueError, match="bonded pair key 12"):
+        merge_history(old_keys, old, np.array([3, 7, 20]))
+
+
+def test_pair_loop_and_gather_match_reference():
+    st = cluster(n=6, keep=0.8)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    s.step(DT, 20)  # non-trivial history
+    cs = s.contacts
+    active = np.ones(st.n, np.uint8)
+    active[::3] = 0
+    f_ref, t_ref, h_ref = ref.contact_forces(s.law, st.x, st.v, st.omega, st.radius, st.mass,
+                                             st.box, cs.nlist.pi, cs.nlist.pj, active, cs.hist,
+                                             DT)
+    evaluate(cs, st, active, DT)
+    scale_f = np.abs(f_ref).max()
+    np.testing.assert_allclose(cs.force, f_ref, rtol=0, atol=1e-11 * scale_f)
+    np.testing.assert_allclose(cs.torque, t_ref, rtol=0, atol=1e-11 * np.abs(t_ref).max())
+    np.testing.assert_allclose(cs.hist, h_ref, rtol=1e-10, atol=1e-18)
+
+
+def test_integrator_kernels_match_reference():
+    rng = np.random.default_rng(2)
+    n, box, dt = 500, 1.0, 1e-3
+    arrs = [rng.random((n, 3)) * box, rng.normal(size=(n, 3)), rng.normal(size=(n, 3))]
+    image = rng.integers(-2, 3, (n, 3))
+    loads = [rng.normal(size=(n, 3)) for _ in range(4)]
+    inv_m, inv_i = rng.uniform(1, 2, n), rng.uniform(1, 2, n)
+    active = (rng.random(n) < 0.7).astype(np.uint8)
+    a = [x.copy() for x in arrs] + [image.copy()]
+    b = [x.copy() for x in arrs] + [image.copy()]
+    kick_drift(*a, *loads, inv_m, inv_i, active, dt, box)
+    ref.kick_drift(*b, *loads, inv_m, inv_i, active, dt, box)
+    for p, q in zip(a, b):
+        np.testing.assert_allclose(p, q, rtol=1e-15, atol=1e-15)
+    kick(a[1], a[2], *loads, inv_m, inv_i, active, dt)
+    ref.kick(b[1], b[2], *loads, inv_m, inv_i, active, dt)
+    np.testing.assert_allclose(a[1], b[1], rtol=1e-15, atol=1e-15)
+    assert ((a[0] >= 0) & (a[0] < box)).all()
+
+
+def test_momentum_conserved_in_adhesive_run():
+    """1000-site adhesive cluster (~700 particles, JKR + Tsuji + sliding + rolling + twisting):
+    linear and angular momentum (unwrapped positions, contact torques included) to round-off."""
+    st = cluster(n=10, keep=0.7)
+    s = DEMSystem(st, ADHESIVE, models=FULL, dt=DT, v_impact=0.5)
+    p0, l0 = s.linear_momentum(), s.angular_momentum()
+    pscale = np.sum(st.mass * np.linalg.norm(st.v, axis=1))
+    lscale = np.sum(st.inertia * np.linalg.norm(st.omega, axis=1)) + np.sum(
+        np.linalg.norm(np.cross(st.unwrapped(), st.mass[:, None] * st.v), axis=1))
+    s.step(DT, 200)
+    assert s.n_bonded() > st.n  # the run exercised many contacts
+    np.testing.assert_allclose(s.linear_momentum() - p0, 0, atol=1e-13 * pscale)
+    np.testing.assert_allclose(s.angular_momentum() - l0, 0, atol=1e-13 * lscale)
+
+
+def _hertz_energy(s):
+    st, nl = s.state, s.contacts.nlist
+    d = st.x[nl.pj] - st.x[nl.pi]
+    d -= st.box * np.floor(d / st.box + 0.5)
+    r_i, r_j = st.radius[nl.pi], st.radius[nl.pj]
+    delta = np.maximum(r_i + r_j - np.linalg.norm(d, axis=1), 0)
+    r_eff = r_i * r_j / (r_i + r_j)
+    pe = np.sum(8 / 15 * s.law.material.e_eff * np.sqrt(r_eff) * delta ** 2.5)
+    return sum(s.kinetic_energy()) + pe
+
+
+def test_energy_conserved_hertz_only():
+    mat = Material(young_modulus=YOUNG)
+    rng = np.random.default_rng(3)
+    n = 6
+    box = n * 2.05 * RAD
+    g = (np.arange(n) + 0.5) * box / n
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    st = ParticleState(x, rng.normal(0, 0.3, x.shape), np.zeros_like(x), RAD, RHO, box)
+    models = dict(normal="hertz", damping="none", sliding="none", rolling="none",
+                  twisting="none")
+    s = DEMSystem(st, mat, models=models)
+    mass = st.mass[0]
+    dt = contact_scales(mat, RAD, RAD, mass, mass).t_hertz(1.0) / 800
+    e0 = _hertz_energy(s)
+    err = 0.0
+    n_coll = 0
+    for _ in range(30):
+        s.step(dt, 80)
+        err = max(err, abs(_hertz_energy(s) - e0) / e0)
+        n_coll += s.n_contacts()
+    assert n_coll > 20  # collisions happened
+    assert err < 1e-6
+
+
+def test_thread_count_independent():
+    def run():
+        st = cluster(n=8, keep=0.7, seed=4)
+        s = DEMSystem(st, ADHESIVE, models=FULL)
+        s.step(DT, 100)
+        return st, s.contacts.hist
+    nt = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        a, ha = run()
+        numba.set_num_threads(max(2, nt))
+        b, hb = run()
+    finally:
+        numba.set_num_threads(nt)
+    for name in ("x", "v", "omega"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    np.testing.assert_array_equal(ha, hb)
+
+
+def test_checkpoint_restart_bit_for_bit():
+    st = cluster(n=6, keep=0.8, seed=5)
+    a = DEMSystem(st.copy(), ADHESIVE, models=FULL)
+    a.step(DT, 30)
+    a.step(DT, 30)
+    b = DEMSystem(st.copy(), ADHESIVE, models=FULL)
+    b.step(DT, 30)
+    saved_state, saved_hist = b.state.copy(), b.get_history()
+    c = DEMSystem(saved_state, ADHESIVE, models=FULL, overlap_tol=None)
+    c.set_history(saved_hist)
+    c.step(DT, 30)
+    for name in ("x", "v", "omega", "image"):
+        np.testing.assert_array_equal(getattr(a.state, name), getattr(c.state, name))
+    np.testing.assert_array_equal(a.bonded_pairs(), c.bonded_pairs())
+
+
+def test_advance_subset_freezes_the_rest():
+    st = cluster(n=6, keep=0.8, seed=6)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    frozen = np.arange(st.n) % 2 == 0
+    x0, v0, w0 = st.x.copy(), st.v.copy(), st.omega.copy()
+    f_ext = np.zeros((st.n, 3))
+    f_ext[:, 2] = -1e-3
+    advance(st, ~frozen, 10, DT, f_ext, None, s.contacts)
+    np.testing.assert_array_equal(st.x[frozen], x0[frozen])
+    np.testing.assert_array_equal(st.v[frozen], v0[frozen])
+    np.testing.assert_array_equal(st.omega[frozen], w0[frozen])
+    assert (st.x[~frozen] != x0[~frozen]).any(axis=1).all()
+    mask = active_mask(st.n, np.flatnonzero(~frozen))
+    np.testing.assert_array_equal(mask.astype(bool), ~frozen)
+
+
+def test_external_force_free_flight():
+    st = ParticleState(np.array([[0.5, 0.5, 0.5]]), np.array([[0.1, 0.0, 0.0]]),
+                       np.zeros((1, 3)), RAD, RHO, 1.0)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    m = st.mass[0]
+    f = np.array([[0.0, 0.0, 2.0 * m]])  # acceleration 2
+    s.step(1e-3, 1000, f_ext=f)
+    np.testing.assert_allclose(st.unwrapped()[0], [0.6, 0.5, 1.5], rtol=1e-12)
+    np.testing.assert_allclose(st.v[0], [0.1, 0.0, 2.0], rtol=1e-12)
+    assert st.image[0, 2] == 1 and 0 <= st.x[0, 2] < 1.0
+
+
+def test_fused_gather_kick_matches_gather_then_kick():
+    from turbagg.particles.contact.compose import gather
+    from turbagg.particles.integrator import gather_kick
+
+    st = cluster(n=6, keep=0.8, seed=7)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    s.step(DT, 5)
+    cs, nl = s.contacts, s.contacts.nlist
+    active = np.ones(st.n, np.uint8)
+    active[::4] = 0
+    rng = np.random.default_rng(8)
+    f_ext, m_ext = rng.normal(size=(st.n, 3)), rng.normal(size=(st.n, 3))
+    inv_m, inv_i = 1 / st.mass, 1 / st.inertia
+    v1, w1 = st.v.copy(), st.omega.copy()
+    f1, t1 = np.zeros((st.n, 3)), np.zeros((st.n, 3))
+    gather(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair, f1, t1)
+    ref.kick(v1, w1, f1, t1, f_ext, m_ext, inv_m, inv_i, active, DT)
+    v2, w2 = st.v.copy(), st.omega.copy()
+    f2, t2 = np.zeros((st.n, 3)), np.zeros((st.n, 3))
+    gather_kick(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
+                f2, t2, v2, w2, f_ext, m_ext, inv_m, inv_i, DT)
+    for a, b in ((f1, f2), (t1, t2), (v1, v2), (w1, w2)):
+        np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-300)
