@@ -56,6 +56,10 @@ def cmd_show(args) -> int:
         from turbagg.dem_part import dem_derived
 
         derived["particles"] = dem_derived(cfg)
+    if cfg.kind == "coupled":
+        from turbagg.derived import coupled_derived
+
+        derived["case"] = coupled_derived(cfg)
     print("\n# derived")
     for section, values in derived.items():
         for k, v in values.items():
@@ -144,6 +148,13 @@ def cmd_bench(args) -> int:
         print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}")
         _write_json(args.json, res)
         return 0
+    if args.what == "dem":
+        from turbagg.bench.dem import _table, bench_dem
+
+        res = bench_dem()
+        print(_table(res))
+        _write_json(args.json, res)
+        return 0
     raise ConfigError(f"unknown benchmark {args.what!r}")
 
 
@@ -186,8 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("bench", help="benchmarks")
-    s.add_argument("what", choices=["fluid"])
-    s.add_argument("--n", type=int, default=128, help="grid size N")
+    s.add_argument("what", choices=["fluid", "dem"])
+    s.add_argument("--n", type=int, default=128, help="fluid: grid size N")
     s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
     s.add_argument("--fft", default="auto", choices=["auto", "pyfftw", "scipy", "numpy"])

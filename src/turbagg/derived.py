@@ -55,3 +55,72 @@ def fluid_derived(cfg: RunConfig) -> dict[str, float | int | list[int] | None]:
         "forced_shells": shells,
         "steps": max(1, round(cfg.time.t_end / fc.dt)),
     }
+
+
+#: The paper's Table 1 turbulence (used when no spin-up checkpoint gives the statistics).
+TABLE1 = {"q": 0.122, "epsilon": 0.015, "u0": 0.285, "l0": 0.771, "t_l": 2.71}
+
+
+def turbulence_statistics(cfg: RunConfig) -> tuple[dict[str, float], str]:
+    """(q, epsilon, u0, t_l, ...) the particles will see, and where they come from: the time
+    means in ``summary.json`` beside a spin-up checkpoint named by ``fluid.init``, else the
+    instantaneous statistics of that checkpoint's field, else the paper's Table 1."""
+    import json
+    from pathlib import Path
+
+    init = Path(cfg.fluid.init)
+    if init.suffix in (".h5", ".hdf5") and init.is_file():
+        summary = init.parent / "summary.json"
+        if summary.is_file():
+            mean = json.loads(summary.read_text()).get("mean", {})
+            if all(k in mean for k in ("q", "epsilon", "u0", "t_l")):
+                return {k: float(mean[k]) for k in ("q", "epsilon", "u0", "t_l")}, f"{summary} (time means)"
+        import h5py
+
+        from turbagg.fluid.diagnostics import turbulence_scales
+        from turbagg.fluid.grid import Grid
+        from turbagg.fluid import diagnostics as diag
+
+        with h5py.File(init, "r") as f:
+            if "fluid/u_hat" in f:
+                u_hat = f["fluid/u_hat"][...]
+                grid = Grid(u_hat.shape[1], "float64", cfg.fluid.dealias)
+                e = diag.mode_energy(grid, u_hat)
+                q = float(e.sum())
+                eps = float(2 * cfg.fluid.nu * (grid.k2() * e).sum())
+                s = turbulence_scales(q, eps, cfg.fluid.nu)
+                return {"q": q, "epsilon": eps, "u0": s["u0"], "t_l": s["t_l"]}, f"{init} (instantaneous)"
+    return dict(TABLE1), "Table 1 of the paper"
+
+
+def coupled_derived(cfg: RunConfig) -> dict[str, float | str]:
+    """Dimensionless groups of a particle-laden case (paper §2.3, Table 2; physics.md §0):
+    φ̄ = N(4/3)πr³/L³, Z = ρ_pφ̄/(ρ_f(1−φ̄)), τ_p = ρ_p d²/(18μ), St_K = τ_p/τ_η, St_0 = τ_p/T_ℓ,
+    Ad = 2γ/(ρ_p U² d) with U = u0 (Ad_0) or u_η (Ad_K), El = E/(ρ_p u0²) with E effective."""
+    from turbagg.dem_part import BOX_LENGTH, material_from_config
+
+    p = cfg.particles
+    nu = cfg.fluid.nu
+    stats, source = turbulence_statistics(cfg)
+    eps, u0 = stats["epsilon"], stats["u0"]
+    tau_eta = math.sqrt(nu / eps)
+    u_eta = (nu * eps) ** 0.25
+    d = 2 * p.radius
+    tau_p = p.density * d * d / (18 * nu)
+    n = p.n_per_side**3 if p.layout == "lattice" else None
+    phi_bar = n * (4 / 3) * math.pi * p.radius**3 / BOX_LENGTH**3 if n else None
+    mat = material_from_config(cfg)
+    gamma = mat.surface_energy
+    return {
+        "turbulence_source": source,
+        "tau_p": tau_p,
+        "st_k": tau_p / tau_eta,
+        "st_0": tau_p / stats["t_l"],
+        "ad_k": 2 * gamma / (p.density * u_eta**2 * d),
+        "ad_0": 2 * gamma / (p.density * u0**2 * d),
+        "el": mat.e_eff / (p.density * u0**2),
+        "phi_bar": phi_bar,
+        "z": p.density * phi_bar / (1 - phi_bar) if phi_bar is not None else None,
+        "r_p_over_l0": p.radius / (0.5 * u0**3 / eps),
+        "d_over_dx": d / (BOX_LENGTH / cfg.fluid.n),
+    }

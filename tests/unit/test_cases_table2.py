@@ -1,0 +1,35 @@
+"""The case presets reproduce the paper's Table 2 from their config and Table 1's turbulence."""
+import json
+
+import pytest
+
+from turbagg.cli import main
+
+# Dizaji & Marshall, Table 2: r_p/l0, phi_bar, Z, St_K, St_0, Ad_K, Ad_0
+TABLE2 = {
+    1: (0.0129, 0.000788, 0.00789, 0.860, 0.082, 260, 12.3),
+    2: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 260, 12.3),
+    3: (0.0389, 0.0213, 0.218, 7.74, 0.738, 260, 12.3),
+    4: (0.0516, 0.0504, 0.531, 13.8, 1.31, 260, 12.3),
+    5: (0.0129, 0.000788, 0.00789, 0.860, 0.082, 0, 0),
+    6: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 0, 0),
+    7: (0.0389, 0.0213, 0.218, 7.74, 0.738, 0, 0),
+    8: (0.0516, 0.0504, 0.531, 13.8, 1.31, 0, 0),
+    9: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 130, 6.16),
+    10: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 520, 24.6),
+    11: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 1041, 49.3),
+    12: (0.0259, 0.0063, 0.0634, 3.44, 0.328, 2081, 98.5),
+}
+KEYS = ("r_p_over_l0", "phi_bar", "z", "st_k", "st_0", "ad_k", "ad_0")
+
+
+@pytest.mark.parametrize("case", sorted(TABLE2))
+def test_show_matches_table2(case, tmp_path, capsys):
+    js = tmp_path / "d.json"
+    # init = random: no spin-up checkpoint, so Table 1's turbulence statistics are used
+    assert main(["show", f"case{case}", "--set", "fluid.init=random", "--json", str(js)]) == 0
+    d = json.loads(js.read_text())["case"]
+    assert d["turbulence_source"] == "Table 1 of the paper"
+    for key, ref in zip(KEYS, TABLE2[case]):
+        # Table 2 is printed to 3 significant figures; 2 % covers that and Table 1's rounding
+        assert d[key] == pytest.approx(ref, rel=0.02, abs=1e-12), key
