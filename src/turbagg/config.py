@@ -73,6 +73,11 @@ class FluidConfig(_Section):
     )
     threads: int = Field(0, ge=0, description="Threads for FFTs and kernels; 0 = all cores.")
     cfl_max: float = Field(1.0, gt=0, description="The run stops with an error when the CFL number exceeds this.")
+    spinup: float = Field(
+        0.0, ge=0, description="Coupled runs: particle-free spin-up time before the particles are inserted at "
+        "t = 0. When fluid.init names a checkpoint that does not exist, the run spins up a random field for "
+        "max(spinup, 40) and says so."
+    )
 
     @field_validator("n")
     @classmethod
@@ -164,6 +169,10 @@ class CouplingConfig(_Section):
     )
     lift: bool = Field(True, description="Saffman and Magnus lift forces on.")
     drag_crowding: bool = Field(True, description="Di Felice crowding correction of the drag (eq. 7).")
+    phi_radius: float = Field(
+        4.0, gt=0, description="Local volume fraction for the crowding correction: other particles within this "
+        "many radii of the centre (physics.md §2.1 [choice])."
+    )
 
 
 class TimeConfig(_Section):

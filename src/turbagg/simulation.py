@@ -60,12 +60,50 @@ class FluidPart:
             k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=wisdom,
         )
 
+    def spinup_time(self) -> float:
+        """Particle-free spin-up of a coupled run (``fluid.spinup``; at least 40 when the
+        checkpoint named by ``fluid.init`` is missing)."""
+        fc = self.cfg.fluid
+        if self._missing_checkpoint():
+            return max(fc.spinup, 40.0)
+        return fc.spinup
+
+    def _missing_checkpoint(self) -> bool:
+        init = self.cfg.fluid.init
+        return init.endswith((".h5", ".hdf5")) and not Path(init).is_file() and self.cfg.kind == "coupled"
+
+    def spin_up(self, state, duration: float, progress: bool | None):
+        """Advance ``state`` without particles for ``duration``; returns it reset to t = 0."""
+        steps = int(round(duration / self.cfg.fluid.dt))
+        if steps <= 0:
+            return state
+        print(f"spinning up the fluid without particles for t = {duration:g} ({steps} steps) before inserting "
+              "the particles", file=sys.stderr)
+        bar = None
+        if progress is not False and self.cfg.output.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=steps, unit="step", desc="spin-up", mininterval=1.0, file=sys.stderr)
+        for _ in range(steps):
+            self.solver.step(state)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        self.solver.check_finite(state)
+        state.t, state.step = 0.0, 0
+        return state
+
     def initial_state(self):
         from turbagg.fluid import initial
 
         fc = self.cfg.fluid
         grid = self.solver.grid
-        if fc.init == "random":
+        if self._missing_checkpoint():
+            print(f"fluid.init: {fc.init} not found; starting from a random field (seed {fc.seed}, energy "
+                  f"{fc.init_energy:g}) and spinning it up first", file=sys.stderr)
+            u_hat = initial.random_field(grid, seed=fc.seed, energy=fc.init_energy, k_peak=fc.init_k_peak)
+        elif fc.init == "random":
             u_hat = initial.random_field(grid, seed=fc.seed, energy=fc.init_energy, k_peak=fc.init_k_peak)
         elif fc.init == "taylor-green":
             u_hat = initial.taylor_green(grid, amplitude=fc.amplitude)
@@ -111,11 +149,6 @@ class Simulation:
     def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
                  step: int = 0, wisdom=None, append: bool = False, wall_before: float = 0.0,
                  progress: bool | None = None):
-        if cfg.kind == "coupled":
-            raise ConfigError(
-                f"coupling.mode = {cfg.coupling.mode!r} is not available yet in this version; use "
-                'coupling.mode = "none" (particles without fluid) or remove [particles] (fluid only)'
-            )
         self.cfg = cfg
         self.out = Path(out_dir)
         self.dt = cfg.fluid.dt
@@ -123,8 +156,17 @@ class Simulation:
         self.fluid = FluidPart(cfg, wisdom=wisdom) if cfg.kind in ("fluid", "coupled") else None
         self.particles = DEMPart(cfg, checkpoint) if cfg.particles is not None else None
         if self.fluid is not None:
-            self.state = (self.fluid.initial_state() if checkpoint is None
-                          else self.fluid.restore(checkpoint, step, step * self.dt))
+            if checkpoint is not None:
+                self.state = self.fluid.restore(checkpoint, step, step * self.dt)
+            else:
+                self.state = self.fluid.initial_state()
+                if cfg.kind == "coupled":
+                    self.state = self.fluid.spin_up(self.state, self.fluid.spinup_time(), progress)
+        self.coupled = None
+        if cfg.kind == "coupled":
+            from turbagg.coupled_part import CoupledPart
+
+            self.coupled = CoupledPart(cfg, self.fluid, self.particles, self.state, checkpoint)
         self.step = step
         self.append = append
         self.wall_before = wall_before
@@ -245,9 +287,11 @@ class Simulation:
     # -- outputs ----------------------------------------------------------------------------
     def _advance(self) -> None:
         """One outer step Δt_f of every part."""
-        if self.fluid is not None:
+        if self.coupled is not None:
+            self.coupled.step(self.state)
+        elif self.fluid is not None:
             self.fluid.solver.step(self.state)
-        if self.particles is not None and self.fluid is None:
+        else:
             self.particles.advance_without_fluid()
         self.step += 1
         if self.fluid is not None:
@@ -282,13 +326,18 @@ class Simulation:
                 psample = self.particles.sample()
                 sample.update(psample)
                 row.update({k: psample[k] for k in DEM_SERIES})
+            if self.coupled is not None:
+                row.update(self.coupled.sample(self.state))
             self._guard(sample)
             writer.append_timeseries(row)
         if self.fluid is not None and (force or last or every_spec.due(self.step)):
             k, e = self.fluid.solver.spectrum(self.state)
             writer.append_spectrum(self.t, k, e)
         if self.particles is not None and (force or last or every_snap.due(self.step)):
-            writer.write_snapshot(self.t, self.particles.snapshot())
+            snap = self.particles.snapshot()
+            if self.coupled is not None:
+                snap.update(self.coupled.snapshot(self.state))
+            writer.write_snapshot(self.t, snap)
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
         arrays: dict[str, np.ndarray] = {}
@@ -307,6 +356,8 @@ class Simulation:
             if msg:
                 raise RunError(f"{msg}; checkpoint not overwritten: {self._where()}")
             arrays.update(self.particles.checkpoint_arrays())
+        if self.coupled is not None:
+            arrays.update(self.coupled.checkpoint_arrays())
         ck_attrs = dict(attrs)
         ck_attrs.update(step=self.step, t=self.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
         write_checkpoint(self.out / "checkpoint.h5", arrays, ck_attrs)

@@ -7,7 +7,7 @@ from turbagg.bench.fluid import bench_fft_backends, bench_fluid
 def test_bench_fluid_keys():
     r = bench_fluid(n=16, repeats=3, threads=1)
     for key in ("step_s", "fft_floor_s", "ratio", "peak_rss_mb", "n", "dtype", "threads",
-                "backend", "fft_step_s", "ratio_step_ffts"):
+                "backend", "fft_step_s", "ratio_step_ffts", "fft_floor_internal_s"):
         assert key in r
     assert r["n"] == 16 and r["dtype"] == "float64" and r["threads"] == 1
     assert r["backend"] == "pyfftw"

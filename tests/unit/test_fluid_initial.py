@@ -31,7 +31,8 @@ def test_analytic_fields_match_formulas(dtype):
         "tg2d": (initial.taylor_green_2d(g),
                  [np.sin(X) * np.cos(Y) + 0 * Z, -np.cos(X) * np.sin(Y) + 0 * Z, 0 * (X + Y + Z)]),
         "abc": (initial.abc(g, k=2, A=1.0, B=0.5, C=0.3),
-                [np.sin(2 * Z) + 0.3 * np.cos(2 * Y) + 0 * X, 0.5 * np.sin(2 * X) + np.cos(2 * Z) + 0 * Y,
+                [np.sin(2 * Z) + 0.3 * np.cos(2 * Y) + 0 * X,
+                 0.5 * np.sin(2 * X) + np.cos(2 * Z) + 0 * Y,
                  0.3 * np.sin(2 * Y) + 0.5 * np.cos(2 * X) + 0 * Z]),
     }
     for name, (u_hat, formula) in cases.items():
@@ -54,7 +55,8 @@ def test_abc_is_beltrami():
     k = 3
     u = initial.abc(g, k=k, A=0.3, B=1.0, C=0.8)
     kx, ky, kz = g.k_vectors()
-    w = np.stack([1j * (ky * u[2] - kz * u[1]), 1j * (kz * u[0] - kx * u[2]), 1j * (kx * u[1] - ky * u[0])])
+    w = np.stack([1j * (ky * u[2] - kz * u[1]), 1j * (kz * u[0] - kx * u[2]),
+                  1j * (kx * u[1] - ky * u[0])])
     np.testing.assert_allclose(w, k * u, atol=1e-15)
 
 

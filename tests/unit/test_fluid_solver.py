@@ -275,7 +275,8 @@ def test_first_step_is_euler_then_ab2():
 
     def pf(u_hat):  # P [u x omega] dealiased, from scratch with numpy FFTs
         kx, ky, kz = g.k_vectors()
-        w_hat = np.stack([1j * (ky * u_hat[2] - kz * u_hat[1]), 1j * (kz * u_hat[0] - kx * u_hat[2]),
+        w_hat = np.stack([1j * (ky * u_hat[2] - kz * u_hat[1]),
+                          1j * (kz * u_hat[0] - kx * u_hat[2]),
                           1j * (kx * u_hat[1] - ky * u_hat[0])])
         u = np.fft.irfftn(u_hat * m * N ** 3, s=(N,) * 3, axes=(1, 2, 3))
         w = np.fft.irfftn(w_hat * m * N ** 3, s=(N,) * 3, axes=(1, 2, 3))

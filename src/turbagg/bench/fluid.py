@@ -18,15 +18,12 @@ def _peak_rss_mb() -> float:
     return r / 1024.0 ** 2 if sys.platform == "darwin" else r / 1024.0  # bytes on macOS, KiB else
 
 
-def _time_transforms(bwd, fwd, refill, repeats):
+def _time_transforms(run_phases, refill, repeats):
     out = []
     for _ in range(repeats):
         refill()  # the c2r inputs are overwritten by the transforms; not timed
         t = time.perf_counter()
-        for run in bwd:
-            run()
-        for run in fwd:
-            run()
+        run_phases()
         out.append(time.perf_counter() - t)
     return out
 
@@ -36,15 +33,19 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     """Time a forced-turbulence step (nu = 0.001, dt = 0.005, P = 0.015, k_f = 5, as the paper).
 
     Returns a dict with ``step_s`` (median wall time of one full step after 3 warm-up steps),
-    ``fft_floor_s`` (median wall time of the 9 full 3-D transforms of one step, 6 inverse + 3
-    forward, back to back, planned by the same backend with the same threads and dtype on the
-    solver's buffers), ``ratio = step_s / fft_floor_s``, ``fft_step_s`` and ``ratio_step_ffts``
-    (the same for the transforms the step really runs: pruned ones with the 2/3 rule, see
-    turbagg.fluid.fft), ``peak_rss_mb`` (peak resident memory of the process so far, from
-    getrusage, taken after the timed steps), ``setup_s`` (solver construction including
-    FFTW planning), and ``n``, ``dtype``, ``threads``, ``backend``, ``repeats``.
+    ``fft_floor_s`` (median wall time of the 9 transforms of one step, 6 inverse + 3 forward,
+    as full 3-D plans of the same backend with the same per-plan threads and dtype, run on the
+    same workers as the step), ``ratio = step_s / fft_floor_s``, ``fft_step_s`` and
+    ``ratio_step_ffts`` (the same for the transforms exactly as the step runs them: pruned
+    with the 2/3 rule, see turbagg.fluid.fft), ``fft_floor_internal_s`` (the 9 full transforms
+    one after the other, each plan using all threads internally; equals fft_floor_s when the
+    step uses one worker, see turbagg.fluid.executor), ``peak_rss_mb`` (peak resident
+    memory of the process so far, from getrusage, taken after the timed steps), ``setup_s``
+    (solver construction including FFTW planning), and ``n``, ``dtype``, ``threads``,
+    ``backend``, ``repeats``.
     """
     from turbagg.fluid import initial
+    from turbagg.fluid.executor import split
     from turbagg.fluid.solver import FluidSolver, FluidState
 
     if repeats < 1:
@@ -72,25 +73,52 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     def refill_step():
         s._spec[...] = spec_in
 
-    ffts_t = _time_transforms(s._bwd, s._fwd, refill_step, repeats)
+    def step_phases():
+        s._executor.run(s._bwd_groups)
+        s._executor.run(s._fwd_groups)
 
-    # the floor: 9 full 3-D transforms planned by the same backend (same library, threads,
-    # dtype, planner flags) on buffers of its own (planning scribbles on its buffers)
-    b = s.fft
-    f_spec, f_phys, f_lamb, f_out = (b.empty_spectral(6), b.empty_real(6), b.empty_real(3),
-                                     b.empty_spectral(3))
-    full_bwd = [b.plan_backward(f_spec[c], f_phys[c]) for c in range(6)]
-    full_fwd = [b.plan_forward(f_lamb[c], f_out[c]) for c in range(3)]
-    f_lamb[...] = s._lamb
+    ffts_t = _time_transforms(step_phases, refill_step, repeats)
 
-    def refill_full():
-        f_spec[...] = spec_in
+    # the floor: the same 9 transforms unpruned (full 3-D plans), planned by the same backend
+    # with the same per-plan threads and dtype, run on the same workers as the step, on
+    # buffers of their own (planning scribbles on its buffers)
+    def full_plans(backend):
+        f_spec, f_phys, f_lamb, f_out = (backend.empty_spectral(6), backend.empty_real(6),
+                                         backend.empty_real(3), backend.empty_spectral(3))
+        bwd = [backend.plan_backward(f_spec[c], f_phys[c]) for c in range(6)]
+        fwd = [backend.plan_forward(f_lamb[c], f_out[c]) for c in range(3)]
+        f_lamb[...] = s._lamb
 
-    floor_t = _time_transforms(full_bwd, full_fwd, refill_full, repeats)
+        def refill():
+            f_spec[...] = spec_in
+        return bwd, fwd, refill
+
+    bwd, fwd, refill = full_plans(s._step_fft)
+    bwd_g, fwd_g = split(bwd, s.fft_workers), split(fwd, s.fft_workers)
+
+    def floor_phases():
+        s._executor.run(bwd_g)
+        s._executor.run(fwd_g)
+
+    floor_t = _time_transforms(floor_phases, refill, repeats)
+
+    # for reference: the 9 full transforms one after the other, each plan using all threads
+    # internally (the usual arrangement; it stalls when a core is busy, see executor.py)
+    if s.fft_workers > 1:
+        bwd_i, fwd_i, refill_i = full_plans(s.fft)  # the public backend: all threads per plan
+
+        def internal_phases():
+            for run in bwd_i + fwd_i:
+                run()
+
+        internal_t = _time_transforms(internal_phases, refill_i, repeats)
+    else:
+        internal_t = floor_t
 
     step_s = float(np.median(step_t))
     floor_s = float(np.median(floor_t))
     ffts_s = float(np.median(ffts_t))
+    internal_s = float(np.median(internal_t))
     return {
         "n": int(n),
         "dtype": solver.dtype,
@@ -102,6 +130,7 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
         "ratio": step_s / floor_s,
         "fft_step_s": ffts_s,
         "ratio_step_ffts": step_s / ffts_s,
+        "fft_floor_internal_s": internal_s,
         "peak_rss_mb": peak_rss_mb,
         "setup_s": setup_s,
     }

@@ -303,6 +303,15 @@ class NumpyBackend(_Backend):
 BACKENDS = {"pyfftw": PyFFTWBackend, "scipy": ScipyBackend, "numpy": NumpyBackend}
 
 
+def resolve_backend(name: str) -> str:
+    """The backend ``name`` stands for (``"auto"`` -> ``"pyfftw"``); ValueError if unknown."""
+    if name == "auto":
+        name = AUTO_BACKEND
+    if name not in BACKENDS:
+        raise ValueError(f"unknown FFT backend {name!r}; choose 'auto' or one of {BACKEND_NAMES}")
+    return name
+
+
 def make_backend(name: str, n: int, dtype="float64", threads: int | None = None,
                  wisdom=None) -> _Backend:
     """Build the FFT backend ``name`` (``"auto"``, ``"pyfftw"``, ``"scipy"``, ``"numpy"``).
@@ -310,10 +319,7 @@ def make_backend(name: str, n: int, dtype="float64", threads: int | None = None,
     ``wisdom`` (from :meth:`export_wisdom`) is only meaningful for pyFFTW; passing it to a
     backend without a planner raises ValueError rather than being ignored.
     """
-    if name == "auto":
-        name = AUTO_BACKEND
-    if name not in BACKENDS:
-        raise ValueError(f"unknown FFT backend {name!r}; choose 'auto' or one of {BACKEND_NAMES}")
+    name = resolve_backend(name)
     if wisdom is not None and name != "pyfftw":
         raise ValueError(f"FFT wisdom was given but backend {name!r} has no planner to use it")
     return BACKENDS[name](n, dtype=dtype, threads=threads, wisdom=wisdom)

@@ -138,7 +138,8 @@ def resample(u_hat: np.ndarray, n_new: int) -> np.ndarray:
     out = np.zeros((u_hat.shape[0], n_new, n_new, n_new // 2 + 1), dtype=u_hat.dtype)
     idx_old = np.r_[0:m, n_old - m + 1:n_old]
     idx_new = np.r_[0:m, n_new - m + 1:n_new]
-    out[:, idx_new[:, None], idx_new[None, :], :m] = u_hat[:, idx_old[:, None], idx_old[None, :], :m]
+    src = u_hat[:, idx_old[:, None], idx_old[None, :], :m]
+    out[:, idx_new[:, None], idx_new[None, :], :m] = src
     return out
 
 

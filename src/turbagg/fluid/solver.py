@@ -12,6 +12,8 @@ Time stepping (eq. 15), AB2 with the exact viscous integrating factor ``e = exp(
 
     u_hat^{n+1} = e u_hat^n + dt P [ 3/2 F^n e - 1/2 F^{n-1} e^2 ] + dt e P f_P_hat^n
 
+The factors are evaluated as products of 1-D factors, ``exp(-nu k^2 dt) = e_x e_y e_z`` and
+``exp(-2 nu k^2 dt) = e^2`` (kernels.py), which is deterministic and bit-stable.
 The first step (``state.rhs_prev is None``) uses explicit Euler with the same integrating factor,
 ``u_hat^1 = e u_hat^0 + dt e P F^0`` (first order, one step only), and AB2 from the second step.
 The particle force ``f_P`` is *not* AB2-extrapolated: it enters with its own Euler weight
@@ -38,7 +40,8 @@ import numpy as np
 
 from . import diagnostics as diag
 from . import kernels
-from .fft import make_backend
+from .executor import ComponentExecutor, split
+from .fft import default_threads, make_backend, resolve_backend
 from .forcing import forcing_coefficient
 from .grid import Grid
 
@@ -84,8 +87,11 @@ class FluidSolver:
     forcing_power : P of the linear forcing (eq. 18 with physics.md's fix); 0 disables it.
     k_f : forcing band 0 < |k| < k_f (strict).
     fft : FFT backend name (``"auto"``, ``"pyfftw"``, ``"scipy"``, ``"numpy"``).
-    threads : threads for the FFTs and the numba kernels; default ``os.cpu_count()`` (numba's
-        share is capped at NUMBA_NUM_THREADS).
+    threads : threads of the step; default ``os.cpu_count()``.  The numba kernels use all of
+        them (capped at NUMBA_NUM_THREADS).  With pyFFTW and threads >= 2 the transforms of
+        different components run on 2 concurrent workers, each FFTW plan with threads // 2
+        threads (robust when a core is shared, see executor.py); the FFT plans, and so the
+        round-off, depend on threads // 2, so resume with the same thread count and wisdom.
     wisdom : FFTW wisdom from :meth:`export_wisdom` of an earlier run, imported before planning
         so a resumed run re-uses exactly the same FFT plans (bit-for-bit restarts).
     """
@@ -105,8 +111,18 @@ class FluidSolver:
         self.n, self.nu, self.dt = grid.n, float(nu), float(dt)
         self.dealias, self.dtype = dealias, grid.dtype
         self.forcing_power, self.k_f = float(forcing_power), float(k_f)
-        self.fft = make_backend(fft, n, grid.dtype, threads, wisdom)
-        self.threads = self.fft.threads
+        self.threads = default_threads() if threads is None else int(threads)
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        # pyFFTW: two workers run different components' transforms concurrently, each plan
+        # with threads // 2 FFTW threads (executor.py says why); other backends thread inside
+        self.fft_workers = 2 if (self.threads >= 2 and resolve_backend(fft) == "pyfftw") else 1
+        # public backend (all threads per plan) for callers that transform fields themselves;
+        # the step's own plans use threads // fft_workers each
+        self.fft = make_backend(fft, n, grid.dtype, self.threads, wisdom)
+        self._step_fft = (self.fft if self.fft_workers == 1 else
+                          make_backend(fft, n, grid.dtype, self.threads // self.fft_workers))
+        self._executor = ComponentExecutor(self.fft_workers)
         rt, ct = grid.real_dtype.type, grid.complex_dtype.type
 
         # kernel constants, cast to the working dtype (float32 runs stay float32)
@@ -118,7 +134,7 @@ class FluidSolver:
                for k in (self._kx, self._ky, self._kz)]
         self._ex, self._ey, self._ez = fac
         self._iu = ct(1j)
-        self._scale = rt(self.fft.scale)
+        self._scale = rt(1.0 / float(grid.n) ** 3)
         self._kf2 = self.k_f ** 2
         self._dt = rt(self.dt)
         self._dt_ab1 = rt(1.5 * self.dt)
@@ -126,24 +142,28 @@ class FluidSolver:
 
         # work buffers: 6 spectral c2r inputs, 6 real (u, omega), 3 real (u x omega), 3 spectral
         # r2c outputs (kept apart so the c2r inputs keep their zeros, see below)
-        self._spec = self.fft.empty_spectral(6)
-        self._phys = self.fft.empty_real(6)
-        self._lamb = self.fft.empty_real(3)
-        self._fhat = self.fft.empty_spectral(3)
+        self._spec = self._step_fft.empty_spectral(6)
+        self._phys = self._step_fft.empty_real(6)
+        self._lamb = self._step_fft.empty_real(3)
+        self._fhat = self._step_fft.empty_spectral(3)
         if dealias == "2/3":  # band-limited data: pruned transforms (see fft.py)
             k_max = grid.k_keep_max
-            self._bwd = [self.fft.plan_backward_truncated(self._spec[c], self._phys[c], k_max)
+            b = self._step_fft
+            self._bwd = [b.plan_backward_truncated(self._spec[c], self._phys[c], k_max)
                          for c in range(6)]
-            self._fwd = [self.fft.plan_forward_truncated(self._lamb[c], self._fhat[c], k_max)
+            self._fwd = [b.plan_forward_truncated(self._lamb[c], self._fhat[c], k_max)
                          for c in range(3)]
             # the pruned c2r never writes kz > k_max of its input: zero it once (after all
             # planning, which scribbles on the buffers) and build_inverse_inputs skips it
             self._nz_end = self._nz_keep
         else:
-            self._bwd = [self.fft.plan_backward(self._spec[c], self._phys[c]) for c in range(6)]
-            self._fwd = [self.fft.plan_forward(self._lamb[c], self._fhat[c]) for c in range(3)]
+            b = self._step_fft
+            self._bwd = [b.plan_backward(self._spec[c], self._phys[c]) for c in range(6)]
+            self._fwd = [b.plan_forward(self._lamb[c], self._fhat[c]) for c in range(3)]
             self._nz_end = grid.spectral_shape[2]
         self._spec[...] = 0
+        self._bwd_groups = split(self._bwd, self.fft_workers)
+        self._fwd_groups = split(self._fwd, self.fft_workers)
         self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
         self._diag_cache = None
         self._numba_threads = max(1, min(self.threads, kernels.numba.config.NUMBA_NUM_THREADS))
@@ -214,11 +234,9 @@ class FluidSolver:
             kernels.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
                                          self._keep_y, self._nz_keep, self._nz_end, self._iu,
                                          self._spec)
-            for run in self._bwd:
-                run()
+            self._executor.run(self._bwd_groups)
             kernels.cross_product(self._phys, self._lamb)
-            for run in self._fwd:
-                run()
+            self._executor.run(self._fwd_groups)
             kernels.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,
                                     self._kx, self._ky, self._kz, self._keep_x, self._keep_y,
                                     self._nz_keep, self._ex, self._ey, self._ez, self._scale,
