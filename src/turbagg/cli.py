@@ -1,4 +1,4 @@
-"""The ``turbagg`` command: run | cases | show | analyze | plot | bench.
+"""The ``turbagg`` command: run | demo | cases | show | analyze | plot | bench.
 
 Exit status: 0 success, 2 invalid input (config, files), 3 a run stopped on a numerical
 failure, 130 interrupted (a checkpoint was written; continue with ``--resume``).
@@ -135,12 +135,27 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    from turbagg.study import DEMO, run_study
+
+    res = run_study(DEMO, args.out, progress=False if args.quiet else None)
+    if res["interrupted"]:
+        print(f"interrupted; run the same command again to continue ({args.out})")
+        return 130
+    for d in res["runs"]:
+        print(f"run output: {d}/ (run.h5, analysis.h5, summary.json)")
+    for fig, why in res["skipped"]:
+        print(f"skipped {fig}: {why}")
+    print(f"figures: {res['figures']}/ ({len(res['written'])} PNG with their CSV data)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     if args.what == "fluid":
         from turbagg.bench.fluid import bench_fluid
 
         res = bench_fluid(n=args.n, dtype=args.dtype, threads=args.threads or None, fft=args.fft,
-                          repeats=args.repeats)
+                          repeats=args.repeats or 20)
         print(f"fluid step at N={res['n']} {res['dtype']} threads={res['threads']} fft={res['backend']}:")
         print(f"  step_s      {res['step_s'] * 1e3:9.2f} ms (median)")
         print(f"  fft_floor_s {res['fft_floor_s'] * 1e3:9.2f} ms (9 transforms, median)")
@@ -155,6 +170,22 @@ def cmd_bench(args) -> int:
         print(_table(res))
         _write_json(args.json, res)
         return 0
+    if args.what == "coupled":
+        from turbagg.bench.coupled import bench_coupled
+        from turbagg.config import load_config
+
+        res = bench_coupled(load_config(args.case, args.set), steps=args.repeats or 3)
+        print(f"coupled {args.case}: N = {res['n']}^3, {res['n_particles']} particles, "
+              f"{res['fluid_steps_to_t_end']} fluid steps to t = {res['t_end']:g}")
+        for mode, states in res["states"].items():
+            for name, r in states.items():
+                split = ", ".join(f"{k} {v:.3f}" for k, v in r["split_s"].items())
+                print(f"  {mode:8s} {name:12s} {r['step_s']:.3f} s/step (sub-stepped {r['substepped_fraction']:.2f}; "
+                      f"{split}) -> {r['projected_hours']:.1f} h")
+        print(f"projected hours: one-way {res['projected_hours_one_way']:.1f}, "
+              f"two-way {res['projected_hours_two_way']:.1f}; largest term: {res['largest_term']}")
+        _write_json(args.json, res)
+        return 0
     raise ConfigError(f"unknown benchmark {args.what!r}")
 
 
@@ -164,6 +195,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="turbagg", description="Turbulent agglomeration of adhesive particles.")
     p.add_argument("--version", action="version", version=f"turbagg {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("demo", help="run the demo (one-way and two-way), analyse and plot it")
+    s.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_demo)
 
     s = sub.add_parser("cases", help="list the shipped presets")
     s.set_defaults(func=cmd_cases)
@@ -197,12 +233,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("bench", help="benchmarks")
-    s.add_argument("what", choices=["fluid", "dem"])
+    s.add_argument("what", choices=["fluid", "dem", "coupled"])
+    s.add_argument("--case", default="case2", help="coupled: the case to time")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="coupled: override a field of the case")
     s.add_argument("--n", type=int, default=128, help="fluid: grid size N")
     s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
     s.add_argument("--fft", default="auto", choices=["auto", "pyfftw", "scipy", "numpy"])
-    s.add_argument("--repeats", type=int, default=20, help="timed steps")
+    s.add_argument("--repeats", type=int, default=None, help="timed steps (fluid: 20, coupled: 3)")
     s.add_argument("--json", metavar="FILE", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
     return p

@@ -49,7 +49,8 @@ def material_from_config(cfg: RunConfig):
     )
 
 
-def _models(cfg: RunConfig) -> dict[str, str]:
+def contact_models(cfg: RunConfig) -> dict[str, str]:
+    """The sub-model name per contact axis (design rule 2: the config keyword is the table key)."""
     c = cfg.contact
     return {"normal": c.normal, "damping": c.damping, "sliding": c.sliding, "rolling": c.rolling,
             "twisting": c.twisting}
@@ -102,7 +103,7 @@ class DEMPart:
         state = self._restore_state(checkpoint) if checkpoint is not None else self._initial_state()
         try:
             self.system = DEMSystem(
-                state, material, models=_models(cfg), jkr_break=cfg.contact.jkr_break, dt=self.dt_c,
+                state, material, models=contact_models(cfg), jkr_break=cfg.contact.jkr_break, dt=self.dt_c,
                 v_impact=cfg.contact.impact_velocity, overlap_tol=None if checkpoint is not None else 5e-3,
             )
         except ValueError as err:

@@ -99,3 +99,24 @@ def test_normal_numba_matches_reference(name):
         got = nm.NORMAL[name](*args)
         exp = ref.NORMAL[name](*args)
         np.testing.assert_allclose(got, exp, rtol=1e-13, atol=1e-300)
+
+
+def test_newton_stop_leaves_root_to_round_off():
+    """The early stop of the JKR inversion (predicted error < NEWTON_TOL s) returns the root of
+    2 s^4 - (4/3) s - D to ~1e-14 relative, from cold and warm starts, as the reference does."""
+    rng = np.random.default_rng(21)
+    for _ in range(400):
+        d = rng.uniform(-0.99, 30.0) * 6 ** (1 / 3)  # delta / delta_c in (-1, 30)
+        dd = d / 6 ** (1 / 3)
+        # root by bisection on the stable branch (g increasing for s >= 6^(-1/3))
+        lo, hi = nm.S_MIN, max(1.0, (1.5 * max(dd, 0.0)) ** 0.25) + 1.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if 2 * mid ** 4 - 4 / 3 * mid - dd > 0:
+                hi = mid
+            else:
+                lo = mid
+        for s_prev in (0.0, lo * (1 + rng.normal(0, 1e-3)), lo * (1 + rng.normal(0, 1e-6))):
+            s = nm.jkr_contact_radius(d, 1.0, s_prev)
+            assert s == pytest.approx(lo, rel=2e-14)
+            assert s == pytest.approx(ref.jkr_contact_radius(d, 1.0, s_prev), rel=1e-15)

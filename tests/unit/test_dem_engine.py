@@ -241,3 +241,108 @@ def test_fused_gather_kick_matches_gather_then_kick():
                 f2, t2, v2, w2, f_ext, m_ext, inv_m, inv_i, DT)
     for a, b in ((f1, f2), (t1, t2), (v1, v2), (w1, w2)):
         np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-300)
+
+
+def test_gather_kick_drift_matches_reference():
+    from turbagg.particles.integrator import gather_kick_drift
+
+    st = cluster(n=6, keep=0.8, seed=9, vstd=0.5)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    s.step(DT, 5)
+    cs, nl = s.contacts, s.contacts.nlist
+    rng = np.random.default_rng(10)
+    active = (rng.random(st.n) < 0.7).astype(np.uint8)
+    f_ext, m_ext = rng.normal(size=(st.n, 3)), rng.normal(size=(st.n, 3))
+    inv_m, inv_i = 1 / st.mass, 1 / st.inertia
+    x_ref = np.mod(st.x + rng.normal(0, 1e-3, st.x.shape), st.box)
+    for has_ext in (False, True):
+        for close_kick in (False, True):
+            for drift in (False, True):
+                out = []
+                for fn in (gather_kick_drift, ref.gather_kick_drift):
+                    a = [st.x.copy(), st.v.copy(), st.omega.copy(), st.image.copy()]
+                    f, t = np.full((st.n, 3), np.nan), np.full((st.n, 3), np.nan)
+                    m2 = fn(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair,
+                            cs.tj_pair, f, t, *a, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
+                            0.37, st.box, close_kick, drift)  # large dt: wraps and images
+                    moved = a[0] + (a[3] - st.image) * st.box - st.x  # unwrapped drift
+                    out.append((m2, f, t, a[1], a[2], moved, a[3]))
+                assert out[0][0] == pytest.approx(out[1][0], rel=1e-10, abs=1e-300)
+                for p, q in zip(out[0][1:-1], out[1][1:-1]):  # gather order differs: round-off
+                    np.testing.assert_allclose(p, q, rtol=0, atol=1e-12 * np.abs(q).max())
+                np.testing.assert_array_equal(out[0][-1], out[1][-1])
+                if drift:
+                    assert (out[0][-1] != st.image).any()  # the wrap path was exercised
+
+
+def _advance_by_kernels(state, subset, k, dt, f_ext, cs):
+    """The sub-step sequence of advance written with the separate kernels."""
+    from turbagg.particles.contacts import update_list
+    from turbagg.particles.integrator import gather_kick
+
+    n = state.n
+    active = active_mask(n, subset)
+    f_ext = np.zeros((n, 3)) if f_ext is None else f_ext
+    m_ext = np.zeros((n, 3))
+    inv_m, inv_i = 1 / state.mass, 1 / state.inertia
+    update_list(cs, state, active)
+    evaluate(cs, state, active, 0.0)
+    for _ in range(k):
+        kick_drift(state.x, state.v, state.omega, state.image, cs.force, cs.torque, f_ext,
+                   m_ext, inv_m, inv_i, active, dt, state.box)
+        update_list(cs, state, active)
+        evaluate(cs, state, active, dt, gather_and_kick=(
+            gather_kick, state.v, state.omega, f_ext, m_ext, inv_m, inv_i, dt))
+
+
+@pytest.mark.parametrize("rebuild_every", [0, 7])
+def test_compiled_substep_loop_matches_kernel_sequence(rebuild_every):
+    """advance (one compiled loop, fused particle pass) gives bit for bit the trajectory of the
+    separate kernels called one after the other, across rebuilds, with a subset and loads."""
+    st = cluster(n=8, keep=0.7, seed=11, vstd=0.5)
+    a = DEMSystem(st.copy(), ADHESIVE, models=FULL, skin=0.02 * RAD,
+                  rebuild_every=rebuild_every)
+    b = DEMSystem(st.copy(), ADHESIVE, models=FULL, skin=0.02 * RAD,
+                  rebuild_every=rebuild_every)
+    rng = np.random.default_rng(12)
+    f_ext = rng.normal(0, 1e-4, (st.n, 3))
+    subset = np.arange(st.n) % 3 != 0
+    for sub, fe, k in ((None, None, 60), (subset, f_ext, 40), (None, None, 0), (None, None, 1)):
+        advance(a.state, sub, k, DT, fe, None, a.contacts)
+        _advance_by_kernels(b.state, sub, k, DT, fe, b.contacts)
+    assert a.contacts.n_rebuilds == b.contacts.n_rebuilds > 3
+    assert a.contacts.n_evaluations == b.contacts.n_evaluations
+    for name in ("x", "v", "omega", "image"):
+        np.testing.assert_array_equal(getattr(a.state, name), getattr(b.state, name))
+    for name in ("hist", "force", "torque"):
+        np.testing.assert_array_equal(getattr(a.contacts, name), getattr(b.contacts, name))
+
+
+def test_pair_scales_cached_match_reference_and_uncached_loop():
+    from turbagg.particles.contact.compose import pair_scales
+
+    rng = np.random.default_rng(13)
+    st = cluster(n=6, keep=0.8, seed=14)
+    st.radius[:] = RAD * rng.uniform(0.9, 1.0, st.n)  # polydisperse: per-pair constants differ
+    s = DEMSystem(st, ADHESIVE, models=FULL, overlap_tol=None)
+    s.step(DT, 10)
+    cs, nl = s.contacts, s.contacts.nlist
+    out = np.empty((nl.n_pairs, 4))
+    pair_scales(st.radius, nl.pi, nl.pj, s.law.params, out)
+    np.testing.assert_allclose(out, ref.pair_scales(st.radius, nl.pi, nl.pj, s.law.params),
+                               rtol=1e-14)
+    np.testing.assert_array_equal(out, cs.scales)
+    act = np.ones(st.n, np.uint8)
+    res = []
+    for cached in (True, False):
+        h = cs.hist.copy()
+        f, ti, tj = (np.zeros((nl.n_pairs, 3)) for _ in range(3))
+        args = (st.x, st.v, st.omega, st.radius, st.mass, st.box, nl.pi, nl.pj, act,
+                s.law.params, h, DT, f, ti, tj)
+        if cached:
+            s.law.pair_loop_cached(*args, cs.scales)
+        else:
+            s.law.pair_loop(*args)
+        res.append((h, f, ti, tj))
+    for p, q in zip(*res):
+        np.testing.assert_array_equal(p, q)

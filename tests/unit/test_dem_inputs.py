@@ -136,3 +136,24 @@ def test_reader_needs_radius(tmp_path):
     p.write_text("x,y,z,vx,vy,vz\n0.1,0.1,0.1,0,0,0\n")
     with pytest.raises(ValueError, match="no radius"):
         read_particles(p, box=1.0)
+
+
+def test_lammps_driver_inputs(tmp_path):
+    """The optional LAMMPS comparison writes the very turbagg state and the closest law, and
+    says why it is skipped when LAMMPS is missing (no silent fallback)."""
+    from turbagg.bench import dem
+
+    st = lattice(3, 1.0, 0.02, 10.0, 0.3, seed=1)
+    path = tmp_path / "s.data"
+    dem.write_lammps_data(path, st)
+    text = path.read_text()
+    atoms = np.loadtxt(text.split("Atoms # sphere")[1].split("Velocities")[0].strip().splitlines())
+    vel = np.loadtxt(text.split("Velocities")[1].strip().splitlines())
+    np.testing.assert_array_equal(atoms[:, 4:7], st.x)
+    np.testing.assert_array_equal(atoms[:, 2], 2 * st.radius)
+    np.testing.assert_array_equal(vel[:, 1:4], st.v)
+    inp = dem.lammps_input("s.data", dem.MATERIAL, 0.02, 10.0, dem.DT, 0.002, 5, 10)
+    assert "pair_coeff * * jkr" in inp and "twisting marshall" in inp
+    assert "fix 1 all nve/sphere" in inp and "timestep 1.25" in inp
+    ok, info = dem.lammps_available()
+    assert isinstance(ok, bool) and (ok or isinstance(info, str))

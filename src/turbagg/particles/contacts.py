@@ -5,15 +5,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact.compose import HIST_SIZE, ContactLaw, gather, validate_setup
+from .contact.compose import HIST_SIZE, ContactLaw, gather, pair_scales, validate_setup
 from .history import empty_history, merge_history
 from .neighbors import NeighborList, build_neighbor_list, needs_rebuild
 
 
-def default_skin(radius):
-    """Default neighbour skin: 0.1 of the largest radius (a particle may move 0.05 r before the
-    list is rebuilt)."""
-    return 0.1 * float(np.max(radius))
+def default_skin(radius, box=None):
+    """Default neighbour skin, as a fraction of the largest radius: 0.1 (a particle may move
+    0.05 r before the list is rebuilt) in dense sets, up to 1.0 in dilute gases.
+
+    A uniform gas at volume fraction phi lists about 24 phi skin / r pairs per particle that
+    are not in contact; skin = 0.02 r / phi (clipped to [0.1 r, r]) keeps that near 0.5 while
+    a dilute gas rebuilds up to 10x less often (a rebuild costs ~100 sub-steps of drift there).
+    The list is a superset of the contacts either way, so the skin changes no result. Without
+    ``box`` (volume fraction unknown) 0.1 r."""
+    r = float(np.max(radius))
+    if box is None:
+        return 0.1 * r
+    phi = (4.0 / 3.0) * np.pi * float(np.sum(np.asarray(radius, float) ** 3)) / float(box) ** 3
+    return r * float(np.clip(0.02 / max(phi, 1e-300), 0.1, 1.0))
 
 
 @dataclass
@@ -26,6 +36,8 @@ class ContactSet:
     rebuild_every  also rebuild every this many force evaluations (0 = only on displacement)
     nlist, hist    current pair list and its (P, HIST_SIZE) history
     force, torque  (N, 3) contact force/torque on each particle from the last evaluation
+    scales     (P, 4) per-pair constants (r_eff, F_c, a0, delta_c) of the current list,
+               computed from the radii at each build (compose.pair_scales)
     """
 
     law: ContactLaw
@@ -39,6 +51,7 @@ class ContactSet:
     f_pair: np.ndarray = field(default=None, repr=False)
     ti_pair: np.ndarray = field(default=None, repr=False)
     tj_pair: np.ndarray = field(default=None, repr=False)
+    scales: np.ndarray = field(default=None, repr=False)
     n_rebuilds: int = 0
     n_evaluations: int = 0
     _since_rebuild: int = 0
@@ -47,7 +60,7 @@ class ContactSet:
 def make_contact_set(law, state, skin=None, rebuild_every=0):
     """ContactSet for ``state`` with the search gap set to the law's separation gap; builds the
     first neighbour list with empty history."""
-    skin = default_skin(state.radius) if skin is None else float(skin)
+    skin = default_skin(state.radius, state.box) if skin is None else float(skin)
     gap = law.separation_gap(state.radius)
     validate_setup(law, state.radius, state.density, gap)
     cs = ContactSet(law, gap, skin, int(rebuild_every))
@@ -65,12 +78,18 @@ def rebuild(cs, state):
         cs.hist = empty_history(new.n_pairs)
     else:
         cs.hist = merge_history(cs.nlist.keys, cs.hist, new.keys)
+    _install_list(cs, state, new)
+    cs.n_rebuilds += 1
+
+
+def _install_list(cs, state, new):
     cs.nlist = new
     p = new.n_pairs
     cs.f_pair = np.zeros((p, 3))
     cs.ti_pair = np.zeros((p, 3))
     cs.tj_pair = np.zeros((p, 3))
-    cs.n_rebuilds += 1
+    cs.scales = np.empty((p, 4))
+    pair_scales(state.radius, new.pi, new.pj, cs.law.params, cs.scales)
     cs._since_rebuild = 0
 
 
@@ -92,8 +111,10 @@ def evaluate(cs, state, active, dt_hist, mass=None, gather_and_kick=None):
     """
     mass = state.mass if mass is None else mass
     nl = cs.nlist
-    cs.law.pair_loop(state.x, state.v, state.omega, state.radius, mass, state.box, nl.pi, nl.pj,
-                     active, cs.law.params, cs.hist, dt_hist, cs.f_pair, cs.ti_pair, cs.tj_pair)
+    check_scales(cs)
+    cs.law.pair_loop_cached(state.x, state.v, state.omega, state.radius, mass, state.box, nl.pi,
+                            nl.pj, active, cs.law.params, cs.hist, dt_hist, cs.f_pair,
+                            cs.ti_pair, cs.tj_pair, cs.scales)
     if gather_and_kick is None:
         gather(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
                cs.force, cs.torque)
@@ -103,6 +124,13 @@ def evaluate(cs, state, active, dt_hist, mass=None, gather_and_kick=None):
                cs.force, cs.torque, *rest)
     cs.n_evaluations += 1
     cs._since_rebuild += 1
+
+
+def check_scales(cs):
+    """The per-pair constants must belong to the current list (set by rebuild/set_history)."""
+    if cs.scales is None or cs.scales.shape != (cs.nlist.n_pairs, 4):
+        raise ValueError("ContactSet.scales does not match the pair list: replace nlist only "
+                         "through contacts.rebuild or set_history")
 
 
 def get_history(cs):
@@ -121,9 +149,4 @@ def set_history(cs, state, data):
         raise ValueError("history keys must be strictly increasing")
     new = build_neighbor_list(state.x, state.radius, state.box, cs.gap, cs.skin)
     cs.hist = merge_history(keys, hist, new.keys)
-    cs.nlist = new
-    p = new.n_pairs
-    cs.f_pair = np.zeros((p, 3))
-    cs.ti_pair = np.zeros((p, 3))
-    cs.tj_pair = np.zeros((p, 3))
-    cs._since_rebuild = 0
+    _install_list(cs, state, new)

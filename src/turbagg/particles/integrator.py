@@ -13,13 +13,21 @@ velocities, as is usual in DEM. At the start of each :func:`advance` call the co
 re-evaluated at the current state with the spring increments switched off (dt = 0), because the
 external loads and the particle subset change between calls; so one call of k sub-steps and k
 calls of one sub-step agree to O(dt) in the dashpot forces, not bit for bit.
+
+Implementation: the k sub-steps run inside one compiled loop (:func:`make_substep_loop`), two
+parallel passes per sub-step: the pair loop, then one particle pass (:func:`gather_kick_drift`)
+that gathers the pair forces, applies the closing half kick of this sub-step, the opening half
+kick and drift of the next, and measures the displacement for the neighbour-list check. The
+loop returns to Python only when the list must be rebuilt. Every floating-point operation is the
+one of the separate kernels (kick_drift, gather_kick, compose.gather) in the same order, so the
+trajectory is bit-identical to calling them one after the other (tested).
 """
 import math
 
 import numba
 import numpy as np
 
-from .contacts import evaluate, update_list
+from .contacts import check_scales, rebuild, update_list
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -96,6 +104,157 @@ def gather_kick(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, fo
         torque[p, 2] = t2
 
 
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
+                      torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i, dt,
+                      box, close_kick, drift):
+    """One pass over the particles between two pair evaluations: the gather of compose.gather
+    into force/torque (zero rows for inactive particles); with ``close_kick`` the closing half
+    kick of the sub-step just evaluated (as gather_kick); with ``drift`` the opening half kick
+    and drift of the next sub-step (as kick_drift). ``has_ext`` False: f_ext and m_ext are zero
+    and not read. Returns the largest squared minimum-image displacement |x - x_ref|^2 of an
+    active particle after the drift (0 without drift)."""
+    h = 0.5 * dt
+    m2 = 0.0
+    for p in numba.prange(force.shape[0]):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        if active[p] != 0:
+            for k in range(row_ptr[p], row_ptr[p + 1]):
+                f0 += f_pair[k, 0]
+                f1 += f_pair[k, 1]
+                f2 += f_pair[k, 2]
+                t0 += ti_pair[k, 0]
+                t1 += ti_pair[k, 1]
+                t2 += ti_pair[k, 2]
+            for q in range(col_ptr[p], col_ptr[p + 1]):
+                k = col_pair[q]
+                f0 -= f_pair[k, 0]
+                f1 -= f_pair[k, 1]
+                f2 -= f_pair[k, 2]
+                t0 += tj_pair[k, 0]
+                t1 += tj_pair[k, 1]
+                t2 += tj_pair[k, 2]
+        force[p, 0] = f0
+        force[p, 1] = f1
+        force[p, 2] = f2
+        torque[p, 0] = t0
+        torque[p, 1] = t1
+        torque[p, 2] = t2
+        if active[p] == 0:
+            continue
+        if has_ext:
+            f0 += f_ext[p, 0]
+            f1 += f_ext[p, 1]
+            f2 += f_ext[p, 2]
+            t0 += m_ext[p, 0]
+            t1 += m_ext[p, 1]
+            t2 += m_ext[p, 2]
+        a0 = h * f0 * inv_m[p]
+        a1 = h * f1 * inv_m[p]
+        a2 = h * f2 * inv_m[p]
+        b0 = h * t0 * inv_i[p]
+        b1 = h * t1 * inv_i[p]
+        b2 = h * t2 * inv_i[p]
+        v0 = v[p, 0]
+        v1 = v[p, 1]
+        v2 = v[p, 2]
+        w0 = omega[p, 0]
+        w1 = omega[p, 1]
+        w2 = omega[p, 2]
+        if close_kick:
+            v0 += a0
+            v1 += a1
+            v2 += a2
+            w0 += b0
+            w1 += b1
+            w2 += b2
+        if drift:
+            v0 += a0
+            v1 += a1
+            v2 += a2
+            w0 += b0
+            w1 += b1
+            w2 += b2
+            dd = 0.0
+            for c in range(3):
+                vc = v0 if c == 0 else (v1 if c == 1 else v2)
+                xc = x[p, c] + dt * vc
+                if xc < 0.0 or xc >= box:
+                    s = math.floor(xc / box)
+                    xc -= s * box
+                    if xc >= box:  # round-off: keep strictly below L
+                        xc = np.nextafter(box, 0.0)
+                    elif xc < 0.0:
+                        xc = 0.0
+                    image[p, c] += np.int64(s)
+                x[p, c] = xc
+                d = xc - x_ref[p, c]
+                d -= box * math.floor(d / box + 0.5)
+                dd += d * d
+            m2 = max(m2, dd)
+        v[p, 0] = v0
+        v[p, 1] = v1
+        v[p, 2] = v2
+        omega[p, 0] = w0
+        omega[p, 1] = w1
+        omega[p, 2] = w2
+    return m2
+
+
+def make_substep_loop(pair_loop_cached):
+    """Compiled loop of velocity-Verlet sub-steps around one law's pair loop.
+
+    ``run(s, k, ...)`` continues from sub-step ``s`` (its pair forces in f_pair) to ``k``: per
+    sub-step gather_kick_drift then the pair loop with the spring increments on. It stops early,
+    after a drift, when a particle moved more than skin / 2 since the list was built or the
+    rebuild schedule is due; it returns (s, since, rebuild_needed) and the caller rebuilds and
+    evaluates sub-step s. At s == k it closes with the last half kick."""
+
+    @numba.njit(cache=True, error_model="numpy")
+    def run(s, k, x, v, omega, image, radius, mass, box, pi, pj, row_ptr, col_ptr, col_pair,
+            x_ref, active, params, hist, scales, f_pair, ti_pair, tj_pair, force, torque, f_ext,
+            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, rebuild_every, since):
+        while s < k:
+            d2 = gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair,
+                                   force, torque, x, v, omega, image, x_ref, f_ext, m_ext,
+                                   has_ext, inv_m, inv_i, dt, box, s > 0, True)
+            if d2 > half_skin2 or (rebuild_every > 0 and since >= rebuild_every):
+                return s, since, True
+            pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+                             f_pair, ti_pair, tj_pair, scales)
+            since += 1
+            s += 1
+        gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
+                          torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
+                          dt, box, k > 0, False)
+        return s, since, False
+
+    return run
+
+
+_LOOPS = {}  # compiled sub-step loop per contact-law combination (ContactLaw.key)
+
+
+def _substep_loop(law):
+    if law.key not in _LOOPS:
+        _LOOPS[law.key] = make_substep_loop(law.pair_loop_cached)
+    return _LOOPS[law.key]
+
+
+def _pair_eval(cs, state, mass, active, dt):
+    nl = cs.nlist
+    cs.law.pair_loop_cached(state.x, state.v, state.omega, state.radius, mass, state.box,
+                            nl.pi, nl.pj, active, cs.law.params, cs.hist, dt, cs.f_pair,
+                            cs.ti_pair, cs.tj_pair, cs.scales)
+    cs.n_evaluations += 1
+    cs._since_rebuild += 1
+
+
 def active_mask(n, subset):
     """uint8 mask (N,) of the particles to advance; ``subset`` None means all."""
     if subset is None:
@@ -142,18 +301,35 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts):
         raise ValueError(f"k must be a non-negative integer, got {k}")
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt must be positive and finite, got {dt}")
+    k = int(k)
+    cs = contacts
     active = active_mask(n, subset)
-    f_ext = _load(f_ext, n, "f_ext")
-    m_ext = _load(m_ext, n, "m_ext")
+    has_ext = f_ext is not None or m_ext is not None
+    f_ext = _load(f_ext, n, "f_ext") if has_ext else np.zeros((0, 3))
+    m_ext = _load(m_ext, n, "m_ext") if has_ext else np.zeros((0, 3))
     mass = state.mass
     inv_m = 1.0 / mass
     inv_i = 1.0 / state.inertia
-    rebuilds = int(update_list(contacts, state, active))
-    evaluate(contacts, state, active, 0.0, mass)
-    for _ in range(int(k)):
-        kick_drift(state.x, state.v, state.omega, state.image, contacts.force, contacts.torque,
-                   f_ext, m_ext, inv_m, inv_i, active, dt, state.box)
-        rebuilds += int(update_list(contacts, state, active))
-        evaluate(contacts, state, active, dt, mass, gather_and_kick=(
-            gather_kick, state.v, state.omega, f_ext, m_ext, inv_m, inv_i, dt))
+    rebuilds = int(update_list(cs, state, active))
+    check_scales(cs)
+    _pair_eval(cs, state, mass, active, 0.0)  # forces at the current state, springs frozen
+    run = _substep_loop(cs.law)
+    s = 0
+    while True:
+        nl = cs.nlist
+        half_skin2 = (0.5 * nl.skin) ** 2  # the skin the list was built with (neighbors.py)
+        since0 = cs._since_rebuild
+        s, since, need = run(s, k, state.x, state.v, state.omega, state.image, state.radius,
+                             mass, state.box, nl.pi, nl.pj, nl.row_ptr, nl.col_ptr, nl.col_pair,
+                             nl.x_ref, active, cs.law.params, cs.hist, cs.scales, cs.f_pair,
+                             cs.ti_pair, cs.tj_pair, cs.force, cs.torque, f_ext, m_ext, has_ext,
+                             inv_m, inv_i, dt, half_skin2, cs.rebuild_every, since0)
+        cs.n_evaluations += since - since0
+        cs._since_rebuild = since
+        if not need:
+            break
+        rebuild(cs, state)
+        rebuilds += 1
+        _pair_eval(cs, state, mass, active, dt)
+        s += 1
     return rebuilds

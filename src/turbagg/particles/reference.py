@@ -8,6 +8,7 @@ import numpy as np
 
 SIXTH_ROOT = 6.0 ** (1.0 / 3.0)
 S_MIN = 6.0 ** (-1.0 / 3.0)
+NEWTON_TOL = 1e-14
 
 
 # -- vector helpers -------------------------------------------------------------------------
@@ -49,8 +50,9 @@ def jkr_contact_radius(delta, delta_c, s_prev):
         dg = 8.0 * s ** 3 - 4.0 / 3.0
         if dg <= 0.0:
             break
-        s_new = max(s - g / dg, S_MIN)
-        if s - s_new <= 1e-15 * s:
+        h = g / dg
+        s_new = max(s - h, S_MIN)
+        if s - s_new <= 1e-15 * s or 12.0 * s * s * h * h <= NEWTON_TOL * s * dg:
             s = s_new
             break
         s = s_new
@@ -230,3 +232,56 @@ def kick(v, omega, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt):
     h = 0.5 * dt
     v[a] += h * (force[a] + f_ext[a]) * inv_m[a, None]
     omega[a] += h * (torque[a] + m_ext[a]) * inv_i[a, None]
+
+
+def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
+                      torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i, dt,
+                      box, close_kick, drift):
+    """Reference of integrator.gather_kick_drift: gather, closing half kick, opening half kick
+    and drift; returns the largest squared displacement from x_ref of an active particle."""
+    n = force.shape[0]
+    pi = np.repeat(np.arange(n), np.diff(row_ptr))
+    pj = np.empty_like(pi)
+    for p in range(n):
+        pj[col_pair[col_ptr[p]:col_ptr[p + 1]]] = p
+    f = np.zeros((n, 3))
+    t = np.zeros((n, 3))
+    for k in range(pi.shape[0]):
+        f[pi[k]] += f_pair[k]
+        f[pj[k]] -= f_pair[k]
+        t[pi[k]] += ti_pair[k]
+        t[pj[k]] += tj_pair[k]
+    a = active != 0
+    f[~a] = 0.0
+    t[~a] = 0.0
+    force[:] = f
+    torque[:] = t
+    if has_ext:
+        f = f + f_ext
+        t = t + m_ext
+    h = 0.5 * dt
+    dv = h * f * inv_m[:, None]
+    dw = h * t * inv_i[:, None]
+    for _ in range(int(close_kick) + int(drift)):
+        v[a] += dv[a]
+        omega[a] += dw[a]
+    if not drift:
+        return 0.0
+    xc = x[a] + dt * v[a]
+    s = np.floor(xc / box)
+    xc -= s * box
+    xc = np.where(xc >= box, np.nextafter(box, 0.0), np.where(xc < 0.0, 0.0, xc))
+    x[a] = xc
+    image[a] += s.astype(np.int64)
+    d = x[a] - x_ref[a]
+    d -= box * np.floor(d / box + 0.5)
+    return float(np.max(np.sum(d * d, axis=1), initial=0.0))
+
+
+def pair_scales(radius, pi, pj, params):
+    """Reference of compose.pair_scales: (P, 4) = (r_eff, F_c, a0, delta_c) per pair."""
+    out = np.zeros((len(pi), 4))
+    for k, (i, j) in enumerate(zip(pi, pj)):
+        r_eff = radius[i] * radius[j] / (radius[i] + radius[j])
+        out[k] = (r_eff, *jkr_scales(r_eff, params[0], params[2]))
+    return out

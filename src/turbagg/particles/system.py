@@ -17,7 +17,8 @@ class DEMSystem:
     models     dict of model names per axis (keys normal, damping, sliding, rolling, twisting;
                missing keys take the defaults of build_contact_law)
     jkr_break  'delta_c' | 'max_tension';  lever_arm 'contact_point' | 'radius'
-    skin       neighbour skin (default 0.1 r_max);  rebuild_every: also rebuild on this schedule
+    skin       neighbour skin (default contacts.default_skin: 0.1 r_max, up to r_max in dilute
+               sets);  rebuild_every: also rebuild on this schedule
     dt, v_impact   if given, check that dt resolves the stiffest contact at impact speed v_impact
     overlap_tol    initial-overlap check (fraction of the smaller radius); None skips it, e.g.
                    when restarting from a checkpoint taken mid-collision

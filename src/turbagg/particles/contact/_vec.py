@@ -7,38 +7,44 @@ import math
 
 import numba
 
+# LLVM fast-math subset for the contact point functions: fused multiply-add (contract),
+# x / y as x * (1 / y) (arcp) and no signed zeros (nsz). No reassociation and no NaN/inf
+# assumptions: the results stay deterministic and independent of the thread count; they differ
+# from strict IEEE evaluation (and from the NumPy reference) in the last bits only.
+FASTMATH = {"contract", "arcp", "nsz"}
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def scale(s, a):
     return (s * a[0], s * a[1], s * a[2])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def norm(a):
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def to_tangent_plane(xi, n):
     """Project a stored tangential history vector onto the plane normal to ``n``, keeping |xi|.
 

@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from ..material import Material, check_collision_step, contact_scales, largest_separation_distance
-from ._vec import cross, dot, norm, scale
+from ._vec import FASTMATH, cross, dot, norm, scale
 from .damping import DAMPING, tsuji_alpha
 from .normal import BREAK_RATIOS, NORMAL, jkr_scales
 from .rolling import ROLLING
@@ -47,25 +47,25 @@ LEVER_ARMS = ("contact_point", "radius")
 
 def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_fn, contact_point):
     """Build the compiled pair law from five point functions (fixed order: normal, damping,
-    sliding, rolling, twisting)."""
+    sliding, rolling, twisting). Returns (pair, pair_scaled): ``pair_scaled`` takes the pair's
+    radius-only constants (r_eff, F_c, a0, delta_c; see :func:`pair_scales`) as arguments, so a
+    loop can compute them once per neighbour-list build instead of once per pair and sub-step
+    (a cube root and three divisions); ``pair`` computes them and calls it."""
 
-    @numba.njit(cache=True, error_model="numpy")
-    def pair(dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
-        """One pair: dx = x_j - x_i (minimum image, 3-tuple), velocities, spins, radii, masses,
-        parameter record, incoming history 9-tuple, step dt. Returns (force on i, torque on i,
-        torque on j, new history 9-tuple)."""
+    @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+    def pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params, h, dt):
+        """As ``pair`` with r_eff = r_i r_j/(r_i + r_j) and the JKR scales (F_c, a0, delta_c)
+        of :func:`.normal.jkr_scales` given."""
         e_eff = params[0]
         g_eff = params[1]
         d = norm(dx)
-        n = scale(1.0 / d, dx)
         delta = ri + rj - d
-        r_eff = ri * rj / (ri + rj)
-        m_eff = mi * mj / (mi + mj)
-        f_c, a0, delta_c = jkr_scales(r_eff, e_eff, params[2])
         f_ne, a, bonded = normal_fn(delta, r_eff, e_eff, f_c, a0, delta_c, h[7], h[8], params[6])
         z = (0.0, 0.0, 0.0)
         if bonded < 0.5:
             return z, z, z, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        n = scale(1.0 / d, dx)
+        m_eff = mi * mj / (mi + mj)
         if contact_point:
             li = d * ri / (ri + rj)
             lj = d * rj / (ri + rj)
@@ -97,48 +97,106 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
               lj * nf[2] - mr[2] - mt * n[2])
         return f, ti, tj, (xs[0], xs[1], xs[2], xr[0], xr[1], xr[2], xt, a, bonded)
 
-    return pair
+    @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+    def pair(dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
+        """One pair: dx = x_j - x_i (minimum image, 3-tuple), velocities, spins, radii, masses,
+        parameter record, incoming history 9-tuple, step dt. Returns (force on i, torque on i,
+        torque on j, new history 9-tuple)."""
+        r_eff = ri * rj / (ri + rj)
+        f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+        return pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params,
+                           h, dt)
+
+    return pair, pair_scaled
 
 
-def make_pair_loop(pair):
+@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+def pair_scales(radius, pi, pj, params, out):
+    """Radius-only constants of each listed pair, out (P, 4) = (r_eff, F_c, a0, delta_c), with
+    the same expressions as ``pair`` (so cached and on-the-fly values are bit-identical).
+    Computed at every neighbour-list build (radii are fixed during a run)."""
+    for k in numba.prange(pi.shape[0]):
+        ri = radius[pi[k]]
+        rj = radius[pj[k]]
+        r_eff = ri * rj / (ri + rj)
+        f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+        out[k, 0] = r_eff
+        out[k, 1] = f_c
+        out[k, 2] = a0
+        out[k, 3] = delta_c
+
+
+def make_pair_loop(pair_scaled, cached):
     """Parallel loop over a pair list; each pair writes only its own rows of the output and
     history arrays (no scatter, so no race). Pairs with neither particle active are skipped and
-    keep their history. A far, unbonded pair is rejected before the law is called."""
+    keep their history. A far, unbonded pair is rejected before the law is called.
 
-    @numba.njit(cache=True, parallel=True, error_model="numpy")
+    ``cached`` (fixed at build): the loop takes a trailing (P, 4) array of :func:`pair_scales`
+    (the engine's path); otherwise it computes them per pair (the signature the point tests
+    use)."""
+
+    @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
+    def one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+            f_out, ti_out, tj_out, scales, k):
+        i = pi[k]
+        j = pj[k]
+        for c in range(3):
+            f_out[k, c] = 0.0
+            ti_out[k, c] = 0.0
+            tj_out[k, c] = 0.0
+        if active[i] == 0 and active[j] == 0:
+            return
+        d0 = x[j, 0] - x[i, 0]
+        d1 = x[j, 1] - x[i, 1]
+        d2 = x[j, 2] - x[i, 2]
+        d0 -= box * math.floor(d0 / box + 0.5)
+        d1 -= box * math.floor(d1 / box + 0.5)
+        d2 -= box * math.floor(d2 / box + 0.5)
+        ri = radius[i]
+        rj = radius[j]
+        rr = ri + rj
+        if hist[k, 8] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
+            return
+        if cached:
+            r_eff = scales[k, 0]
+            f_c = scales[k, 1]
+            a0 = scales[k, 2]
+            delta_c = scales[k, 3]
+        else:
+            r_eff = ri * rj / (ri + rj)
+            f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+        h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
+             hist[k, 6], hist[k, 7], hist[k, 8])
+        f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
+                                    (v[j, 0], v[j, 1], v[j, 2]),
+                                    (omega[i, 0], omega[i, 1], omega[i, 2]),
+                                    (omega[j, 0], omega[j, 1], omega[j, 2]),
+                                    ri, rj, mass[i], mass[j], r_eff, f_c, a0, delta_c, params,
+                                    h, dt)
+        for c in range(3):
+            f_out[k, c] = f[c]
+            ti_out[k, c] = ti[c]
+            tj_out[k, c] = tj[c]
+        for c in range(9):
+            hist[k, c] = hn[c]
+
+    if cached:
+        @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+        def pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+                             f_out, ti_out, tj_out, scales):
+            for k in numba.prange(pi.shape[0]):
+                one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+                    f_out, ti_out, tj_out, scales, k)
+
+        return pair_loop_cached
+
+    @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
     def pair_loop(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
                   f_out, ti_out, tj_out):
+        dummy = np.empty((0, 4))
         for k in numba.prange(pi.shape[0]):
-            i = pi[k]
-            j = pj[k]
-            for c in range(3):
-                f_out[k, c] = 0.0
-                ti_out[k, c] = 0.0
-                tj_out[k, c] = 0.0
-            if active[i] == 0 and active[j] == 0:
-                continue
-            d0 = x[j, 0] - x[i, 0]
-            d1 = x[j, 1] - x[i, 1]
-            d2 = x[j, 2] - x[i, 2]
-            d0 -= box * math.floor(d0 / box + 0.5)
-            d1 -= box * math.floor(d1 / box + 0.5)
-            d2 -= box * math.floor(d2 / box + 0.5)
-            rr = radius[i] + radius[j]
-            if hist[k, 8] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
-                continue
-            h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
-                 hist[k, 6], hist[k, 7], hist[k, 8])
-            f, ti, tj, hn = pair((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
-                                 (v[j, 0], v[j, 1], v[j, 2]),
-                                 (omega[i, 0], omega[i, 1], omega[i, 2]),
-                                 (omega[j, 0], omega[j, 1], omega[j, 2]),
-                                 radius[i], radius[j], mass[i], mass[j], params, h, dt)
-            for c in range(3):
-                f_out[k, c] = f[c]
-                ti_out[k, c] = ti[c]
-                tj_out[k, c] = tj[c]
-            for c in range(9):
-                hist[k, c] = hn[c]
+            one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
+                f_out, ti_out, tj_out, dummy, k)
 
     return pair_loop
 
@@ -188,7 +246,9 @@ class ContactLaw:
     """A composed contact law: model names, material, parameter record and compiled kernels.
 
     ``pair`` is the compiled point law (see :func:`make_pair_function`); ``pair_loop`` the
-    parallel loop over a pair list. ``separation_gap(radius)`` is the largest gap at which a
+    parallel loop over a pair list, ``pair_loop_cached`` the same loop taking the per-pair
+    constants of :func:`pair_scales` (used by the engine); ``key`` identifies the compiled
+    combination. ``separation_gap(radius)`` is the largest gap at which a
     bonded pair is still in contact (the neighbour search must cover it).
     """
 
@@ -203,6 +263,8 @@ class ContactLaw:
     params: np.ndarray = field(repr=False, compare=False)
     pair: object = field(repr=False, compare=False)
     pair_loop: object = field(repr=False, compare=False)
+    pair_loop_cached: object = field(default=None, repr=False, compare=False)
+    key: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def names(self):
@@ -251,17 +313,19 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
                          "'none' elsewhere")
     key = (normal, damping, sliding, rolling, twisting, lever_arm == "contact_point")
     if key not in _CACHE:
-        pair = make_pair_function(NORMAL[normal], DAMPING[damping], SLIDING[sliding],
-                                  ROLLING[rolling], TWISTING[twisting], key[-1])
-        _CACHE[key] = (pair, make_pair_loop(pair))
-    pair, loop = _CACHE[key]
+        pair, pair_scaled = make_pair_function(NORMAL[normal], DAMPING[damping],
+                                               SLIDING[sliding], ROLLING[rolling],
+                                               TWISTING[twisting], key[-1])
+        _CACHE[key] = (pair, make_pair_loop(pair_scaled, False),
+                       make_pair_loop(pair_scaled, True))
+    pair, loop, loop_cached = _CACHE[key]
     alpha = tsuji_alpha(material.restitution)
     params = np.array([material.e_eff, material.g_eff, material.surface_energy,
                        material.friction, alpha, material.rolling_angle_crit,
                        BREAK_RATIOS[jkr_break]], dtype=np.float64)
     params.setflags(write=False)
     return ContactLaw(normal, damping, sliding, rolling, twisting, jkr_break, lever_arm,
-                      material, params, pair, loop)
+                      material, params, pair, loop, loop_cached, key)
 
 
 def validate_setup(law, radius, density, search_gap, dt_c=None, v_impact=None,

@@ -8,6 +8,8 @@ import math
 
 import numba
 
+from ._vec import FASTMATH
+
 
 def tsuji_alpha(restitution):
     """Tsuji et al. (1992) fit alpha(e) = 1.2728 - 4.2783e + 11.087e^2 - 22.348e^3 + 27.467e^4
@@ -19,13 +21,13 @@ def tsuji_alpha(restitution):
             - 18.022 * e ** 5 + 4.8218 * e ** 6)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def none(a, e_eff, m_eff, alpha):
     """No dissipation in the normal direction (and no tangential dashpots)."""
     return 0.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def tsuji(a, e_eff, m_eff, alpha):
     """Tsuji: eta_N = alpha(e) (m* k_N)^(1/2), k_N = (4/3) E a.
 

@@ -20,15 +20,21 @@ import math
 import numba
 import numpy as np
 
+from ._vec import FASTMATH
+
 SIXTH_ROOT = 6.0 ** (1.0 / 3.0)  # 6^(1/3) of eq. 10
 S_MIN = 6.0 ** (-1.0 / 3.0)  # s = (a/a0)^(1/2) at delta = -delta_c: lower end of the stable branch
 S_WARM = 1.05 * S_MIN  # warm starts closer to S_MIN (where g' = 0) fall back to the cold start
 # Break criteria (physics.md 2.2 [fix]): Marshall separates at delta = -delta_c, LAMMPS at the
 # maximum tension F = -F_c, reached at delta = -0.4807 delta_c.
 BREAK_RATIOS = {"delta_c": 1.0, "max_tension": 0.48075}
+# Newton stops once the error left after a step is below NEWTON_TOL s (see jkr_contact_radius):
+# far below anything the force resolves (F_ne is O(1e-14) F_c off at most), and it saves the
+# last one or two iterations, which only confirmed convergence to round-off.
+NEWTON_TOL = 1e-14
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def jkr_scales(r_eff, e_eff, surface_energy):
     """JKR scales (eq. 11): F_c = 3 pi gamma R, a0 = (9 pi gamma R^2 / E)^(1/3),
     delta_c = a0^2 / (2 6^(1/3) R). ``surface_energy`` is gamma per surface (work of adhesion
@@ -41,7 +47,7 @@ def jkr_scales(r_eff, e_eff, surface_energy):
     return f_c, a0, delta_c
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def jkr_contact_radius(delta, delta_c, s_prev):
     """Invert eq. 10 for s = (a/a0)^(1/2): solve g(s) = 2 s^4 - (4/3) s - D = 0,
     D = delta / (6^(1/3) delta_c), on the stable branch s >= 6^(-1/3) by Newton.
@@ -52,6 +58,10 @@ def jkr_contact_radius(delta, delta_c, s_prev):
     convex function lies below it); the start is capped by the upper bound
     s_hi = max(1, (1.5 max(D, 0))^(1/4)) (for s >= 1, 2 s^4 = D + (4/3) s <= D + (4/3) s^4 gives
     s^4 <= 1.5 D), which is also the cold start. Returns s (dimensionless).
+
+    Stop: after a step h = g/g' from s (right of the root) the error left is at most
+    (g''/(2 g')) h^2 = 12 s^2 h^2 / g'(s) (g'' = 24 s^2 grows with s); iterations end once that
+    is below NEWTON_TOL s (or the step is at round-off, or g <= 0).
     """
     d = delta / (SIXTH_ROOT * delta_c)
     s = s_prev
@@ -69,21 +79,22 @@ def jkr_contact_radius(delta, delta_c, s_prev):
         dg = 8.0 * s * s * s - 4.0 / 3.0
         if dg <= 0.0:
             break
-        s_new = max(s - g / dg, S_MIN)
-        if s - s_new <= 1e-15 * s:
+        h = g / dg
+        s_new = max(s - h, S_MIN)
+        if s - s_new <= 1e-15 * s or 12.0 * s * s * h * h <= NEWTON_TOL * s * dg:
             s = s_new
             break
         s = s_new
     return s
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def none(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
     """No normal force: particles pass through each other (tests, ghost particles)."""
     return 0.0, 0.0, 0.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def hertz(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
     """Hertz: a = (R delta)^(1/2), F_ne = (4/3) E a^3 / R = (4/3) E R^(1/2) delta^(3/2), contact
     while delta > 0 (Johnson 1985; the gamma -> 0 limit of eq. 10)."""
@@ -93,7 +104,7 @@ def hertz(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_rati
     return (4.0 / 3.0) * e_eff * a * a * a / r_eff, a, 1.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def jkr(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
     """JKR (paper eqs. 10-11; Marshall 2009 eqs. 9-10), x = a/a0:
     delta/delta_c = 6^(1/3) (2 x^2 - (4/3) x^(1/2)),  F_ne/F_c = 4 x^3 - 4 x^(3/2).

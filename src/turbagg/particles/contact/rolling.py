@@ -12,16 +12,16 @@ m_r     rolling torque on particle i (3-tuple); particle j receives -m_r
 """
 import numba
 
-from ._vec import cross, norm, scale, to_tangent_plane
+from ._vec import FASTMATH, cross, norm, scale, to_tangent_plane
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def none(xi, v_l, n, k_r, xi_crit, dt):
     """No rolling resistance."""
     return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def marshall(xi, v_l, n, k_r, xi_crit, dt):
     """Paper eqs. 9, 12-14: torque M_r (t_R x n) with M_r = -k_R |xi_R|, i.e. -k_R xi_R x n.
 

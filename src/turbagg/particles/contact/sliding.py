@@ -13,18 +13,18 @@ f_s     sliding force on particle i (3-tuple); particle j receives -f_s
 """
 import numba
 
-from ._vec import norm, scale, to_tangent_plane
+from ._vec import FASTMATH, norm, scale, to_tangent_plane
 
 ZERO3 = (0.0, 0.0, 0.0)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def none(xi, v_s, n, k_t, eta_t, f_crit, dt):
     """Frictionless contact."""
     return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     """Marshall (2009, eqs. 26-30): F_s = -k_T xi_s - eta_T v_S, xi_s = int v_S dt.
 

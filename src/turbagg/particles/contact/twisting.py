@@ -14,14 +14,16 @@ import math
 
 import numba
 
+from ._vec import FASTMATH
 
-@numba.njit(cache=True, error_model="numpy")
+
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def none(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
     """No twisting resistance."""
     return 0.0, 0.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def _spring_dashpot(xi_t, omega_t, k_q, eta_q, m_crit, dt):
     x = xi_t + omega_t * dt
     if k_q * abs(x) > m_crit:
@@ -32,14 +34,14 @@ def _spring_dashpot(xi_t, omega_t, k_q, eta_q, m_crit, dt):
     return m, x
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def marshall(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
     """Marshall (2009): M_t = -k_Q int Omega_T dt - eta_Q Omega_T, limit (2/3) a F_s,crit
     (uniform shear traction over the contact disc; physics.md 2.2)."""
     return _spring_dashpot(xi_t, omega_t, k_q, eta_q, (2.0 / 3.0) * a * f_crit, dt)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def marshall_mindlin(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
     """As :func:`marshall` but with the Mindlin-traction limit 3 pi a F_s,crit / 16 (13 % lower;
     unconfirmed reading of Marshall's eq. 44, kept as an option)."""

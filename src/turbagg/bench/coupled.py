@@ -1,0 +1,109 @@
+"""``turbagg bench coupled``: cost of a full coupled case per fluid step, split by phase, and the
+projected wall time of the whole run for each coupling.
+
+Two particle states are timed with the case's own fluid, particles and contact law:
+
+* ``dispersed``: the case's initial lattice (no contacts; the start of every run);
+* ``agglomerated``: the same number of particles packed as compact 4×4×4 cubes at the JKR
+  equilibrium overlap (1.211 δ_c, every neighbour pair bonded: 144 contacts per cube), the cubes
+  on a uniform lattice. The paper's agglomerates at t = 87.5 are fractal (d_f ≈ 2.1) and mostly
+  smaller; compact cubes are a pessimistic stand-in: all their particles are sub-stepped.
+
+The fluid is the spin-up checkpoint named by ``fluid.init`` when it exists, else the random
+initial field (the cost of a step does not depend on the flow).
+The projection multiplies the median time of a fluid step by the number of fluid steps to
+``time.t_end``; ``projected_hours_*`` use the mean of the two states (the paper's runs start
+dispersed and end agglomerated), and the per-state projections are reported too.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from turbagg.coupled_part import TIMING_KEYS
+
+__all__ = ["bench_coupled", "agglomerated_state"]
+
+
+def agglomerated_state(n_particles: int, radius: float, density: float, delta_c: float, box: float):
+    """Compact 4×4×4 cubes of touching particles (overlap 1.211 δ_c) on a cubic lattice."""
+    from turbagg.particles.state import ParticleState, validate_state
+
+    per = 64
+    n_cubes = int(round((n_particles / per) ** (1 / 3)))
+    if n_cubes**3 * per != n_particles:
+        raise ValueError(f"{n_particles} particles are not a cube number of 64-particle cubes")
+    h = 2 * radius - 1.211 * delta_c
+    g = np.arange(4) * h
+    cube = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    spacing = box / n_cubes
+    if spacing < 4 * h + 2 * radius:
+        raise ValueError("cubes would overlap: too many particles for this box")
+    c = (np.arange(n_cubes) + 0.5) * spacing - 1.5 * h
+    corners = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1).reshape(-1, 3)
+    x = (corners[:, None, :] + cube[None, :, :]).reshape(-1, 3)
+    n = len(x)
+    st = ParticleState(x, np.zeros_like(x), np.zeros_like(x), np.full(n, radius), np.full(n, density), box)
+    return validate_state(st, overlap_tol=max(3.0 * delta_c / radius, 1e-3))
+
+
+def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup):
+    from turbagg.coupling.stepper import CoupledStepper
+    from turbagg.dem_part import contact_models, material_from_config
+    from turbagg.particles.system import DEMSystem
+
+    dem = DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=cfg.contact.jkr_break,
+                    overlap_tol=None)
+    c = cfg.coupling
+    stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
+                             collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
+                             kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
+                             phi_radius_factor=c.phi_radius)
+    fs = fluid_state.copy()
+    stepper.init_particles_from_fluid(fs)
+    for _ in range(warmup):
+        stepper.step(fs)
+    totals, splits, sub = [], [], []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        stats = stepper.step(fs)
+        totals.append(time.perf_counter() - t0)
+        splits.append([stats["timing"].get(k, 0.0) for k in TIMING_KEYS])
+        sub.append(stats["substepped_fraction"])
+    split = dict(zip(TIMING_KEYS, np.median(np.array(splits), axis=0).tolist()))
+    split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
+    return {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
+            "contacts": dem.n_bonded()}
+
+
+def bench_coupled(cfg, steps: int = 3, warmup: int = 1) -> dict:
+    """Time ``steps`` coupled fluid steps (after ``warmup``) of case ``cfg`` per state and
+    coupling; see the module docstring. Returns the JSON record of ``turbagg bench coupled``."""
+    from turbagg.dem_part import BOX_LENGTH, DEMPart, material_from_config
+    from turbagg.particles.material import stiffest_pair_scales
+    from turbagg.simulation import FluidPart
+
+    fluid = FluidPart(cfg)
+    fluid_state = fluid.initial_state()
+    p = cfg.particles
+    dispersed = DEMPart(cfg).system.state
+    sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
+    states = {"dispersed": dispersed,
+              "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH)}
+    n_steps = int(round(cfg.time.t_end / cfg.fluid.dt))
+    out: dict = {"n": cfg.fluid.n, "n_particles": int(dispersed.n), "fluid_steps_to_t_end": n_steps,
+                 "t_end": cfg.time.t_end, "threads": fluid.solver.threads, "states": {}}
+    for mode in ("one-way", "two-way"):
+        key = mode.replace("-", "_")
+        per_state = {}
+        for name, st in states.items():
+            r = _time_state(cfg, fluid.solver, st.copy(), fluid_state, mode, steps, warmup)
+            r["projected_hours"] = r["step_s"] * n_steps / 3600
+            per_state[name] = r
+        out["states"][key] = per_state
+        out[f"projected_hours_{key}"] = float(np.mean([r["projected_hours"] for r in per_state.values()]))
+    split = out["states"]["two_way"]["agglomerated"]["split_s"]
+    out["split"] = split
+    out["largest_term"] = max(split, key=split.get)
+    return out

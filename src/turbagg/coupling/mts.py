@@ -1,0 +1,196 @@
+"""Kernels of the multiple-time-step loop (:mod:`.stepper`): which particles take collision
+sub-steps, whether the neighbour list still covers the look-ahead, and the grid fields the fluid
+forces need.  Each numba kernel has a NumPy twin of the same expressions here (``*_reference``)
+and a test that they agree (tests/unit/test_coupling_stepper.py).
+
+Sub-step selection (physics.md section 3, after Marshall 2009)
+----------------------------------------------------------------
+Over one particle step ``dt_p`` the fluid force ``F_F`` of each particle is held fixed, so a
+particle without contacts moves exactly ``x + v dt_p + a dt_p^2 / 2`` (``a = F_F / m``; velocity
+Verlet integrates a constant acceleration exactly, whatever the number of sub-steps).  A listed
+pair (i, j) is *active* for the step when it is bonded (a JKR contact, including the necking
+range of negative overlap down to separation) or when its surface gap
+``h_ij = |x_j - x_i| - r_i - r_j`` (minimum image) could close within the step::
+
+    h_ij < c_s (|v_i - v_j| + |a_i - a_j| dt_p / 2) dt_p + delta_sep          (margin m_ij)
+
+``delta_sep`` is the law's JKR separation gap (0 without adhesion) and ``c_s`` a safety factor
+(default 2) on the kinematic bound: for two free particles ``c_s = 1`` is already an exact bound,
+the factor covers a particle of a cluster whose velocity the contacts change within the step.
+The particles taking ``n_c`` collision sub-steps are the endpoints of active pairs.  That set is
+closed: it is the union of the connected components of the active-pair graph, i.e. every
+particle of a contact cluster together with anything about to hit it (so the DEM never sees a
+contact between a sub-stepped and a frozen particle).  The others have no contact and none can
+start within the step: they take one step of ``dt_p``.
+
+Only listed pairs are examined, so the list must hold every pair that could meet the criterion.
+A pair missing from the list had a gap of at least ``gap + skin`` when the list was built; after
+displacements ``d_i`` since then and look-ahead reaches ``s_i = c_s (|v_i| + |a_i| dt_p / 2)
+dt_p`` (``|v_i - v_j| <= |v_i| + |v_j|``), it cannot meet the criterion if
+
+    max_i (d_i + s_i) < (gap + skin - delta_sep) / 2                            (list check)
+
+:func:`lookahead` returns both maxima; the stepper rebuilds the list when the check fails.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+# --- sub-step selection --------------------------------------------------------------------------
+@njit(cache=True)
+def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety, mask):
+    """mask[p] = 1 for the endpoints of active pairs, 0 otherwise (module docstring).
+
+    pi, pj (P,) int64 listed pairs;  bonded (P,) float64 history flag (nonzero = bonded);
+    x, v, accel (N, 3);  radius (N,);  mask (N,) uint8, overwritten.  Returns the number of
+    active pairs.  Serial: a few ns per pair, and no two writes can race.
+    """
+    for p in range(mask.shape[0]):
+        mask[p] = 0
+    n_active = 0
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        active = bonded[k] != 0.0
+        if not active:
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            d0 -= box * math.floor(d0 / box + 0.5)
+            d1 -= box * math.floor(d1 / box + 0.5)
+            d2 -= box * math.floor(d2 / box + 0.5)
+            gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[i] - radius[j]
+            w0 = v[i, 0] - v[j, 0]
+            w1 = v[i, 1] - v[j, 1]
+            w2 = v[i, 2] - v[j, 2]
+            b0 = accel[i, 0] - accel[j, 0]
+            b1 = accel[i, 1] - accel[j, 1]
+            b2 = accel[i, 2] - accel[j, 2]
+            vr = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            ar = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+            margin = safety * (vr + 0.5 * ar * dt_p) * dt_p + delta_sep
+            active = gap < margin
+        if active:
+            mask[i] = 1
+            mask[j] = 1
+            n_active += 1
+    return n_active
+
+
+def substep_mask_reference(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety):
+    """NumPy twin of :func:`substep_mask`: returns (mask (N,) uint8, number of active pairs)."""
+    d = x[pj] - x[pi]
+    d -= box * np.floor(d / box + 0.5)
+    gap = np.sqrt((d * d).sum(axis=1)) - radius[pi] - radius[pj]
+    vr = np.sqrt(((v[pi] - v[pj]) ** 2).sum(axis=1))
+    ar = np.sqrt(((accel[pi] - accel[pj]) ** 2).sum(axis=1))
+    margin = safety * (vr + 0.5 * ar * dt_p) * dt_p + delta_sep
+    active = (bonded != 0.0) | (gap < margin)
+    mask = np.zeros(x.shape[0], dtype=np.uint8)
+    mask[pi[active]] = 1
+    mask[pj[active]] = 1
+    return mask, int(active.sum())
+
+
+@njit(cache=True, parallel=True)
+def lookahead(x, x_ref, v, accel, box, dt_p, safety):
+    """(max_i (d_i + s_i), max_i s_i): displacement since the list build plus look-ahead reach
+    ``s_i = safety (|v_i| + |a_i| dt_p / 2) dt_p`` (module docstring, list check)."""
+    tot = 0.0
+    reach = 0.0
+    for p in prange(x.shape[0]):
+        d0 = x[p, 0] - x_ref[p, 0]
+        d1 = x[p, 1] - x_ref[p, 1]
+        d2 = x[p, 2] - x_ref[p, 2]
+        d0 -= box * math.floor(d0 / box + 0.5)
+        d1 -= box * math.floor(d1 / box + 0.5)
+        d2 -= box * math.floor(d2 / box + 0.5)
+        vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
+        am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
+                       + accel[p, 2] * accel[p, 2])
+        s = safety * (vm + 0.5 * am * dt_p) * dt_p
+        reach = max(reach, s)
+        tot = max(tot, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + s)
+    return tot, reach
+
+
+def lookahead_reference(x, x_ref, v, accel, box, dt_p, safety):
+    """NumPy twin of :func:`lookahead`."""
+    d = x - x_ref
+    d -= box * np.floor(d / box + 0.5)
+    s = safety * (np.sqrt((v * v).sum(axis=1))
+                  + 0.5 * np.sqrt((accel * accel).sum(axis=1)) * dt_p) * dt_p
+    if x.shape[0] == 0:
+        return 0.0, 0.0
+    return float((np.sqrt((d * d).sum(axis=1)) + s).max()), float(s.max())
+
+
+# --- grid fields for the fluid forces -------------------------------------------------------------
+def wavenumbers(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """1-D integer wavenumbers (float64) of the (N, N, N//2+1) half spectrum along x, y, z with
+    the Nyquist entries set to 0 (their derivatives are not real fields), as in
+    :mod:`turbagg.coupling.interpolation`."""
+    k = np.fft.fftfreq(n) * n
+    k[n // 2] = 0.0
+    kz = np.arange(n // 2 + 1, dtype=np.float64)
+    kz[n // 2] = 0.0
+    return k.copy(), k.copy(), kz
+
+
+@njit(cache=True, parallel=True)
+def spectral_component(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, comp, out):
+    """out = spectrum of field ``comp`` of [u; omega] from u_hat (3, N, N, N//2+1), on the
+    retained modes ``keep_x[i] and keep_y[j] and l < nz_keep`` (0 on the other modes with
+    ``l < nz_end``; entries ``l >= nz_end`` are not written, see the pruned transforms of
+    turbagg.fluid.fft).  comp 0-2: the velocity u_hat[comp]; 3-5: the vorticity
+    omega_hat = i k x u_hat, written ``1j * (k_a u_b - k_b u_a)`` as in
+    ``interpolation.velocity_vorticity_fields``."""
+    n0, n1 = out.shape[0], out.shape[1]
+    for i in prange(n0):
+        for j in range(n1):
+            if keep_x[i] and keep_y[j]:
+                for l in range(nz_keep):
+                    if comp < 3:
+                        out[i, j, l] = u_hat[comp, i, j, l]
+                    elif comp == 3:
+                        out[i, j, l] = 1j * (ky[j] * u_hat[2, i, j, l]
+                                             - kz[l] * u_hat[1, i, j, l])
+                    elif comp == 4:
+                        out[i, j, l] = 1j * (kz[l] * u_hat[0, i, j, l]
+                                             - kx[i] * u_hat[2, i, j, l])
+                    else:
+                        out[i, j, l] = 1j * (kx[i] * u_hat[1, i, j, l]
+                                             - ky[j] * u_hat[0, i, j, l])
+                for l in range(nz_keep, nz_end):
+                    out[i, j, l] = 0
+            else:
+                for l in range(nz_end):
+                    out[i, j, l] = 0
+
+
+@njit(cache=True, parallel=True)
+def store_component(phys, fields_nm, comp):
+    """fields_nm[i, j, l, comp] = phys[i, j, l]: one real field into node-major storage
+    (N, N, N, c), the layout the interpolation gather reads fastest."""
+    n0, n1, n2 = phys.shape
+    for i in prange(n0):
+        for j in range(n1):
+            for l in range(n2):
+                fields_nm[i, j, l, comp] = phys[i, j, l]
+
+
+@njit(cache=True, parallel=True)
+def store_pair(phys_a, phys_b, fields_nm, comp):
+    """fields_nm[..., comp] = phys_a and fields_nm[..., comp + 1] = phys_b in one pass (two
+    neighbouring entries of each node share a cache line: half the write traffic of two
+    :func:`store_component` calls)."""
+    n0, n1, n2 = phys_a.shape
+    for i in prange(n0):
+        for j in range(n1):
+            for l in range(n2):
+                fields_nm[i, j, l, comp] = phys_a[i, j, l]
+                fields_nm[i, j, l, comp + 1] = phys_b[i, j, l]

@@ -1,0 +1,123 @@
+"""Coupled runs from the command line: exact momentum exchange, one-way leaves the fluid
+untouched, bit-for-bit resume, the particle-size warning and the automatic spin-up."""
+import h5py
+import numpy as np
+import pytest
+
+from turbagg.cli import main
+
+TINY_COUPLED = """
+description = "tiny coupled run"
+[fluid]
+n = 16
+nu = 0.02
+dt = 0.01
+init = "random"
+seed = 2
+init_energy = 0.1
+init_k_peak = 2.0
+[forcing]
+power = 0.01
+k_f = 2.5
+[particles]
+layout = "lattice"
+n_per_side = 6
+radius = 0.1
+density = 10.0
+[contact]
+surface_energy = 0.5
+[coupling]
+mode = "two-way"
+[time]
+t_end = 0.2
+particle_substeps = 5
+collision_substeps = 10
+[output]
+interval = 0.05
+spectrum_interval = 0.1
+snapshot_interval = 0.1
+checkpoint_interval = 0.1
+progress = false
+"""
+
+
+@pytest.fixture
+def coupled_case(tmp_path):
+    p = tmp_path / "coupled.toml"
+    p.write_text(TINY_COUPLED)
+    return p
+
+
+def _datasets(path):
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda n, o: out.__setitem__(n, o[...]) if isinstance(o, h5py.Dataset) else None)
+    return out
+
+
+def test_two_way_conserves_total_momentum(coupled_case, tmp_path):
+    run = tmp_path / "run"
+    assert main(["run", str(coupled_case), "--out", str(run), "--quiet"]) == 0
+    d = _datasets(run / "run.h5")
+    total = d["timeseries/momentum_fluid"] + d["timeseries/momentum_particles"]
+    scale = np.abs(d["timeseries/momentum_particles"]).max() + np.abs(d["timeseries/momentum_fluid"]).max()
+    # the fluid receives exactly minus the particles' impulse every step (physics.md §3)
+    assert np.abs(total - total[0]).max() <= 1e-12 * scale
+    assert np.abs(d["timeseries/momentum_fluid"] - d["timeseries/momentum_fluid"][0]).max() > 1e-6 * scale
+    for name in ("u_fluid", "vorticity_fluid", "strain_rate", "slip", "agglomerate_id"):
+        assert f"snapshots/000002/{name}" in d
+    assert d["snapshots/000002/u_fluid"].shape == (216, 3)
+
+
+def test_one_way_fluid_is_bit_for_bit_particle_free(coupled_case, tmp_path):
+    one, free = tmp_path / "one", tmp_path / "free"
+    assert main(["run", str(coupled_case), "--out", str(one), "--quiet", "--set", "coupling.mode='one-way'"]) == 0
+    fluid_only = tmp_path / "fluid.toml"
+    fluid_only.write_text(TINY_COUPLED.split("[particles]")[0] + "[time]\nt_end = 0.2\n[output]"
+                          + TINY_COUPLED.split("[output]")[1])
+    assert main(["run", str(fluid_only), "--out", str(free), "--quiet"]) == 0
+    a, b = _datasets(one / "checkpoint.h5"), _datasets(free / "checkpoint.h5")
+    assert np.array_equal(a["fluid/u_hat"], b["fluid/u_hat"])
+    assert np.array_equal(a["fluid/rhs_prev"], b["fluid/rhs_prev"])
+    ra, rb = _datasets(one / "run.h5"), _datasets(free / "run.h5")
+    for k in ("timeseries/q", "timeseries/epsilon", "spectra/e"):
+        assert np.array_equal(ra[k], rb[k]), k
+
+
+def test_coupled_resume_is_bit_for_bit(coupled_case, tmp_path):
+    full, split = tmp_path / "full", tmp_path / "split"
+    assert main(["run", str(coupled_case), "--out", str(full), "--quiet"]) == 0
+    assert main(["run", str(coupled_case), "--out", str(split), "--quiet", "--set", "time.t_end=0.1"]) == 0
+    assert main(["run", "--resume", str(split), "--quiet", "--set", "time.t_end=0.2"]) == 0
+    a, b = _datasets(full / "checkpoint.h5"), _datasets(split / "checkpoint.h5")
+    for ck in (a, b):  # the neighbour list is rebuilt on resume: compare pairs that have a history
+        hist, keys = ck.pop("particles/history"), ck.pop("particles/history_keys")
+        live = np.any(hist != 0, axis=1)
+        ck["live_keys"], ck["live_hist"] = keys[live], hist[live]
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    ra, rb = _datasets(full / "run.h5"), _datasets(split / "run.h5")
+    assert ra.keys() == rb.keys()
+    for k in ra:
+        assert np.array_equal(ra[k], rb[k], equal_nan=True), k
+
+
+def test_large_particles_warn_naming_the_field(coupled_case, tmp_path):
+    with pytest.warns(UserWarning, match="particles.radius"):
+        main(["run", str(coupled_case), "--out", str(tmp_path / "run"), "--quiet", "--set", "particles.radius=0.45",
+              "--set", "particles.n_per_side=3", "--set", "time.t_end=0.01"])
+
+
+def test_missing_spinup_checkpoint_spins_up_and_says_so(coupled_case, tmp_path, capsys):
+    run = tmp_path / "run"
+    missing = tmp_path / "nowhere" / "checkpoint.h5"
+    assert main(["run", str(coupled_case), "--out", str(run), "--quiet", "--set", f"fluid.init='{missing}'",
+                 "--set", "fluid.dt=0.05", "--set", "time.t_end=0.05",
+                 "--set", "time.particle_substeps=10", "--set", "time.collision_substeps=30"]) == 0
+    err = capsys.readouterr().err
+    assert "not found" in err and "spinning up the fluid without particles for t = 40" in err
+    with h5py.File(run / "run.h5", "r") as f:
+        q0 = f["timeseries/q"][0]
+    # 40 time units of forcing at P = 0.01 move q far from the initial 0.1
+    assert abs(q0 - 0.1) > 0.01
