@@ -182,6 +182,8 @@ def cmd_bench(args) -> int:
                 split = ", ".join(f"{k} {v:.3f}" for k, v in r["split_s"].items())
                 print(f"  {mode:8s} {name:12s} {r['step_s']:.3f} s/step (sub-stepped {r['substepped_fraction']:.2f}; "
                       f"{split}) -> {r['projected_hours']:.1f} h")
+        print(f"multiple time stepping vs uniform dt_c (dispersed, two-way): "
+              f"{res['uniform_dt_c_dispersed_two_way']['step_s']:.3f} s/step -> speed-up {res['mts_speedup_dispersed']:.1f}x")
         print(f"projected hours: one-way {res['projected_hours_one_way']:.1f}, "
               f"two-way {res['projected_hours_two_way']:.1f}; largest term: {res['largest_term']}")
         _write_json(args.json, res)

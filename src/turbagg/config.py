@@ -189,6 +189,10 @@ class OutputConfig(_Section):
     interval: float = Field(0.1, gt=0, description="Simulated time between timeseries samples.")
     spectrum_interval: float = Field(1.0, gt=0, description="Simulated time between energy spectra.")
     snapshot_interval: float = Field(1.0, gt=0, description="Simulated time between particle snapshots.")
+    field_interval: float = Field(
+        25.0, gt=0, description="Simulated time between fluid velocity fields in fields.h5 (for ParaView via "
+        "run.xdmf; (N,N,N,3) float32, 25 MB each at 128³)."
+    )
     checkpoint_interval: float = Field(10.0, gt=0, description="Simulated time between checkpoints.")
     checkpoint_wall: float = Field(600.0, gt=0, description="Wall-clock seconds between checkpoints.")
     average_from: float = Field(0.0, ge=0, description="Start of the averaging window of summary.json.")
@@ -199,6 +203,7 @@ class RunConfig(_Section):
     """A whole run. Sections absent from the file take their defaults; ``particles`` and
     ``contact`` are absent for a fluid-only run."""
 
+    name: str = Field("", description="Case name (default: the preset or file name); used in legends.")
     description: str = Field("", description="One-line description (shown by `turbagg cases`).")
     fluid: FluidConfig = Field(default_factory=FluidConfig)
     forcing: ForcingConfig = Field(default_factory=ForcingConfig)
@@ -335,6 +340,7 @@ def load_raw(name_or_file: str | Path) -> tuple[dict[str, Any], str]:
 def load_config(name_or_file: str | Path, overrides: list[str] | None = None) -> RunConfig:
     """Load a preset or TOML file, apply ``--set`` overrides, and validate the result."""
     data, source = load_raw(name_or_file)
+    data.setdefault("name", Path(source).stem)
     data = apply_overrides(data, parse_overrides(overrides))
     return validate_config(data, source)
 

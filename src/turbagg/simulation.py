@@ -22,7 +22,8 @@ import numpy as np
 
 from turbagg.config import ConfigError, RunConfig, config_from_toml_text, to_toml
 from turbagg.io.checkpoint import read_checkpoint, write_checkpoint
-from turbagg.io.h5 import RunWriter, read_timeseries
+from turbagg.io.h5 import FieldWriter, RunWriter, read_timeseries
+from turbagg.io.xdmf import write_xdmf
 from turbagg.io.provenance import provenance_attrs
 from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
 from turbagg.dem_part import DEM_SERIES, DEMPart
@@ -225,8 +226,11 @@ class Simulation:
         attrs = provenance_attrs(text)
         (self.out / "config.toml").write_text(text)
         writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
+        self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append) if self.fluid else None
         if self.append:
-            writer.truncate_after(self.step * self.dt)
+            writer.truncate_after(self.t)
+            if self._fields is not None:
+                self._fields.truncate_after(self.t)
         return self._loop(writer, attrs)
 
     def _loop(self, writer: RunWriter, attrs: dict[str, str]) -> dict[str, Any]:
@@ -234,6 +238,7 @@ class Simulation:
         every_ts = StepSchedule(steps_for(cfg.output.interval, dt))
         every_spec = StepSchedule(steps_for(cfg.output.spectrum_interval, dt))
         every_snap = StepSchedule(steps_for(cfg.output.snapshot_interval, dt))
+        self._every_field = StepSchedule(steps_for(cfg.output.field_interval, dt))
         every_ckpt = StepSchedule(steps_for(cfg.output.checkpoint_interval, dt))
         wall_ckpt = WallSchedule(cfg.output.checkpoint_wall)
         clock = _Clock()
@@ -338,6 +343,14 @@ class Simulation:
             if self.coupled is not None:
                 snap.update(self.coupled.snapshot(self.state))
             writer.write_snapshot(self.t, snap)
+            sidecar = True
+        else:
+            sidecar = False
+        if self._fields is not None and (force or last or self._every_field.due(self.step)):
+            self._fields.write(self.t, self.fluid.solver.velocity(self.state))
+            sidecar = True
+        if sidecar:
+            write_xdmf(self.out)
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
         arrays: dict[str, np.ndarray] = {}

@@ -121,3 +121,32 @@ def test_missing_spinup_checkpoint_spins_up_and_says_so(coupled_case, tmp_path, 
         q0 = f["timeseries/q"][0]
     # 40 time units of forcing at P = 0.01 move q far from the initial 0.1
     assert abs(q0 - 0.1) > 0.01
+
+
+def test_xdmf_sidecar_references_existing_datasets(coupled_case, tmp_path):
+    """run.xdmf describes every particle snapshot and fluid field; each HDF5 reference in it
+    names a dataset of the stated shape (what ParaView's XDMF reader resolves)."""
+    import xml.etree.ElementTree as ET
+
+    run = tmp_path / "run"
+    assert main(["run", str(coupled_case), "--out", str(run), "--quiet", "--set", "output.field_interval=0.1"]) == 0
+    root = ET.parse(run / "run.xdmf").getroot()
+    collections = {g.get("Name"): g for g in root.iter("Grid") if g.get("GridType") == "Collection"}
+    assert set(collections) == {"particles", "fluid"}
+    assert len(collections["particles"].findall("Grid")) == 3  # t = 0, 0.1, 0.2
+    assert len(collections["fluid"].findall("Grid")) == 3
+    n_items = 0
+    for item in root.iter("DataItem"):
+        if item.get("Format") != "HDF":
+            continue
+        fname, path = item.text.strip().split(":", 1)
+        dims = tuple(int(v) for v in item.get("Dimensions").split())
+        with h5py.File(run / fname, "r") as f:
+            assert f[path].shape == dims, path
+        n_items += 1
+    assert n_items > 20
+    with h5py.File(run / "fields.h5", "r") as f, h5py.File(run / "checkpoint.h5", "r") as ck:
+        u = f["fields/000002/u"][...]
+        assert u.shape == (16, 16, 16, 3)
+        # the stored field is the final velocity: its mean is the k = 0 mode of the checkpoint
+        np.testing.assert_allclose(u.reshape(-1, 3).mean(axis=0), ck["fluid/u_hat"][:, 0, 0, 0].real, atol=1e-6)

@@ -11,6 +11,8 @@ Two particle states are timed with the case's own fluid, particles and contact l
 
 The fluid is the spin-up checkpoint named by ``fluid.init`` when it exists, else the random
 initial field (the cost of a step does not depend on the flow).
+The multiple-time-step speed-up is measured on the dispersed state against the same step with
+every particle taking the collision sub-steps (uniform Δt_c).
 The projection multiplies the median time of a fluid step by the number of fluid steps to
 ``time.t_end``; ``projected_hours_*`` use the mean of the two states (the paper's runs start
 dispersed and end agglomerated), and the per-state projections are reported too.
@@ -48,7 +50,7 @@ def agglomerated_state(n_particles: int, radius: float, density: float, delta_c:
     return validate_state(st, overlap_tol=max(3.0 * delta_c / radius, 1e-3))
 
 
-def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup):
+def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substepping="adaptive"):
     from turbagg.coupling.stepper import CoupledStepper
     from turbagg.dem_part import contact_models, material_from_config
     from turbagg.particles.system import DEMSystem
@@ -59,7 +61,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup):
     stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
                              collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
                              kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
-                             phi_radius_factor=c.phi_radius)
+                             phi_radius_factor=c.phi_radius, substepping=substepping)
     fs = fluid_state.copy()
     stepper.init_particles_from_fluid(fs)
     for _ in range(warmup):
@@ -103,6 +105,12 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1) -> dict:
             per_state[name] = r
         out["states"][key] = per_state
         out[f"projected_hours_{key}"] = float(np.mean([r["projected_hours"] for r in per_state.values()]))
+    # the multiple-time-step speed-up: the dispersed state with every particle taking the
+    # collision sub-steps (uniform Δt_c, the reference of tests/validation/test_coupling_mts.py)
+    uniform = _time_state(cfg, fluid.solver, states["dispersed"].copy(), fluid_state, "two-way", steps, warmup,
+                          substepping="all")
+    out["uniform_dt_c_dispersed_two_way"] = uniform
+    out["mts_speedup_dispersed"] = uniform["step_s"] / out["states"]["two_way"]["dispersed"]["step_s"]
     split = out["states"]["two_way"]["agglomerated"]["split_s"]
     out["split"] = split
     out["largest_term"] = max(split, key=split.get)

@@ -129,3 +129,33 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     """All timeseries datasets of a run file, by name."""
     with h5py.File(path, "r") as f:
         return {k: ds[...] for k, ds in f["timeseries"].items()}
+
+
+class FieldWriter:
+    """``fields.h5``: the fluid velocity on the grid at chosen times, for visualisation
+    (``fields/<index>/u`` as (N, N, N, 3) float32, node (i, j, k) at (i, j, k)·2π/N; attribute
+    ``t``), opened per write like :class:`RunWriter`. Described for ParaView by ``run.xdmf``."""
+
+    def __init__(self, path: str | Path, attrs: Mapping[str, str], append: bool = False):
+        self.path = Path(path)
+        with h5py.File(self.path, "a" if append and self.path.is_file() else "w", track_order=True) as f:
+            for k, v in attrs.items():
+                f.attrs[k] = v
+            _group(f, "fields")
+
+    def write(self, t: float, u: np.ndarray) -> str:
+        """Store the physical velocity ``u`` (3, N, N, N) at time ``t``."""
+        with h5py.File(self.path, "a") as f:
+            g = _group(f, "fields")
+            name = f"{len(g):06d}"
+            s = g.create_group(name)
+            s.attrs["t"] = float(t)
+            s.create_dataset("u", data=np.ascontiguousarray(np.moveaxis(u, 0, -1), dtype=np.float32))
+        return name
+
+    def truncate_after(self, t: float, tol: float = 1e-9) -> None:
+        with h5py.File(self.path, "a") as f:
+            g = _group(f, "fields")
+            for name in list(g):
+                if g[name].attrs["t"] > t + tol:
+                    del g[name]

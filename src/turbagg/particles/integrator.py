@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from .contacts import check_scales, rebuild, update_list
+from .contact.compose import gather_one
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -68,28 +69,9 @@ def gather_kick(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, fo
     """compose.gather followed by :func:`kick`, fused into one pass over the particles."""
     h = 0.5 * dt
     for p in numba.prange(force.shape[0]):
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
+        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         if active[p] != 0:
-            for k in range(row_ptr[p], row_ptr[p + 1]):
-                f0 += f_pair[k, 0]
-                f1 += f_pair[k, 1]
-                f2 += f_pair[k, 2]
-                t0 += ti_pair[k, 0]
-                t1 += ti_pair[k, 1]
-                t2 += ti_pair[k, 2]
-            for q in range(col_ptr[p], col_ptr[p + 1]):
-                k = col_pair[q]
-                f0 -= f_pair[k, 0]
-                f1 -= f_pair[k, 1]
-                f2 -= f_pair[k, 2]
-                t0 += tj_pair[k, 0]
-                t1 += tj_pair[k, 1]
-                t2 += tj_pair[k, 2]
+            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
             v[p, 0] += h * (f0 + f_ext[p, 0]) * inv_m[p]
             v[p, 1] += h * (f1 + f_ext[p, 1]) * inv_m[p]
             v[p, 2] += h * (f2 + f_ext[p, 2]) * inv_m[p]
@@ -117,28 +99,10 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
     h = 0.5 * dt
     m2 = 0.0
     for p in numba.prange(force.shape[0]):
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
         if active[p] != 0:
-            for k in range(row_ptr[p], row_ptr[p + 1]):
-                f0 += f_pair[k, 0]
-                f1 += f_pair[k, 1]
-                f2 += f_pair[k, 2]
-                t0 += ti_pair[k, 0]
-                t1 += ti_pair[k, 1]
-                t2 += ti_pair[k, 2]
-            for q in range(col_ptr[p], col_ptr[p + 1]):
-                k = col_pair[q]
-                f0 -= f_pair[k, 0]
-                f1 -= f_pair[k, 1]
-                f2 -= f_pair[k, 2]
-                t0 += tj_pair[k, 0]
-                t1 += tj_pair[k, 1]
-                t2 += tj_pair[k, 2]
+            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+        else:
+            f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
         force[p, 1] = f1
         force[p, 2] = f2

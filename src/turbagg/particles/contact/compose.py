@@ -201,6 +201,35 @@ def make_pair_loop(pair_scaled, cached):
     return pair_loop
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair):
+    """Force and torque sums (f0, f1, f2, t0, t1, t2) of particle p over its pairs, in the fixed
+    CSR order: first its pairs as i (row_ptr), then its pairs as j (col_pair; force reversed,
+    its own torque tj). Shared by :func:`gather` and the fused integrator passes."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for k in range(row_ptr[p], row_ptr[p + 1]):
+        f0 += f_pair[k, 0]
+        f1 += f_pair[k, 1]
+        f2 += f_pair[k, 2]
+        t0 += ti_pair[k, 0]
+        t1 += ti_pair[k, 1]
+        t2 += ti_pair[k, 2]
+    for q in range(col_ptr[p], col_ptr[p + 1]):
+        k = col_pair[q]
+        f0 -= f_pair[k, 0]
+        f1 -= f_pair[k, 1]
+        f2 -= f_pair[k, 2]
+        t0 += tj_pair[k, 0]
+        t1 += tj_pair[k, 1]
+        t2 += tj_pair[k, 2]
+    return f0, f1, f2, t0, t1, t2
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def gather(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force, torque):
     """Per-particle sum of the pair results (CSR gather, fixed order: bit-identical for any
@@ -208,28 +237,10 @@ def gather(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force, 
     row_ptr[p]:row_ptr[p+1]; its pairs as j are col_pair[col_ptr[p]:col_ptr[p+1]].
     Inactive particles get zero."""
     for p in numba.prange(force.shape[0]):
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
         if active[p] != 0:
-            for k in range(row_ptr[p], row_ptr[p + 1]):
-                f0 += f_pair[k, 0]
-                f1 += f_pair[k, 1]
-                f2 += f_pair[k, 2]
-                t0 += ti_pair[k, 0]
-                t1 += ti_pair[k, 1]
-                t2 += ti_pair[k, 2]
-            for q in range(col_ptr[p], col_ptr[p + 1]):
-                k = col_pair[q]
-                f0 -= f_pair[k, 0]
-                f1 -= f_pair[k, 1]
-                f2 -= f_pair[k, 2]
-                t0 += tj_pair[k, 0]
-                t1 += tj_pair[k, 1]
-                t2 += tj_pair[k, 2]
+            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+        else:
+            f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
         force[p, 1] = f1
         force[p, 2] = f2
