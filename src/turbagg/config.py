@@ -122,7 +122,14 @@ class ContactConfig(_Section):
     damping: Literal["none", "tsuji"] = Field("tsuji", description="Normal dissipation model.")
     sliding: Literal["none", "marshall"] = Field("marshall", description="Sliding resistance model.")
     rolling: Literal["none", "marshall"] = Field("marshall", description="Rolling resistance model.")
-    twisting: Literal["none", "marshall"] = Field("marshall", description="Twisting resistance model.")
+    twisting: Literal["none", "marshall", "marshall_mindlin"] = Field(
+        "marshall", description="Twisting resistance model; marshall_mindlin uses the 13 % lower Mindlin-traction "
+        "limit 3πa F_s,crit/16 instead of (2/3)a F_s,crit (physics.md §2.2, unconfirmed)."
+    )
+    lever_arm: Literal["contact_point", "radius"] = Field(
+        "contact_point", description="Lever arm of the tangential force: d·r_i/(r_i+r_j) to the contact point "
+        "(default; conserves angular momentum exactly) or r_i as physics.md writes it (differs by O(δ/r))."
+    )
     young_modulus: float | None = Field(
         None, gt=0, description="Particle Young's modulus E_p; default 1.82e6, i.e. effective modulus "
         "E = E_p/(2(1−σ²)) ≈ 1e6 (physics.md §2.2). Give either this and surface_energy, or el and ad."

@@ -103,7 +103,8 @@ class DEMPart:
         state = self._restore_state(checkpoint) if checkpoint is not None else self._initial_state()
         try:
             self.system = DEMSystem(
-                state, material, models=contact_models(cfg), jkr_break=cfg.contact.jkr_break, dt=self.dt_c,
+                state, material, models=contact_models(cfg), jkr_break=cfg.contact.jkr_break,
+                lever_arm=cfg.contact.lever_arm, dt=self.dt_c,
                 v_impact=cfg.contact.impact_velocity, overlap_tol=None if checkpoint is not None else 5e-3,
             )
         except ValueError as err:

@@ -56,6 +56,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     from turbagg.particles.system import DEMSystem
 
     dem = DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=cfg.contact.jkr_break,
+                    lever_arm=cfg.contact.lever_arm,
                     overlap_tol=None)
     c = cfg.coupling
     stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
