@@ -136,9 +136,18 @@ def cmd_plot(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from turbagg.study import DEMO, run_study
+    args.name = "demo"
+    return cmd_study(args)
 
-    res = run_study(DEMO, args.out, progress=False if args.quiet else None)
+
+def cmd_study(args) -> int:
+    from turbagg.study import STUDIES, run_study
+
+    if args.name not in STUDIES:
+        raise ConfigError(f"unknown study {args.name!r}; studies: {', '.join(STUDIES)}")
+    out = args.out or f"runs/{'demo' if args.name == 'demo' else 'study'}"
+    args.out = out
+    res = run_study(STUDIES[args.name], out, progress=False if args.quiet else None)
     if res["interrupted"]:
         print(f"interrupted; run the same command again to continue ({args.out})")
         return 130
@@ -202,6 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("study", help="run a whole study (resumable): 'reduced' is the reduced-scale reproduction")
+    s.add_argument("name", help="study name: demo | reduced")
+    s.add_argument("--out", default=None, help="output folder (default runs/study)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_study)
 
     s = sub.add_parser("cases", help="list the shipped presets")
     s.set_defaults(func=cmd_cases)

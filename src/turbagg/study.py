@@ -1,8 +1,9 @@
 """Several runs as one resumable job: run each (skipping finished runs, resuming interrupted
 ones from their checkpoints), analyse each, then draw the paper's figures of all together.
 
-Used by ``turbagg demo`` (the demo preset with one-way and two-way coupling); a study is just a
-list of :class:`StudyRun` entries.
+Used by ``turbagg demo`` and ``turbagg study NAME``; a study is a list of :class:`StudyRun`
+entries (:data:`STUDIES`). An entry's overrides may contain ``{out}``, replaced by the study's
+output folder (so a case can start from the spin-up checkpoint the same study wrote).
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["StudyRun", "run_study", "DEMO"]
+__all__ = ["StudyRun", "run_study", "DEMO", "REDUCED", "STUDIES"]
 
 
 @dataclass(frozen=True)
@@ -29,10 +30,26 @@ DEMO = (
     StudyRun("two-way", "demo", ("coupling.mode=two-way",)),
 )
 
+#: The reduced-scale reproduction (docs/reproduction.md): the 48³ spin-up, then case 2 and the
+#: adhesion sweep (cases 9, 10, 11, 12), each with one-way and two-way coupling.
+REDUCED = (StudyRun("hit48", "study-hit48"),) + tuple(
+    StudyRun(f"case{c}-{mode}", f"study-case{c}",
+             (f"coupling.mode={mode}", "fluid.init='{out}/hit48/checkpoint.h5'"))
+    for c in (2, 9, 10, 11, 12) for mode in ("one-way", "two-way")
+)
+
+STUDIES = {"demo": DEMO, "reduced": REDUCED}
+
 
 def _finished(run_dir: Path) -> bool:
     s = run_dir / "summary.json"
     return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
+
+
+def _has_particles(run_dir: Path) -> bool:
+    import tomllib
+
+    return "particles" in tomllib.loads((run_dir / "config.toml").read_text())
 
 
 def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | None = None) -> dict:
@@ -56,13 +73,15 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
             print(f"[{i}/{len(runs)}] {r.name}: resuming from its checkpoint", file=sys.stderr)
             sim = Simulation.resume(d, progress=progress)
         else:
-            print(f"[{i}/{len(runs)}] {r.name}: {r.case} {' '.join(r.overrides)}", file=sys.stderr)
-            sim = Simulation.create(load_config(r.case, list(r.overrides)), d, overwrite=True, progress=progress)
+            overrides = [o.replace("{out}", str(out)) for o in r.overrides]
+            print(f"[{i}/{len(runs)}] {r.name}: {r.case} {' '.join(overrides)}", file=sys.stderr)
+            sim = Simulation.create(load_config(r.case, overrides), d, overwrite=True, progress=progress)
         summary = sim.run()
         if summary["interrupted"]:
             return {"runs": dirs, "interrupted": True}
-    for d in dirs:
+    particle_runs = [d for d in dirs if _has_particles(d)]
+    for d in particle_runs:
         analyze_run(d)
     figures = out / "figures"
-    written, skipped = plot_all(dirs, figures)
+    written, skipped = plot_all(particle_runs or dirs, figures)
     return {"runs": dirs, "figures": figures, "written": written, "skipped": skipped, "interrupted": False}

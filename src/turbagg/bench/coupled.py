@@ -4,9 +4,9 @@ projected wall time of the whole run for each coupling.
 Two particle states are timed with the case's own fluid, particles and contact law:
 
 * ``dispersed``: the case's initial lattice (no contacts; the start of every run);
-* ``agglomerated``: the same number of particles packed as compact 4×4×4 cubes at the JKR
-  equilibrium overlap (1.211 δ_c, every neighbour pair bonded: 144 contacts per cube), the cubes
-  on a uniform lattice. The paper's agglomerates at t = 87.5 are fractal (d_f ≈ 2.1) and mostly
+* ``agglomerated``: the same number of particles packed as compact cubes (4×4×4 for the paper's
+  36³ particles) at the JKR equilibrium overlap (1.211 δ_c, every neighbour pair bonded), the
+  cubes on a uniform lattice. The paper's agglomerates at t = 87.5 are fractal (d_f ≈ 2.1) and mostly
   smaller; compact cubes are a pessimistic stand-in: all their particles are sub-stepped.
 
 The fluid is the spin-up checkpoint named by ``fluid.init`` when it exists, else the random
@@ -29,20 +29,22 @@ __all__ = ["bench_coupled", "agglomerated_state"]
 
 
 def agglomerated_state(n_particles: int, radius: float, density: float, delta_c: float, box: float):
-    """Compact 4×4×4 cubes of touching particles (overlap 1.211 δ_c) on a cubic lattice."""
+    """Compact m×m×m cubes of touching particles (overlap 1.211 δ_c) on a cubic lattice; m is the
+    divisor of the lattice side n = N^(1/3) closest to 4 (4 for 36³ and 20³, 2 for 14³)."""
     from turbagg.particles.state import ParticleState, validate_state
 
-    per = 64
-    n_cubes = int(round((n_particles / per) ** (1 / 3)))
-    if n_cubes**3 * per != n_particles:
-        raise ValueError(f"{n_particles} particles are not a cube number of 64-particle cubes")
+    side = int(round(n_particles ** (1 / 3)))
+    if side**3 != n_particles:
+        raise ValueError(f"{n_particles} particles are not a cube number")
+    m = min((d for d in range(1, side + 1) if side % d == 0), key=lambda d: (abs(d - 4), -d))
+    n_cubes = side // m
     h = 2 * radius - 1.211 * delta_c
-    g = np.arange(4) * h
+    g = np.arange(m) * h
     cube = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
     spacing = box / n_cubes
-    if spacing < 4 * h + 2 * radius:
+    if spacing < m * h + 2 * radius:
         raise ValueError("cubes would overlap: too many particles for this box")
-    c = (np.arange(n_cubes) + 0.5) * spacing - 1.5 * h
+    c = (np.arange(n_cubes) + 0.5) * spacing - 0.5 * (m - 1) * h
     corners = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1).reshape(-1, 3)
     x = (corners[:, None, :] + cube[None, :, :]).reshape(-1, 3)
     n = len(x)
