@@ -31,6 +31,22 @@ from .contacts import check_scales, rebuild, update_list
 from .contact.compose import gather_one
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def wrap_coordinate(xc, box):
+    """A coordinate wrapped into [0, L) and the number of box lengths removed (the image
+    shift). Round-off can leave xc - s L == L or slightly below 0: clamp strictly inside."""
+    s = 0
+    if xc < 0.0 or xc >= box:
+        sf = math.floor(xc / box)
+        xc -= sf * box
+        if xc >= box:
+            xc = np.nextafter(box, 0.0)
+        elif xc < 0.0:
+            xc = 0.0
+        s = np.int64(sf)
+    return xc, np.int64(s)
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def kick_drift(x, v, omega, image, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt, box):
     h = 0.5 * dt
@@ -40,15 +56,8 @@ def kick_drift(x, v, omega, image, force, torque, f_ext, m_ext, inv_m, inv_i, ac
         for c in range(3):
             v[p, c] += h * (force[p, c] + f_ext[p, c]) * inv_m[p]
             omega[p, c] += h * (torque[p, c] + m_ext[p, c]) * inv_i[p]
-            xc = x[p, c] + dt * v[p, c]
-            if xc < 0.0 or xc >= box:
-                s = math.floor(xc / box)
-                xc -= s * box
-                if xc >= box:  # round-off: keep strictly below L
-                    xc = np.nextafter(box, 0.0)
-                elif xc < 0.0:
-                    xc = 0.0
-                image[p, c] += np.int64(s)
+            xc, s = wrap_coordinate(x[p, c] + dt * v[p, c], box)
+            image[p, c] += s
             x[p, c] = xc
 
 
@@ -147,15 +156,8 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
             dd = 0.0
             for c in range(3):
                 vc = v0 if c == 0 else (v1 if c == 1 else v2)
-                xc = x[p, c] + dt * vc
-                if xc < 0.0 or xc >= box:
-                    s = math.floor(xc / box)
-                    xc -= s * box
-                    if xc >= box:  # round-off: keep strictly below L
-                        xc = np.nextafter(box, 0.0)
-                    elif xc < 0.0:
-                        xc = 0.0
-                    image[p, c] += np.int64(s)
+                xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
+                image[p, c] += s
                 x[p, c] = xc
                 d = xc - x_ref[p, c]
                 d -= box * math.floor(d / box + 0.5)
