@@ -141,13 +141,14 @@ def cmd_demo(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from turbagg.study import STUDIES, run_study
+    from turbagg.study import FIGURES, STUDIES, run_study
 
     if args.name not in STUDIES:
         raise ConfigError(f"unknown study {args.name!r}; studies: {', '.join(STUDIES)}")
     out = args.out or f"runs/{'demo' if args.name == 'demo' else 'study'}"
     args.out = out
-    res = run_study(STUDIES[args.name], out, progress=False if args.quiet else None)
+    res = run_study(STUDIES[args.name], out, progress=False if args.quiet else None,
+                    figures=FIGURES.get(args.name, "figures"))
     if res["interrupted"]:
         print(f"interrupted; run the same command again to continue ({args.out})")
         return 130
@@ -212,8 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_demo)
 
-    s = sub.add_parser("study", help="run a whole study (resumable): 'reduced' is the reduced-scale reproduction")
-    s.add_argument("name", help="study name: demo | reduced")
+    s = sub.add_parser("study", help="run a whole study (resumable): 'reduced' is the reduced-scale reproduction, "
+                       "'spectra' its Stokes-number series (Fig. 2b)")
+    s.add_argument("name", help="study name: demo | reduced | spectra")
     s.add_argument("--out", default=None, help="output folder (default runs/study)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_study)

@@ -12,7 +12,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["StudyRun", "run_study", "DEMO", "REDUCED", "STUDIES"]
+__all__ = ["StudyRun", "run_study", "DEMO", "REDUCED", "SPECTRA", "STUDIES", "FIGURES"]
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,19 @@ REDUCED = (StudyRun("hit48", "study-hit48"),) + tuple(
     for c in (2, 9, 10, 11, 12) for mode in ("one-way", "two-way")
 )
 
-STUDIES = {"demo": DEMO, "reduced": REDUCED}
+#: Figure 2b of the reduced-scale reproduction: cases 1-4 (Ad_0 = 12.3) and 5-8 (no adhesion), the
+#: Stokes-number series, two-way only (the one-way fluid is the particle-free one).  Meant for the
+#: same output folder as :data:`REDUCED`: it shares the spin-up and the two-way case-2 run.
+SPECTRA = (StudyRun("hit48", "study-hit48"),) + tuple(
+    StudyRun(f"case{c}-two-way", f"study-case{c}",
+             ("coupling.mode=two-way", "fluid.init='{out}/hit48/checkpoint.h5'"))
+    for c in (1, 2, 3, 4, 5, 6, 7, 8)
+)
+
+STUDIES = {"demo": DEMO, "reduced": REDUCED, "spectra": SPECTRA}
+
+#: Folder (inside the study's output folder) for each study's figures; default "figures".
+FIGURES = {"spectra": "figures-spectra"}
 
 
 def _finished(run_dir: Path) -> bool:
@@ -52,10 +64,12 @@ def _has_particles(run_dir: Path) -> bool:
     return "particles" in tomllib.loads((run_dir / "config.toml").read_text())
 
 
-def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | None = None) -> dict:
+def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | None = None,
+              figures: str = "figures") -> dict:
     """Run, analyse and plot; returns {"runs": [dirs], "figures": dir, "written": [...],
     "skipped": [...]}. Safe to call again after an interruption: finished runs are kept,
-    interrupted ones continue from their checkpoints."""
+    interrupted ones continue from their checkpoints.  ``figures``: sub-folder of ``out`` for the
+    figures."""
     from turbagg.config import load_config
     from turbagg.plots import plot_all
     from turbagg.postprocess import analyze_run
@@ -82,6 +96,6 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
     particle_runs = [d for d in dirs if _has_particles(d)]
     for d in particle_runs:
         analyze_run(d)
-    figures = out / "figures"
+    figures = out / figures
     written, skipped = plot_all(particle_runs or dirs, figures)
     return {"runs": dirs, "figures": figures, "written": written, "skipped": skipped, "interrupted": False}

@@ -33,3 +33,24 @@ def test_show_matches_table2(case, tmp_path, capsys):
     for key, ref in zip(KEYS, TABLE2[case]):
         # Table 2 is printed to 3 significant figures; 2 % covers that and Table 1's rounding
         assert d[key] == pytest.approx(ref, rel=0.02, abs=1e-12), key
+
+
+STUDY_CASES = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
+
+
+def _show(name, tmp_path):
+    js = tmp_path / f"{name}.json"
+    assert main(["show", name, "--set", "fluid.init=random", "--json", str(js)]) == 0
+    return json.loads(js.read_text())
+
+
+@pytest.mark.parametrize("case", STUDY_CASES)
+def test_study_presets_keep_table2_groups(case, tmp_path, capsys):
+    """The reduced-scale presets (docs/reproduction.md) keep phi_bar, Z and Ad_0 of Table 2, and
+    the ratio St_K / St_K(case 2) (same reduced fluid, so tau_p ratios), within Table 2's 2 %."""
+    d = _show(f"study-case{case}", tmp_path)["case"]
+    ref = dict(zip(KEYS, TABLE2[case]))
+    for key in ("phi_bar", "z", "ad_0"):
+        assert d[key] == pytest.approx(ref[key], rel=0.02, abs=1e-12), key
+    d2 = _show("study-case2", tmp_path)["case"]
+    assert d["st_k"] / d2["st_k"] == pytest.approx(ref["st_k"] / TABLE2[2][3], rel=0.02)
