@@ -14,8 +14,13 @@ initial field (the cost of a step does not depend on the flow).
 The multiple-time-step speed-up is measured on the dispersed state against the same step with
 every particle taking the collision sub-steps (uniform Δt_c).
 The projection multiplies the median time of a fluid step by the number of fluid steps to
-``time.t_end``; ``projected_hours_*`` use the mean of the two states (the paper's runs start
-dispersed and end agglomerated), and the per-state projections are reported too.
+``time.t_end``.  A run goes from the first state to the second, and the cost of a fluid step is
+close to linear in the fraction ``f`` of the particles that take collision sub-steps, so
+``projected_hours_*`` weight the two states by the run's time-mean sub-stepped fraction:
+``(1 - f) dispersed + f agglomerated``.  ``f`` is ``substepped_fraction`` (a number, or the mean
+of the ``substepped_fraction`` timeseries of a finished run with the same phi_bar and St_K, e.g.
+the reduced-scale case 2, via :func:`mean_substepped_fraction`); without it ``f = 1/2``, the plain
+mean of the two states.  The per-state projections are reported too.
 """
 from __future__ import annotations
 
@@ -25,7 +30,22 @@ import numpy as np
 
 from turbagg.coupled_part import TIMING_KEYS
 
-__all__ = ["bench_coupled", "agglomerated_state"]
+__all__ = ["bench_coupled", "agglomerated_state", "mean_substepped_fraction"]
+
+
+def mean_substepped_fraction(run_dir) -> float:
+    """Time mean of the ``substepped_fraction`` timeseries in ``run_dir/run.h5`` (a coupled run)."""
+    from pathlib import Path
+
+    import h5py
+
+    path = Path(run_dir) / "run.h5"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no run output to take the sub-stepped fraction from")
+    with h5py.File(path, "r") as f:
+        if "timeseries/substepped_fraction" not in f:
+            raise ValueError(f"{path}: not a coupled run (no timeseries/substepped_fraction)")
+        return float(np.mean(f["timeseries/substepped_fraction"][:]))
 
 
 def agglomerated_state(n_particles: int, radius: float, density: float, delta_c: float, box: float):
@@ -82,9 +102,13 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
             "contacts": dem.n_bonded()}
 
 
-def bench_coupled(cfg, steps: int = 3, warmup: int = 1) -> dict:
+def bench_coupled(cfg, steps: int = 3, warmup: int = 1, substepped_fraction: float | None = None) -> dict:
     """Time ``steps`` coupled fluid steps (after ``warmup``) of case ``cfg`` per state and
-    coupling; see the module docstring. Returns the JSON record of ``turbagg bench coupled``."""
+    coupling; see the module docstring (``substepped_fraction``: the ``f`` of the projection,
+    None for 1/2). Returns the JSON record of ``turbagg bench coupled``."""
+    f = 0.5 if substepped_fraction is None else float(substepped_fraction)
+    if not 0.0 <= f <= 1.0:
+        raise ValueError(f"substepped_fraction must lie in [0, 1], got {substepped_fraction}")
     from turbagg.dem_part import BOX_LENGTH, DEMPart, material_from_config
     from turbagg.particles.material import stiffest_pair_scales
     from turbagg.simulation import FluidPart
@@ -98,7 +122,10 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1) -> dict:
               "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH)}
     n_steps = int(round(cfg.time.t_end / cfg.fluid.dt))
     out: dict = {"n": cfg.fluid.n, "n_particles": int(dispersed.n), "fluid_steps_to_t_end": n_steps,
-                 "t_end": cfg.time.t_end, "threads": fluid.solver.threads, "states": {}}
+                 "t_end": cfg.time.t_end, "threads": fluid.solver.threads,
+                 "collision_substeps": cfg.time.collision_substeps,
+                 "interpolation": cfg.coupling.interpolation,
+                 "substepped_fraction_assumed": f, "states": {}}
     for mode in ("one-way", "two-way"):
         key = mode.replace("-", "_")
         per_state = {}
@@ -107,7 +134,8 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1) -> dict:
             r["projected_hours"] = r["step_s"] * n_steps / 3600
             per_state[name] = r
         out["states"][key] = per_state
-        out[f"projected_hours_{key}"] = float(np.mean([r["projected_hours"] for r in per_state.values()]))
+        out[f"projected_hours_{key}"] = float((1.0 - f) * per_state["dispersed"]["projected_hours"]
+                                              + f * per_state["agglomerated"]["projected_hours"])
     # the multiple-time-step speed-up: the dispersed state with every particle taking the
     # collision sub-steps (uniform Δt_c, the reference of tests/validation/test_coupling_mts.py)
     uniform = _time_state(cfg, fluid.solver, states["dispersed"].copy(), fluid_state, "two-way", steps, warmup,
