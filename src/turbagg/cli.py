@@ -181,17 +181,19 @@ def cmd_bench(args) -> int:
         _write_json(args.json, res)
         return 0
     if args.what == "coupled":
-        from turbagg.bench.coupled import bench_coupled, mean_substepped_fraction
+        from turbagg.bench.coupled import bench_coupled, substep_profile
         from turbagg.config import load_config
 
-        frac = args.substepped_fraction
+        if args.fraction_from is not None and args.substepped_fraction is not None:
+            raise ConfigError("give --substepped-fraction or --fraction-from, not both")
+        profile = None
         if args.fraction_from is not None:
-            if frac is not None:
-                raise ConfigError("give --substepped-fraction or --fraction-from, not both")
-            frac = mean_substepped_fraction(args.fraction_from)
-        if frac is not None and not 0.0 <= frac <= 1.0:
-            raise ConfigError(f"--substepped-fraction must lie in [0, 1], got {frac}")
-        res = bench_coupled(load_config(args.case, args.set), steps=args.repeats or 3, substepped_fraction=frac)
+            profile = substep_profile(args.fraction_from)
+        elif args.substepped_fraction is not None:
+            if not 0.0 <= args.substepped_fraction <= 1.0:
+                raise ConfigError(f"--substepped-fraction must lie in [0, 1], got {args.substepped_fraction}")
+            profile = {"substepped_fraction": args.substepped_fraction, "source": "--substepped-fraction"}
+        res = bench_coupled(load_config(args.case, args.set), steps=args.repeats or 3, profile=profile)
         print(f"coupled {args.case}: N = {res['n']}^3, {res['n_particles']} particles, "
               f"{res['fluid_steps_to_t_end']} fluid steps to t = {res['t_end']:g}")
         for mode, states in res["states"].items():
@@ -201,7 +203,10 @@ def cmd_bench(args) -> int:
                       f"{split}) -> {r['projected_hours']:.1f} h")
         print(f"multiple time stepping vs uniform dt_c (dispersed, two-way): "
               f"{res['uniform_dt_c_dispersed_two_way']['step_s']:.3f} s/step -> speed-up {res['mts_speedup_dispersed']:.1f}x")
-        print(f"projected hours (sub-stepped fraction {res['substepped_fraction_assumed']:.2f}): "
+        pr = res["projection"]
+        print(f"projection: sub-stepped fraction {pr['substepped_fraction']:.3f}, "
+              f"{pr['bonded_per_substepped']:.2f} bonded contacts per sub-stepped particle ({pr['source']})")
+        print(f"projected hours: "
               f"one-way {res['projected_hours_one_way']:.1f}, "
               f"two-way {res['projected_hours_two_way']:.1f}; largest term: {res['largest_term']}")
         _write_json(args.json, res)
@@ -267,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="coupled: time-mean fraction of sub-stepped particles that weights the two "
                         "states in the projection (default 0.5)")
     s.add_argument("--fraction-from", metavar="RUN_DIR", default=None,
-                   help="coupled: take that fraction from a finished coupled run's timeseries")
+                   help="coupled: take that fraction and the bonded contacts per sub-stepped particle "
+                        "from a finished coupled run's timeseries")
     s.add_argument("--n", type=int, default=128, help="fluid: grid size N")
     s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")

@@ -1,11 +1,13 @@
-"""``turbagg bench coupled`` on a tiny case: the documented keys, the projection that weights the
-two particle states by the sub-stepped fraction, and that fraction read from a finished run."""
+"""``turbagg bench coupled`` on a tiny case: the stand-in states, the projection that weights them
+by the sub-stepped fraction and the bonded contacts per particle, and both read from a finished
+run."""
 import json
 
 import numpy as np
 import pytest
 
-from turbagg.bench.coupled import bench_coupled, mean_substepped_fraction
+from turbagg.bench.coupled import (agglomerated_state, bench_coupled, substep_profile,
+                                   tree_agglomerates_state)
 from turbagg.cli import main
 from turbagg.config import load_config
 
@@ -19,23 +21,52 @@ def tiny(tmp_path):
     return p
 
 
-def test_projection_weights_states_by_substepped_fraction(tiny):
-    f = 0.8
-    r = bench_coupled(load_config(str(tiny)), steps=1, warmup=0, substepped_fraction=f)
-    assert r["substepped_fraction_assumed"] == f
+@pytest.mark.parametrize("make", [agglomerated_state, tree_agglomerates_state])
+def test_stand_in_states_touch_at_the_equilibrium_overlap(make):
+    from scipy.spatial import cKDTree
+
+    r, dc, box = 0.02, 1e-5, 2 * np.pi
+    st = make(36**3, r, 10.0, dc, box)
+    pairs = cKDTree(st.x, boxsize=box).query_pairs(2.2 * r, output_type="ndarray")
+    d = st.x[pairs[:, 1]] - st.x[pairs[:, 0]]
+    d -= box * np.round(d / box)
+    dist = np.linalg.norm(d, axis=1)
+    # every near pair is a contact at 1.211 delta_c overlap (2.2 r: no near misses)
+    assert np.allclose(dist, 2 * r - 1.211 * dc, rtol=0, atol=1e-12)
+    per_particle = len(pairs) / st.n
+    if make is agglomerated_state:  # 4x4x4 cubes: 3 * 4 * 4 * 3 = 144 contacts per 64
+        assert per_particle == 144 / 64
+    else:  # trees: m - 1 contacts per m particles
+        assert per_particle == pytest.approx(63 / 64, abs=1e-12)
+
+
+def test_projection_mixes_states_by_fraction_and_contacts(tiny):
+    f, c = 0.8, 1.2
+    r = bench_coupled(load_config(str(tiny)), steps=1, warmup=0,
+                      profile={"substepped_fraction": f, "bonded_per_substepped": c})
     assert r["collision_substeps"] == 10 and r["fluid_steps_to_t_end"] == 20
+    pr = r["projection"]
+    assert pr["substepped_fraction"] == f and pr["bonded_per_substepped"] == c
     for key in ("one_way", "two_way"):
         s = r["states"][key]
         assert s["dispersed"]["substepped_fraction"] == 0.0  # lattice: no pair within reach
-        assert s["agglomerated"]["substepped_fraction"] == 1.0  # every particle in a bonded cube
-        assert s["agglomerated"]["contacts"] > 0
-        for st in s.values():
-            assert st["projected_hours"] == pytest.approx(st["step_s"] * 20 / 3600)
-        assert r[f"projected_hours_{key}"] == pytest.approx(
-            (1 - f) * s["dispersed"]["projected_hours"] + f * s["agglomerated"]["projected_hours"])
+        for name in ("agglomerated", "agglomerated_tree"):
+            # every particle starts in a bonded agglomerate (the tiny case's fluid forces may
+            # break a bond of the tree state within the timed step)
+            assert s[name]["substepped_fraction"] > 0.99
+        c_cube = s["agglomerated"]["bonded_per_particle"]
+        c_tree = s["agglomerated_tree"]["bonded_per_particle"]
+        assert c_tree < c < c_cube
+        w = (c - c_tree) / (c_cube - c_tree)
+        assert pr["cube_weight"] == pytest.approx(w)
+        h = {n: st["step_s"] * 20 / 3600 for n, st in s.items()}
+        for n, st in s.items():
+            assert st["projected_hours"] == pytest.approx(h[n])
+        agg = (1 - w) * h["agglomerated_tree"] + w * h["agglomerated"]
+        assert r[f"projected_hours_{key}"] == pytest.approx((1 - f) * h["dispersed"] + f * agg)
     assert r["largest_term"] in r["split"]
     with pytest.raises(ValueError, match="substepped_fraction"):
-        bench_coupled(load_config(str(tiny)), steps=1, warmup=0, substepped_fraction=1.5)
+        bench_coupled(load_config(str(tiny)), steps=1, warmup=0, profile={"substepped_fraction": 1.5})
 
 
 def test_fraction_from_a_finished_run(tiny, tmp_path, capsys):
@@ -45,12 +76,26 @@ def test_fraction_from_a_finished_run(tiny, tmp_path, capsys):
 
     with h5py.File(run / "run.h5", "r") as f:
         ref = float(np.mean(f["timeseries/substepped_fraction"][:]))
-    assert mean_substepped_fraction(run) == ref
+        bonded = float(np.mean(f["timeseries/n_bonded"][:]))
+    prof = substep_profile(run)
+    assert prof["substepped_fraction"] == ref
+    if ref > 0:
+        assert prof["bonded_per_substepped"] == pytest.approx(bonded / (ref * 6**3))
+    # a run with contacts: f = mean(0, 0.5, 1) = 0.5, c = mean(0, 10, 30) / (0.5 * 40)
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    with h5py.File(fake / "run.h5", "w") as f:
+        f["timeseries/substepped_fraction"] = [0.0, 0.5, 1.0]
+        f["timeseries/n_bonded"] = [0, 10, 30]
+        f["snapshots/000000/x"] = np.zeros((40, 3))
+    prof = substep_profile(fake)
+    assert prof["substepped_fraction"] == 0.5
+    assert prof["bonded_per_substepped"] == pytest.approx((40 / 3) / 20)
     with pytest.raises(FileNotFoundError, match="run.h5"):
-        mean_substepped_fraction(tmp_path / "nowhere")
+        substep_profile(tmp_path / "nowhere")
     js = tmp_path / "b.json"
     assert main(["bench", "coupled", "--case", str(tiny), "--repeats", "1", "--fraction-from", str(run),
                  "--json", str(js)]) == 0
-    assert json.loads(js.read_text())["substepped_fraction_assumed"] == ref
+    assert json.loads(js.read_text())["projection"]["substepped_fraction"] == ref
     assert main(["bench", "coupled", "--case", str(tiny), "--substepped-fraction", "2"]) == 2
     assert "--substepped-fraction" in capsys.readouterr().err

@@ -1,26 +1,38 @@
 """``turbagg bench coupled``: cost of a full coupled case per fluid step, split by phase, and the
 projected wall time of the whole run for each coupling.
 
-Two particle states are timed with the case's own fluid, particles and contact law:
+Three particle states are timed with the case's own fluid, particles and contact law:
 
 * ``dispersed``: the case's initial lattice (no contacts; the start of every run);
 * ``agglomerated``: the same number of particles packed as compact cubes (4×4×4 for the paper's
   36³ particles) at the JKR equilibrium overlap (1.211 δ_c, every neighbour pair bonded), the
-  cubes on a uniform lattice. The paper's agglomerates at t = 87.5 are fractal (d_f ≈ 2.1) and mostly
-  smaller; compact cubes are a pessimistic stand-in: all their particles are sub-stepped.
+  cubes on a uniform lattice: 2.25 bonded contacts per particle for 4×4×4, every particle
+  sub-stepped (the pessimistic stand-in);
+* ``agglomerated_tree``: as many random-tree agglomerates of the same size (each particle grown
+  onto one earlier particle of its agglomerate at the equilibrium overlap, none touching any
+  other): (m - 1)/m bonded contacts per particle, every particle sub-stepped.  The paper's
+  agglomerates (d_f ≈ 2.1) lie between the two; the reduced-scale case 2 averages 1.2 bonded
+  contacts per sub-stepped particle.
 
 The fluid is the spin-up checkpoint named by ``fluid.init`` when it exists, else the random
 initial field (the cost of a step does not depend on the flow).
 The multiple-time-step speed-up is measured on the dispersed state against the same step with
 every particle taking the collision sub-steps (uniform Δt_c).
-The projection multiplies the median time of a fluid step by the number of fluid steps to
-``time.t_end``.  A run goes from the first state to the second, and the cost of a fluid step is
-close to linear in the fraction ``f`` of the particles that take collision sub-steps, so
-``projected_hours_*`` weight the two states by the run's time-mean sub-stepped fraction:
-``(1 - f) dispersed + f agglomerated``.  ``f`` is ``substepped_fraction`` (a number, or the mean
-of the ``substepped_fraction`` timeseries of a finished run with the same phi_bar and St_K, e.g.
-the reduced-scale case 2, via :func:`mean_substepped_fraction`); without it ``f = 1/2``, the plain
-mean of the two states.  The per-state projections are reported too.
+
+Projection.  Each state's ``projected_hours`` is its median fluid-step time times the number of
+fluid steps to ``time.t_end``.  A run goes from the first state towards the agglomerated ones;
+the cost of a step is close to linear in the fraction ``f`` of the particles that take collision
+sub-steps and, for those, in their bonded contacts per particle ``c``.  So the run's projection
+(``projected_hours_*``, and the ``split``) is
+
+    (1 - f) dispersed + f agglomerated(c),
+
+with ``agglomerated(c)`` linear between the tree (``c_tree``) and cube (``c_cube``) states,
+``f`` the time mean of the ``substepped_fraction`` timeseries and ``c`` the ratio of the time
+means of ``n_bonded`` and ``f N`` of a finished run with the same phi_bar, St_K and Ad
+(:func:`substep_profile`; e.g. the reduced-scale case 2, which keeps those groups).  Without a
+run: ``f = 1/2`` (or the ``substepped_fraction`` given) and ``c = c_cube``, the plain mean of
+the dispersed and compact states.  The per-state projections are reported too.
 """
 from __future__ import annotations
 
@@ -30,11 +42,15 @@ import numpy as np
 
 from turbagg.coupled_part import TIMING_KEYS
 
-__all__ = ["bench_coupled", "agglomerated_state", "mean_substepped_fraction"]
+__all__ = ["bench_coupled", "agglomerated_state", "tree_agglomerates_state", "substep_profile"]
+
+#: Bonded-overlap factor of the stand-in states: the JKR equilibrium overlap is 1.211 δ_c.
+_EQ_OVERLAP = 1.211
 
 
-def mean_substepped_fraction(run_dir) -> float:
-    """Time mean of the ``substepped_fraction`` timeseries in ``run_dir/run.h5`` (a coupled run)."""
+def substep_profile(run_dir) -> dict:
+    """``{"substepped_fraction": f, "bonded_per_substepped": c, "source": path}`` from the
+    timeseries of a finished coupled run (module docstring, Projection)."""
     from pathlib import Path
 
     import h5py
@@ -45,31 +61,78 @@ def mean_substepped_fraction(run_dir) -> float:
     with h5py.File(path, "r") as f:
         if "timeseries/substepped_fraction" not in f:
             raise ValueError(f"{path}: not a coupled run (no timeseries/substepped_fraction)")
-        return float(np.mean(f["timeseries/substepped_fraction"][:]))
+        frac = f["timeseries/substepped_fraction"][:]
+        bonded = f["timeseries/n_bonded"][:]
+        n = f["snapshots"][next(iter(f["snapshots"]))]["x"].shape[0] if "snapshots" in f else None
+    if n is None:
+        raise ValueError(f"{path}: no particle snapshot to count the particles from")
+    f_mean = float(np.mean(frac))
+    c = float(np.mean(bonded) / (f_mean * n)) if f_mean > 0 else 0.0
+    return {"substepped_fraction": f_mean, "bonded_per_substepped": c, "source": str(path)}
+
+
+def _cluster_lattice(n_particles: int, extent: float, radius: float, box: float):
+    """Side ``m`` of the m³-particle clusters (divisor of N^(1/3) closest to 4) and the centres
+    of the (N^(1/3)/m)³ cluster cells; ``extent(m)`` is the size a cluster needs in its cell."""
+    side = int(round(n_particles ** (1 / 3)))
+    if side**3 != n_particles:
+        raise ValueError(f"{n_particles} particles are not a cube number")
+    m = min((d for d in range(1, side + 1) if side % d == 0), key=lambda d: (abs(d - 4), -d))
+    n_cells = side // m
+    spacing = box / n_cells
+    if spacing < extent(m) + 2 * radius:
+        raise ValueError("agglomerates would overlap: too many particles for this box")
+    c = (np.arange(n_cells) + 0.5) * spacing
+    centres = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1).reshape(-1, 3)
+    return m, spacing, centres
+
+
+def _state(x, radius, density, delta_c, box):
+    from turbagg.particles.state import ParticleState, validate_state
+
+    n = len(x)
+    st = ParticleState(x, np.zeros_like(x), np.zeros_like(x), np.full(n, radius), np.full(n, density), box)
+    return validate_state(st, overlap_tol=max(3.0 * delta_c / radius, 1e-3))
 
 
 def agglomerated_state(n_particles: int, radius: float, density: float, delta_c: float, box: float):
     """Compact m×m×m cubes of touching particles (overlap 1.211 δ_c) on a cubic lattice; m is the
     divisor of the lattice side n = N^(1/3) closest to 4 (4 for 36³ and 20³, 2 for 14³)."""
-    from turbagg.particles.state import ParticleState, validate_state
-
-    side = int(round(n_particles ** (1 / 3)))
-    if side**3 != n_particles:
-        raise ValueError(f"{n_particles} particles are not a cube number")
-    m = min((d for d in range(1, side + 1) if side % d == 0), key=lambda d: (abs(d - 4), -d))
-    n_cubes = side // m
-    h = 2 * radius - 1.211 * delta_c
-    g = np.arange(m) * h
+    h = 2 * radius - _EQ_OVERLAP * delta_c
+    m, _, centres = _cluster_lattice(n_particles, lambda m: m * h, radius, box)
+    g = (np.arange(m) - 0.5 * (m - 1)) * h
     cube = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    spacing = box / n_cubes
-    if spacing < m * h + 2 * radius:
-        raise ValueError("cubes would overlap: too many particles for this box")
-    c = (np.arange(n_cubes) + 0.5) * spacing - 0.5 * (m - 1) * h
-    corners = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1).reshape(-1, 3)
-    x = (corners[:, None, :] + cube[None, :, :]).reshape(-1, 3)
-    n = len(x)
-    st = ParticleState(x, np.zeros_like(x), np.zeros_like(x), np.full(n, radius), np.full(n, density), box)
-    return validate_state(st, overlap_tol=max(3.0 * delta_c / radius, 1e-3))
+    x = (centres[:, None, :] + cube[None, :, :]).reshape(-1, 3)
+    return _state(x, radius, density, delta_c, box)
+
+
+def _grow_tree(m: int, h: float, radius: float, r_max: float, rng) -> np.ndarray:
+    """m positions around the origin: each new particle at distance h from a random earlier one,
+    in a random direction, at least 2.2 r from every other and within r_max of the origin."""
+    pts = np.zeros((m, 3))
+    k = 1
+    while k < m:
+        parent = pts[rng.integers(k)]
+        d = rng.normal(size=3)
+        cand = parent + h * d / np.linalg.norm(d)
+        dist = np.linalg.norm(pts[:k] - cand, axis=1)
+        near = dist < 2.2 * radius
+        if np.linalg.norm(cand) <= r_max and near.sum() == 1:  # touches its parent only
+            pts[k] = cand
+            k += 1
+    return pts
+
+
+def tree_agglomerates_state(n_particles: int, radius: float, density: float, delta_c: float, box: float,
+                            seed: int = 0):
+    """As many agglomerates as :func:`agglomerated_state`, of the same m³ particles, each a random
+    tree (:func:`_grow_tree`): m - 1 bonded contacts per agglomerate. Reproducible from ``seed``."""
+    h = 2 * radius - _EQ_OVERLAP * delta_c
+    rng = np.random.default_rng(seed)
+    m, spacing, centres = _cluster_lattice(n_particles, lambda m: 0.0, radius, box)
+    r_max = 0.5 * spacing - 2.0 * radius
+    x = np.concatenate([c + _grow_tree(m**3, h, radius, r_max, rng) for c in centres])
+    return _state(x, radius, density, delta_c, box)
 
 
 def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substepping="adaptive"):
@@ -102,47 +165,63 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
             "contacts": dem.n_bonded()}
 
 
-def bench_coupled(cfg, steps: int = 3, warmup: int = 1, substepped_fraction: float | None = None) -> dict:
+def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = None) -> dict:
     """Time ``steps`` coupled fluid steps (after ``warmup``) of case ``cfg`` per state and
-    coupling; see the module docstring (``substepped_fraction``: the ``f`` of the projection,
-    None for 1/2). Returns the JSON record of ``turbagg bench coupled``."""
-    f = 0.5 if substepped_fraction is None else float(substepped_fraction)
-    if not 0.0 <= f <= 1.0:
-        raise ValueError(f"substepped_fraction must lie in [0, 1], got {substepped_fraction}")
+    coupling; see the module docstring.  ``profile``: ``{"substepped_fraction": f,
+    "bonded_per_substepped": c or None}`` for the projection (:func:`substep_profile`), None for
+    f = 1/2 on the compact state.  Returns the JSON record of ``turbagg bench coupled``."""
     from turbagg.dem_part import BOX_LENGTH, DEMPart, material_from_config
     from turbagg.particles.material import stiffest_pair_scales
     from turbagg.simulation import FluidPart
 
+    profile = dict(profile or {})
+    f = float(profile.get("substepped_fraction", 0.5))
+    if not 0.0 <= f <= 1.0:
+        raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
     fluid = FluidPart(cfg)
     fluid_state = fluid.initial_state()
     p = cfg.particles
     dispersed = DEMPart(cfg).system.state
     sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
     states = {"dispersed": dispersed,
-              "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH)}
+              "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),
+              "agglomerated_tree": tree_agglomerates_state(dispersed.n, p.radius, p.density, sc.delta_c,
+                                                           BOX_LENGTH)}
     n_steps = int(round(cfg.time.t_end / cfg.fluid.dt))
     out: dict = {"n": cfg.fluid.n, "n_particles": int(dispersed.n), "fluid_steps_to_t_end": n_steps,
                  "t_end": cfg.time.t_end, "threads": fluid.solver.threads,
                  "collision_substeps": cfg.time.collision_substeps,
-                 "interpolation": cfg.coupling.interpolation,
-                 "substepped_fraction_assumed": f, "states": {}}
+                 "interpolation": cfg.coupling.interpolation, "states": {}}
     for mode in ("one-way", "two-way"):
         key = mode.replace("-", "_")
         per_state = {}
         for name, st in states.items():
             r = _time_state(cfg, fluid.solver, st.copy(), fluid_state, mode, steps, warmup)
             r["projected_hours"] = r["step_s"] * n_steps / 3600
+            r["bonded_per_particle"] = r["contacts"] / dispersed.n
             per_state[name] = r
         out["states"][key] = per_state
-        out[f"projected_hours_{key}"] = float((1.0 - f) * per_state["dispersed"]["projected_hours"]
-                                              + f * per_state["agglomerated"]["projected_hours"])
+    c_cube = out["states"]["two_way"]["agglomerated"]["bonded_per_particle"]
+    c_tree = out["states"]["two_way"]["agglomerated_tree"]["bonded_per_particle"]
+    c = profile.get("bonded_per_substepped")
+    c = c_cube if c is None else float(c)
+    w = (c - c_tree) / (c_cube - c_tree)  # weight of the cube state within agglomerated(c)
+    out["projection"] = {"substepped_fraction": f, "bonded_per_substepped": c, "cube_weight": w,
+                         "source": profile.get("source", "default: f = 1/2, compact cubes")}
+    for key, per_state in out["states"].items():
+        def mix(get):
+            agg = (1.0 - w) * get(per_state["agglomerated_tree"]) + w * get(per_state["agglomerated"])
+            return (1.0 - f) * get(per_state["dispersed"]) + f * agg
+        out[f"projected_hours_{key}"] = float(mix(lambda r: r["projected_hours"]))
+        out[f"projected_split_{key}"] = {k: float(mix(lambda r, k=k: r["split_s"][k]))
+                                         for k in per_state["dispersed"]["split_s"]}
     # the multiple-time-step speed-up: the dispersed state with every particle taking the
     # collision sub-steps (uniform Δt_c, the reference of tests/validation/test_coupling_mts.py)
     uniform = _time_state(cfg, fluid.solver, states["dispersed"].copy(), fluid_state, "two-way", steps, warmup,
                           substepping="all")
     out["uniform_dt_c_dispersed_two_way"] = uniform
     out["mts_speedup_dispersed"] = uniform["step_s"] / out["states"]["two_way"]["dispersed"]["step_s"]
-    split = out["states"]["two_way"]["agglomerated"]["split_s"]
+    split = out["projected_split_two_way"]
     out["split"] = split
     out["largest_term"] = max(split, key=split.get)
     return out
