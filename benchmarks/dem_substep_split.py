@@ -1,0 +1,66 @@
+"""Split of one DEM collision sub-step of the full case 2 (46,656 particles in 729 random-tree
+agglomerates of 64, the ``agglomerated_tree`` state of ``turbagg bench coupled``): the pair loop,
+the gather, and a whole ``advance`` per sub-step for k = 40 and k = 12 sub-steps per call.
+
+    NUMBA_NUM_THREADS=1 python benchmarks/dem_substep_split.py
+    python benchmarks/dem_substep_split.py
+
+Prints medians in ms (30 pair loops and gathers, 5 advances).  The gather is timed on copies of
+the particle arrays (a few per cent of its time), so the state stays fixed.
+"""
+import time
+
+import numba
+import numpy as np
+
+from turbagg.bench.coupled import tree_agglomerates_state
+from turbagg.config import load_config
+from turbagg.dem_part import BOX_LENGTH, contact_models, material_from_config
+from turbagg.particles.integrator import advance, gather_kick_drift
+from turbagg.particles.material import stiffest_pair_scales
+from turbagg.particles.system import DEMSystem
+
+
+def median_ms(f, n):
+    f()
+    t = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        t.append(time.perf_counter() - t0)
+    return float(np.median(t)) * 1e3
+
+
+def main():
+    cfg = load_config("case2", ["fluid.init=random"])
+    p = cfg.particles
+    mat = material_from_config(cfg)
+    sc = stiffest_pair_scales(mat, np.array([p.radius]), np.array([p.density]))
+    dem = DEMSystem(tree_agglomerates_state(36**3, p.radius, p.density, sc.delta_c, BOX_LENGTH), mat,
+                    models=contact_models(cfg), overlap_tol=None)
+    cs, s = dem.contacts, dem.state
+    dt = cfg.fluid.dt / (cfg.time.particle_substeps * cfg.time.collision_substeps)
+    advance(s, None, 5, dt, None, None, cs)
+    nl = cs.nlist
+    act = np.ones(s.n, np.uint8)
+    mass, inv_m, inv_i, z = s.mass, 1.0 / s.mass, 1.0 / s.inertia, np.zeros((0, 3))
+
+    def pair_loop():
+        cs.law.pair_loop_cached(s.x, s.v, s.omega, s.radius, mass, s.box, nl.pi, nl.pj, act, cs.law.params,
+                                cs.hist, 0.0, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.scales)
+
+    def gather():
+        gather_kick_drift(nl.row_ptr, nl.col_ptr, nl.col_pair, act, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.force,
+                          cs.torque, s.x.copy(), s.v.copy(), s.omega.copy(), s.image.copy(), nl.x_ref, z, z, False,
+                          inv_m, inv_i, dt, s.box, True, False)
+
+    print(f"threads {numba.get_num_threads()}: {s.n} particles, {nl.n_pairs} listed pairs, "
+          f"{dem.n_bonded()} bonded contacts")
+    print(f"pair loop {median_ms(pair_loop, 30):.2f} ms, gather {median_ms(gather, 30):.2f} ms")
+    for k in (40, 12):
+        per = median_ms(lambda: advance(s, None, k, dt, None, None, cs), 5) / k
+        print(f"advance({k}): {per:.2f} ms per sub-step")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,138 @@
+"""The paper's two parameter series beside the reduced-scale study (after `turbagg analyze`).
+
+    python examples/reproduction_series.py sweep runs/study [--csv FILE]
+    python examples/reproduction_series.py spectra runs/study [--csv FILE]
+
+``sweep`` (Fig. 3, cases 9, 2, 10, 11, 12): per run at its last snapshot, Ad_0 (from the run's
+mean q, as Fig. 3 of ``turbagg plot``), the mean number of particles per agglomerate, the
+particle-weighted R̄_gyr/r_p (eq. 27), the largest agglomerate and d_f.  The paper: both measures
+grow with Ad_0, two-way above one-way (Fig. 3).
+
+``spectra`` (Fig. 2b, cases 1-8, two-way): per Stokes number, the turbulent kinetic energy of
+the runs with adhesion (cases 1-4) and without (5-8) relative to the particle-free fluid (the
+one-way case-2 run, whose fluid is bit-for-bit the particle-free one), from q at t = 87.5 and
+from the mean of q over 62.5 <= t <= 87.5 (the spectrum of a single time fluctuates), and the
+largest relative difference of the adhesive and non-adhesive e(k) at t = 87.5 over
+1 <= k <= k_max.  The paper: attenuation grows with St_K; with and without adhesion nearly the
+same except at the largest St_K, where adhesion attenuates a little more.
+
+Runs that are missing or unfinished are listed and left out.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from turbagg.plots.load import last_result, load_run
+
+SWEEP = (9, 2, 10, 11, 12)
+STOKES_PAIRS = ((1, 5), (2, 6), (3, 7), (4, 8))
+LATE = (62.5, 87.5)
+
+
+def _finished(d: Path) -> bool:
+    s = d / "summary.json"
+    return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
+
+
+def _runs(root: Path, names):
+    out, missing = {}, []
+    for name in names:
+        d = root / name
+        (out.__setitem__(name, load_run(d)) if _finished(d) else missing.append(name))
+    return out, missing
+
+
+def _ad0(run) -> float:
+    q = float(np.mean(run.timeseries["q"]))
+    d = 2 * float(run.param("particles", "radius"))
+    return 2 * float(run.param("contact", "surface_energy")) / (float(run.param("particles", "density")) * (2 * q / 3) * d)
+
+
+def sweep(root: Path):
+    names = [f"case{c}-{m}" for c in SWEEP for m in ("one-way", "two-way")]
+    runs, missing = _runs(root, names)
+    rows = []
+    for name, run in runs.items():
+        res = last_result(run)
+        rows.append({"run": name, "ad_0": _ad0(run), "mean_n": res["mean_n"], "rgyr_weighted": res["rgyr_weighted"],
+                     "max_n": res.get("max_n"), "d_f": res.get("d_f"), "n_agglomerates": res["n_agglomerates"]})
+    rows.sort(key=lambda r: (r["run"].endswith("two-way"), r["ad_0"]))
+    return rows, missing
+
+
+def _q_at(run, t):
+    ts = run.timeseries
+    return float(ts["q"][int(np.argmin(np.abs(ts["t"] - t)))])
+
+
+def _q_late(run):
+    t, q = run.timeseries["t"], run.timeseries["q"]
+    sel = (t >= LATE[0] - 1e-9) & (t <= LATE[1] + 1e-9)
+    return float(np.mean(q[sel]))
+
+
+def _spectrum_at(run, t):
+    sp = run.spectra
+    i = int(np.argmin(np.abs(sp["t"] - t)))
+    return sp["k"], sp["e"][i], float(sp["t"][i])
+
+
+def spectra(root: Path):
+    names = ["case2-one-way"] + [f"case{c}-two-way" for pair in STOKES_PAIRS for c in pair]
+    runs, missing = _runs(root, names)
+    ref = runs.get("case2-one-way")
+    rows = []
+    if ref is None:
+        return rows, missing
+    q_ref, q_ref_late = _q_at(ref, LATE[1]), _q_late(ref)
+    k_max = ref.config["fluid"]["n"] // 3
+    for a, b in STOKES_PAIRS:
+        ra, rb = runs.get(f"case{a}-two-way"), runs.get(f"case{b}-two-way")
+        row = {"cases": f"{a} / {b}", "radius": None, "q_ref": q_ref, "q_ref_late": q_ref_late}
+        for tag, run in (("adhesive", ra), ("no_adhesion", rb)):
+            if run is None:
+                continue
+            row["radius"] = run.param("particles", "radius")
+            row[f"q_{tag}"] = _q_at(run, LATE[1]) / q_ref
+            row[f"q_late_{tag}"] = _q_late(run) / q_ref_late
+        if ra is not None and rb is not None:
+            k, ea, ta = _spectrum_at(ra, LATE[1])
+            _, eb, _ = _spectrum_at(rb, LATE[1])
+            sel = (k >= 1) & (k <= k_max)
+            row["max_rel_diff_e"] = float(np.max(np.abs(ea[sel] / eb[sel] - 1)))
+            row["t_spectrum"] = ta
+        rows.append(row)
+    return rows, missing
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("series", choices=["sweep", "spectra"])
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--csv", type=Path)
+    args = ap.parse_args(argv)
+    rows, missing = (sweep if args.series == "sweep" else spectra)(args.root)
+    if missing:
+        print(f"not finished (left out): {', '.join(missing)}")
+    if not rows:
+        return
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    fmt = lambda v: "–" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))  # noqa: E731
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(fmt(r.get(k)) for k in keys) + " |")
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
