@@ -1,6 +1,7 @@
 """Split of one DEM collision sub-step of the full case 2 (46,656 particles in 729 random-tree
 agglomerates of 64, the ``agglomerated_tree`` state of ``turbagg bench coupled``): the pair loop,
-the gather, and a whole ``advance`` per sub-step for k = 40 and k = 12 sub-steps per call.
+the gather, and a whole ``advance`` per sub-step for k = n_c = 40 and k = n_c = 12 sub-steps per
+call, each with its own Δt_c = Δt_f / (n_p n_c).
 
     NUMBA_NUM_THREADS=1 python benchmarks/dem_substep_split.py
     python benchmarks/dem_substep_split.py
@@ -39,7 +40,8 @@ def main():
     dem = DEMSystem(tree_agglomerates_state(36**3, p.radius, p.density, sc.delta_c, BOX_LENGTH), mat,
                     models=contact_models(cfg), overlap_tol=None)
     cs, s = dem.contacts, dem.state
-    dt = cfg.fluid.dt / (cfg.time.particle_substeps * cfg.time.collision_substeps)
+    dt_p = cfg.fluid.dt / cfg.time.particle_substeps
+    dt = dt_p / cfg.time.collision_substeps
     advance(s, None, 5, dt, None, None, cs)
     nl = cs.nlist
     act = np.ones(s.n, np.uint8)
@@ -58,7 +60,7 @@ def main():
           f"{dem.n_bonded()} bonded contacts")
     print(f"pair loop {median_ms(pair_loop, 30):.2f} ms, gather {median_ms(gather, 30):.2f} ms")
     for k in (40, 12):
-        per = median_ms(lambda: advance(s, None, k, dt, None, None, cs), 5) / k
+        per = median_ms(lambda: advance(s, None, k, dt_p / k, None, None, cs), 5) / k
         print(f"advance({k}): {per:.2f} ms per sub-step")
 
 

@@ -43,7 +43,10 @@ def _runs(root: Path, names):
     out, missing = {}, []
     for name in names:
         d = root / name
-        (out.__setitem__(name, load_run(d)) if _finished(d) else missing.append(name))
+        if _finished(d):
+            out[name] = load_run(d)
+        else:
+            missing.append(name)
     return out, missing
 
 
@@ -59,6 +62,9 @@ def sweep(root: Path):
     rows = []
     for name, run in runs.items():
         res = last_result(run)
+        if res is None:
+            missing.append(f"{name} (no snapshot)")
+            continue
         rows.append({"run": name, "ad_0": _ad0(run), "mean_n": res["mean_n"], "rgyr_weighted": res["rgyr_weighted"],
                      "max_n": res.get("max_n"), "d_f": res.get("d_f"), "n_agglomerates": res["n_agglomerates"]})
     rows.sort(key=lambda r: (r["run"].endswith("two-way"), r["ad_0"]))
@@ -102,7 +108,9 @@ def spectra(root: Path):
             row[f"q_late_{tag}"] = _q_late(run) / q_ref_late
         if ra is not None and rb is not None:
             k, ea, ta = _spectrum_at(ra, LATE[1])
-            _, eb, _ = _spectrum_at(rb, LATE[1])
+            _, eb, tb = _spectrum_at(rb, LATE[1])
+            if ta != tb:
+                raise ValueError(f"cases {a} and {b}: spectra at t = {ta:g} and {tb:g}, not the same time")
             sel = (k >= 1) & (k <= k_max)
             row["max_rel_diff_e"] = float(np.max(np.abs(ea[sel] / eb[sel] - 1)))
             row["t_spectrum"] = ta

@@ -188,7 +188,10 @@ def cmd_bench(args) -> int:
             raise ConfigError("give --substepped-fraction or --fraction-from, not both")
         profile = None
         if args.fraction_from is not None:
-            profile = substep_profile(args.fraction_from)
+            try:
+                profile = substep_profile(args.fraction_from)
+            except (OSError, ValueError) as e:
+                raise ConfigError(f"--fraction-from: {e}") from None
         elif args.substepped_fraction is not None:
             if not 0.0 <= args.substepped_fraction <= 1.0:
                 raise ConfigError(f"--substepped-fraction must lie in [0, 1], got {args.substepped_fraction}")
@@ -269,8 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--case", default="case2", help="coupled: the case to time")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="coupled: override a field of the case")
     s.add_argument("--substepped-fraction", type=float, default=None, metavar="F",
-                   help="coupled: time-mean fraction of sub-stepped particles that weights the two "
-                        "states in the projection (default 0.5)")
+                   help="coupled: time-mean fraction of sub-stepped particles that weights the "
+                        "dispersed against the compact-cube state in the projection (default 0.5)")
     s.add_argument("--fraction-from", metavar="RUN_DIR", default=None,
                    help="coupled: take that fraction and the bonded contacts per sub-stepped particle "
                         "from a finished coupled run's timeseries")

@@ -161,6 +161,19 @@ class ContactConfig(_Section):
             raise ValueError("el, ad and velocity_scale go together")
         if dimless and physical:
             raise ValueError(f"give either {' and '.join(physical)} or el/ad/velocity_scale, not both")
+        gamma = self.surface_energy if self.surface_energy is not None else self.ad
+        if gamma is not None:
+            adhesive = gamma > 0
+            what = "surface_energy" if self.surface_energy is not None else "ad"
+            if self.normal == "jkr" and not adhesive:
+                raise ValueError(f"normal = 'jkr' needs {what} > 0; without adhesion set "
+                                 "normal = 'hertz' and rolling = 'none'")
+            if self.normal == "hertz" and adhesive:
+                raise ValueError(f"normal = 'hertz' has no adhesion but {what} = {gamma:g} > 0; "
+                                 "use normal = 'jkr'")
+        if self.rolling != "none" and self.normal != "jkr":
+            raise ValueError("rolling = 'marshall' (k_R = 4 F_c (a/a0)^(3/2)) needs adhesion "
+                             "(normal = 'jkr'); set rolling = 'none'")
         return self
 
 

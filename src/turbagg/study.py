@@ -40,7 +40,9 @@ REDUCED = (StudyRun("hit48", "study-hit48"),) + tuple(
 
 #: Figure 2b of the reduced-scale reproduction: cases 1-4 (Ad_0 = 12.3) and 5-8 (no adhesion), the
 #: Stokes-number series, two-way only (the one-way fluid is the particle-free one).  Meant for the
-#: same output folder as :data:`REDUCED`: it shares the spin-up and the two-way case-2 run.
+#: same output folder as :data:`REDUCED`: it shares the spin-up and the two-way case-2 run, and
+#: its comparison (examples/reproduction_series.py) takes the particle-free fluid from the
+#: one-way case-2 run of :data:`REDUCED`.
 SPECTRA = (StudyRun("hit48", "study-hit48"),) + tuple(
     StudyRun(f"case{c}-two-way", f"study-case{c}",
              ("coupling.mode=two-way", "fluid.init='{out}/hit48/checkpoint.h5'"))
@@ -56,6 +58,13 @@ FIGURES = {"spectra": "figures-spectra"}
 def _finished(run_dir: Path) -> bool:
     s = run_dir / "summary.json"
     return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
+
+
+def _analysed(run_dir: Path) -> bool:
+    """analysis.h5 exists and is newer than run.h5 (a finished run shared by two studies is
+    analysed once)."""
+    a, r = run_dir / "analysis.h5", run_dir / "run.h5"
+    return a.is_file() and a.stat().st_mtime > r.stat().st_mtime
 
 
 def _has_particles(run_dir: Path) -> bool:
@@ -95,7 +104,8 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
             return {"runs": dirs, "interrupted": True}
     particle_runs = [d for d in dirs if _has_particles(d)]
     for d in particle_runs:
-        analyze_run(d)
+        if not _analysed(d):
+            analyze_run(d)
     figures = out / figures
     written, skipped = plot_all(particle_runs or dirs, figures)
     return {"runs": dirs, "figures": figures, "written": written, "skipped": skipped, "interrupted": False}

@@ -4,6 +4,9 @@ import json
 import pytest
 
 from turbagg.cli import main
+from turbagg.config import ConfigError, list_cases, load_config
+from turbagg.dem_part import contact_models, material_from_config
+from turbagg.particles.contact.compose import build_contact_law
 
 # Dizaji & Marshall, Table 2: r_p/l0, phi_bar, Z, St_K, St_0, Ad_K, Ad_0
 TABLE2 = {
@@ -54,3 +57,26 @@ def test_study_presets_keep_table2_groups(case, tmp_path, capsys):
         assert d[key] == pytest.approx(ref[key], rel=0.02, abs=1e-12), key
     d2 = _show("study-case2", tmp_path)["case"]
     assert d["st_k"] / d2["st_k"] == pytest.approx(ref["st_k"] / TABLE2[2][3], rel=0.02)
+
+
+@pytest.mark.parametrize("name", [n for n, _ in list_cases()])
+def test_every_preset_builds_its_contact_law(name):
+    """Config validation and the contact-law builder agree for every shipped preset (a preset
+    without adhesion must use normal = 'hertz' and rolling = 'none')."""
+    cfg = load_config(name, ["fluid.init=random"])
+    if cfg.particles is None:
+        return
+    law = build_contact_law(material_from_config(cfg), jkr_break=cfg.contact.jkr_break,
+                            lever_arm=cfg.contact.lever_arm, **contact_models(cfg))
+    assert law is not None
+
+
+@pytest.mark.parametrize("contact, field", [
+    ({"normal": "jkr", "surface_energy": 0.0}, "normal = 'jkr' needs surface_energy > 0"),
+    ({"normal": "hertz", "rolling": "none", "surface_energy": 0.1}, "normal = 'hertz' has no adhesion"),
+    ({"normal": "hertz", "surface_energy": 0.0}, "rolling = 'marshall'"),
+])
+def test_contact_models_must_match_adhesion(contact, field):
+    with pytest.raises(ConfigError, match=field):
+        load_config("study-case2", [f"contact.{k}={v!r}" if isinstance(v, str) else f"contact.{k}={v}"
+                                    for k, v in contact.items()])

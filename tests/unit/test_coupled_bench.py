@@ -69,6 +69,18 @@ def test_projection_mixes_states_by_fraction_and_contacts(tiny):
         bench_coupled(load_config(str(tiny)), steps=1, warmup=0, profile={"substepped_fraction": 1.5})
 
 
+def _fake_run(root, frac, bonded, n, finished=True):
+    import h5py
+
+    root.mkdir()
+    with h5py.File(root / "run.h5", "w") as f:
+        f["timeseries/substepped_fraction"] = frac
+        f["timeseries/n_bonded"] = bonded
+        f["snapshots/000000/x"] = np.zeros((n, 3))
+    (root / "summary.json").write_text(json.dumps({"finished": finished}))
+    return root
+
+
 def test_fraction_from_a_finished_run(tiny, tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", str(tiny), "--out", str(run), "--quiet"]) == 0
@@ -76,26 +88,48 @@ def test_fraction_from_a_finished_run(tiny, tmp_path, capsys):
 
     with h5py.File(run / "run.h5", "r") as f:
         ref = float(np.mean(f["timeseries/substepped_fraction"][:]))
-        bonded = float(np.mean(f["timeseries/n_bonded"][:]))
     prof = substep_profile(run)
     assert prof["substepped_fraction"] == ref
-    if ref > 0:
-        assert prof["bonded_per_substepped"] == pytest.approx(bonded / (ref * 6**3))
     # a run with contacts: f = mean(0, 0.5, 1) = 0.5, c = mean(0, 10, 30) / (0.5 * 40)
-    fake = tmp_path / "fake"
-    fake.mkdir()
-    with h5py.File(fake / "run.h5", "w") as f:
-        f["timeseries/substepped_fraction"] = [0.0, 0.5, 1.0]
-        f["timeseries/n_bonded"] = [0, 10, 30]
-        f["snapshots/000000/x"] = np.zeros((40, 3))
+    fake = _fake_run(tmp_path / "fake", [0.0, 0.5, 1.0], [0, 10, 30], 40)
     prof = substep_profile(fake)
     assert prof["substepped_fraction"] == 0.5
     assert prof["bonded_per_substepped"] == pytest.approx((40 / 3) / 20)
+    # never sub-stepped: no contacts per sub-stepped particle to report
+    assert substep_profile(_fake_run(tmp_path / "none", [0.0, 0.0], [0, 0], 40))["bonded_per_substepped"] is None
+    with pytest.raises(ValueError, match="not finished"):
+        substep_profile(_fake_run(tmp_path / "partial", [0.0, 0.5], [0, 10], 40, finished=False))
     with pytest.raises(FileNotFoundError, match="run.h5"):
         substep_profile(tmp_path / "nowhere")
+    # the command line: the profile of a run with contacts sets f and c of the projection
+    fake2 = _fake_run(tmp_path / "fake2", [0.4, 0.6], [54, 54], 6**3)  # c = 54 / (0.5 * 216) = 0.5
     js = tmp_path / "b.json"
-    assert main(["bench", "coupled", "--case", str(tiny), "--repeats", "1", "--fraction-from", str(run),
+    assert main(["bench", "coupled", "--case", str(tiny), "--repeats", "1", "--fraction-from", str(fake2),
                  "--json", str(js)]) == 0
-    assert json.loads(js.read_text())["projection"]["substepped_fraction"] == ref
+    r = json.loads(js.read_text())
+    pr = r["projection"]
+    assert pr["substepped_fraction"] == pytest.approx(0.5)
+    assert pr["bonded_per_substepped"] == pytest.approx(0.5)
+    c_tree = r["states"]["two_way"]["agglomerated_tree"]["bonded_per_particle"]
+    assert 0.5 < c_tree and pr["cube_weight"] == 0.0  # c below the tree state: clipped, not extrapolated
+    for key in ("one_way", "two_way"):
+        s = r["states"][key]
+        split = r[f"projected_split_{key}"]
+        for term, v in split.items():
+            assert v == pytest.approx(0.5 * s["dispersed"]["split_s"][term] + 0.5 * s["agglomerated_tree"]["split_s"][term])
+    assert r["split"] == r["projected_split_two_way"]
     assert main(["bench", "coupled", "--case", str(tiny), "--substepped-fraction", "2"]) == 2
     assert "--substepped-fraction" in capsys.readouterr().err
+    assert main(["bench", "coupled", "--case", str(tiny), "--substepped-fraction", "0.5",
+                 "--fraction-from", str(fake2)]) == 2
+    assert main(["bench", "coupled", "--case", str(tiny), "--fraction-from", str(tmp_path / "partial")]) == 2
+    assert "not finished" in capsys.readouterr().err
+
+
+def test_tree_that_cannot_fit_raises():
+    from turbagg.bench.coupled import _grow_tree
+
+    with pytest.raises(ValueError, match="does not fit"):
+        _grow_tree(8, h=1.0, radius=0.5, r_max=0.9, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="could not grow"):  # 64 particles in a sphere of 2 r
+        _grow_tree(64, h=1.0, radius=0.5, r_max=1.0, rng=np.random.default_rng(0))

@@ -8,11 +8,15 @@ Three particle states are timed with the case's own fluid, particles and contact
   36³ particles) at the JKR equilibrium overlap (1.211 δ_c, every neighbour pair bonded), the
   cubes on a uniform lattice: 2.25 bonded contacts per particle for 4×4×4, every particle
   sub-stepped (the pessimistic stand-in);
-* ``agglomerated_tree``: as many random-tree agglomerates of the same size (each particle grown
-  onto one earlier particle of its agglomerate at the equilibrium overlap, none touching any
-  other): (m - 1)/m bonded contacts per particle, every particle sub-stepped.  The paper's
-  agglomerates (d_f ≈ 2.1) lie between the two; the reduced-scale case 2 averages 1.2 bonded
-  contacts per sub-stepped particle.
+* ``agglomerated_tree``: as many random-tree agglomerates of the same m³ particles (each
+  particle grown onto one earlier particle of its agglomerate at the equilibrium overlap, none
+  touching any other): (m³ - 1)/m³ bonded contacts per particle (63/64 for 36³), every
+  particle sub-stepped.  The paper's agglomerates (d_f ≈ 2.1) lie between the two; the
+  reduced-scale two-way case 2 has 1.26 bonded contacts per sub-stepped particle (ratio of the
+  time means).
+
+The bonded contacts per particle reported for each state are counted after its timed steps, so
+a few bonds that the fluid forces broke are missing (2.24 instead of 2.25 for the cubes).
 
 The fluid is the spin-up checkpoint named by ``fluid.init`` when it exists, else the random
 initial field (the cost of a step does not depend on the flow).
@@ -27,12 +31,19 @@ sub-steps and, for those, in their bonded contacts per particle ``c``.  So the r
 
     (1 - f) dispersed + f agglomerated(c),
 
-with ``agglomerated(c)`` linear between the tree (``c_tree``) and cube (``c_cube``) states,
+with ``agglomerated(c)`` linear between the tree (``c_tree``) and cube (``c_cube``) states
+(``c`` is clipped to that range: the model is not extrapolated),
 ``f`` the time mean of the ``substepped_fraction`` timeseries and ``c`` the ratio of the time
 means of ``n_bonded`` and ``f N`` of a finished run with the same phi_bar, St_K and Ad
 (:func:`substep_profile`; e.g. the reduced-scale case 2, which keeps those groups).  Without a
 run: ``f = 1/2`` (or the ``substepped_fraction`` given) and ``c = c_cube``, the plain mean of
 the dispersed and compact states.  The per-state projections are reported too.
+
+Two assumptions of this model are not measured here: the linearity in ``f`` (no mixed state is
+timed), and that the reference run's ``f(t)`` carries over to the full case.  The full case has
+the reduced run's phi_bar and St_K, but its collision rate per particle and unit time is
+higher (about phi_bar / tau_eta, Saffman–Turner, and tau_eta is 1.9× smaller at 128³), so its ``f``
+rises sooner: ``f = 0.85`` from the reduced run is likely a lower bound.
 """
 from __future__ import annotations
 
@@ -50,30 +61,39 @@ _EQ_OVERLAP = 1.211
 
 def substep_profile(run_dir) -> dict:
     """``{"substepped_fraction": f, "bonded_per_substepped": c, "source": path}`` from the
-    timeseries of a finished coupled run (module docstring, Projection)."""
+    timeseries of a finished coupled run (module docstring, Projection); c is None when no
+    particle was ever sub-stepped."""
     from pathlib import Path
 
     import h5py
 
+    import json
+
     path = Path(run_dir) / "run.h5"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no run output to take the sub-stepped fraction from")
+    summary = Path(run_dir) / "summary.json"
+    if not (summary.is_file() and json.loads(summary.read_text()).get("finished")):
+        raise ValueError(f"{run_dir}: the run is not finished (summary.json), so its time means "
+                         "would be biased towards the dispersed start")
     with h5py.File(path, "r") as f:
-        if "timeseries/substepped_fraction" not in f:
-            raise ValueError(f"{path}: not a coupled run (no timeseries/substepped_fraction)")
+        for name in ("substepped_fraction", "n_bonded"):
+            if f"timeseries/{name}" not in f:
+                raise ValueError(f"{path}: not a coupled run (no timeseries/{name})")
         frac = f["timeseries/substepped_fraction"][:]
         bonded = f["timeseries/n_bonded"][:]
         n = f["snapshots"][next(iter(f["snapshots"]))]["x"].shape[0] if "snapshots" in f else None
     if n is None:
         raise ValueError(f"{path}: no particle snapshot to count the particles from")
     f_mean = float(np.mean(frac))
-    c = float(np.mean(bonded) / (f_mean * n)) if f_mean > 0 else 0.0
+    c = float(np.mean(bonded) / (f_mean * n)) if f_mean > 0 else None
     return {"substepped_fraction": f_mean, "bonded_per_substepped": c, "source": str(path)}
 
 
-def _cluster_lattice(n_particles: int, extent: float, radius: float, box: float):
+def _cluster_lattice(n_particles: int, extent, radius: float, box: float):
     """Side ``m`` of the m³-particle clusters (divisor of N^(1/3) closest to 4) and the centres
-    of the (N^(1/3)/m)³ cluster cells; ``extent(m)`` is the size a cluster needs in its cell."""
+    of the (N^(1/3)/m)³ cluster cells; ``extent(m)`` (a callable) is the size a cluster needs
+    in its cell."""
     side = int(round(n_particles ** (1 / 3)))
     if side**3 != n_particles:
         raise ValueError(f"{n_particles} particles are not a cube number")
@@ -108,10 +128,18 @@ def agglomerated_state(n_particles: int, radius: float, density: float, delta_c:
 
 def _grow_tree(m: int, h: float, radius: float, r_max: float, rng) -> np.ndarray:
     """m positions around the origin: each new particle at distance h from a random earlier one,
-    in a random direction, at least 2.2 r from every other and within r_max of the origin."""
+    in a random direction, at least 2.2 r from every other and within r_max of the origin.
+    Raises ValueError when 1000 m random tries do not place them all (r_max too small)."""
+    if r_max < h:
+        raise ValueError(f"an agglomerate does not fit its cell: r_max = {r_max:g} < h = {h:g}")
     pts = np.zeros((m, 3))
     k = 1
+    tries = 0
     while k < m:
+        tries += 1
+        if tries > 1000 * m:
+            raise ValueError(f"could not grow a tree of {m} particles within r_max = {r_max:g} "
+                             f"({k} placed): the box is too crowded for this stand-in")
         parent = pts[rng.integers(k)]
         d = rng.normal(size=3)
         cand = parent + h * d / np.linalg.norm(d)
@@ -126,7 +154,7 @@ def _grow_tree(m: int, h: float, radius: float, r_max: float, rng) -> np.ndarray
 def tree_agglomerates_state(n_particles: int, radius: float, density: float, delta_c: float, box: float,
                             seed: int = 0):
     """As many agglomerates as :func:`agglomerated_state`, of the same m³ particles, each a random
-    tree (:func:`_grow_tree`): m - 1 bonded contacts per agglomerate. Reproducible from ``seed``."""
+    tree (:func:`_grow_tree`): m³ - 1 bonded contacts per agglomerate. Reproducible from ``seed``."""
     h = 2 * radius - _EQ_OVERLAP * delta_c
     rng = np.random.default_rng(seed)
     m, spacing, centres = _cluster_lattice(n_particles, lambda m: 0.0, radius, box)
@@ -205,7 +233,8 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     c_tree = out["states"]["two_way"]["agglomerated_tree"]["bonded_per_particle"]
     c = profile.get("bonded_per_substepped")
     c = c_cube if c is None else float(c)
-    w = (c - c_tree) / (c_cube - c_tree)  # weight of the cube state within agglomerated(c)
+    # weight of the cube state within agglomerated(c), c clipped to [c_tree, c_cube]
+    w = float(np.clip((c - c_tree) / (c_cube - c_tree), 0.0, 1.0)) if c_cube > c_tree else 1.0
     out["projection"] = {"substepped_fraction": f, "bonded_per_substepped": c, "cube_weight": w,
                          "source": profile.get("source", "default: f = 1/2, compact cubes")}
     for key, per_state in out["states"].items():
