@@ -11,7 +11,8 @@ grow with Ad_0, two-way above one-way (Fig. 3).
 ``spectra`` (Fig. 2b, cases 1-8, two-way): per Stokes number, the turbulent kinetic energy of
 the runs with adhesion (cases 1-4) and without (5-8) relative to the particle-free fluid (the
 one-way case-2 run, whose fluid is bit-for-bit the particle-free one), from q at t = 87.5 and
-from the mean of q over 62.5 <= t <= 87.5 (the spectrum of a single time fluctuates), and the
+from the means of q over 12.5 <= t <= 87.5 and 62.5 <= t <= 87.5 (q at a single time fluctuates
+by about 6 % in this forced turbulence), and the
 largest relative difference of the adhesive and non-adhesive e(k) at t = 87.5 over
 1 <= k <= k_max.  The paper: attenuation grows with St_K; with and without adhesion nearly the
 same except at the largest St_K, where adhesion attenuates a little more.
@@ -32,6 +33,7 @@ from turbagg.plots.load import last_result, load_run
 SWEEP = (9, 2, 10, 11, 12)
 STOKES_PAIRS = ((1, 5), (2, 6), (3, 7), (4, 8))
 LATE = (62.5, 87.5)
+RUN = (12.5, 87.5)
 
 
 def _finished(d: Path) -> bool:
@@ -76,9 +78,9 @@ def _q_at(run, t):
     return float(ts["q"][int(np.argmin(np.abs(ts["t"] - t)))])
 
 
-def _q_late(run):
+def _q_mean(run, window):
     t, q = run.timeseries["t"], run.timeseries["q"]
-    sel = (t >= LATE[0] - 1e-9) & (t <= LATE[1] + 1e-9)
+    sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
     return float(np.mean(q[sel]))
 
 
@@ -95,17 +97,19 @@ def spectra(root: Path):
     rows = []
     if ref is None:
         return rows, missing
-    q_ref, q_ref_late = _q_at(ref, LATE[1]), _q_late(ref)
+    q_ref, q_ref_run, q_ref_late = _q_at(ref, LATE[1]), _q_mean(ref, RUN), _q_mean(ref, LATE)
     k_max = ref.config["fluid"]["n"] // 3
     for a, b in STOKES_PAIRS:
         ra, rb = runs.get(f"case{a}-two-way"), runs.get(f"case{b}-two-way")
-        row = {"cases": f"{a} / {b}", "radius": None, "q_ref": q_ref, "q_ref_late": q_ref_late}
+        row = {"cases": f"{a} / {b}", "radius": None, "q_ref": q_ref, "q_ref_run": q_ref_run,
+               "q_ref_late": q_ref_late}
         for tag, run in (("adhesive", ra), ("no_adhesion", rb)):
             if run is None:
                 continue
             row["radius"] = run.param("particles", "radius")
             row[f"q_{tag}"] = _q_at(run, LATE[1]) / q_ref
-            row[f"q_late_{tag}"] = _q_late(run) / q_ref_late
+            row[f"q_run_{tag}"] = _q_mean(run, RUN) / q_ref_run
+            row[f"q_late_{tag}"] = _q_mean(run, LATE) / q_ref_late
         if ra is not None and rb is not None:
             k, ea, ta = _spectrum_at(ra, LATE[1])
             _, eb, tb = _spectrum_at(rb, LATE[1])

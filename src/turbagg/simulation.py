@@ -379,8 +379,8 @@ class Simulation:
         ts = read_timeseries(self.out / "run.h5")
         t = ts["t"]
         window = t >= self.cfg.output.average_from - 1e-12
-        final = {k: float(v[-1]) for k, v in ts.items() if v.ndim == 1 and k != "t"}
-        means = {k: float(np.mean(v[window])) for k, v in ts.items() if v.ndim == 1 and k != "t" and window.any()}
+        final = {k: _finite_or_none(v[-1:]) for k, v in ts.items() if v.ndim == 1 and k != "t"}
+        means = {k: _finite_or_none(v[window]) for k, v in ts.items() if v.ndim == 1 and k != "t" and window.any()}
         wall = clock.elapsed()
         return {
             "t": float(t[-1]),
@@ -395,6 +395,14 @@ class Simulation:
             "wall_total_s": self.wall_before + wall,
             "s_per_step": wall / clock.steps if clock.steps else None,
         }
+
+
+def _finite_or_none(values: np.ndarray) -> float | None:
+    """Mean of the finite entries, or None when there are none (summary.json stays strict JSON:
+    quantities such as v_par are undefined, NaN in run.h5, while no agglomerate exists)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else None
 
 
 def _main_thread() -> bool:

@@ -46,7 +46,7 @@ REDUCED = (StudyRun("hit48", "study-hit48"),) + tuple(
 SPECTRA = (StudyRun("hit48", "study-hit48"),) + tuple(
     StudyRun(f"case{c}-two-way", f"study-case{c}",
              ("coupling.mode=two-way", "fluid.init='{out}/hit48/checkpoint.h5'"))
-    for c in (1, 2, 3, 4, 5, 6, 7, 8)
+    for c in (1, 5, 2, 6, 3, 7, 4, 8)  # pairs with and without adhesion, in order of cost
 )
 
 STUDIES = {"demo": DEMO, "reduced": REDUCED, "spectra": SPECTRA}

@@ -150,3 +150,18 @@ def test_xdmf_sidecar_references_existing_datasets(coupled_case, tmp_path):
         assert u.shape == (16, 16, 16, 3)
         # the stored field is the final velocity: its mean is the k = 0 mode of the checkpoint
         np.testing.assert_allclose(u.reshape(-1, 3).mean(axis=0), ck["fluid/u_hat"][:, 0, 0, 0].real, atol=1e-6)
+
+
+def test_summary_is_strict_json_without_nan(coupled_case, tmp_path):
+    """Agglomerate measures are NaN in run.h5 while no agglomerate exists; summary.json gives
+    the mean of the finite samples, or null, never NaN (not valid JSON)."""
+    import json
+
+    run = tmp_path / "run"
+    assert main(["run", str(coupled_case), "--out", str(run), "--quiet"]) == 0
+    text = (run / "summary.json").read_text()
+    s = json.loads(text, parse_constant=lambda c: pytest.fail(f"summary.json holds {c}"))
+    with h5py.File(run / "run.h5", "r") as f:
+        v = f["timeseries/v_par"][:]
+    finite = v[np.isfinite(v)]
+    assert s["mean"]["v_par"] == (pytest.approx(finite.mean()) if finite.size else None)
