@@ -14,7 +14,9 @@ one-way case-2 run, whose fluid is bit-for-bit the particle-free one), from q at
 from the means of q over 12.5 <= t <= 87.5 and 62.5 <= t <= 87.5 (q at a single time fluctuates
 by about 6 % in this forced turbulence), and the
 largest relative difference of the adhesive and non-adhesive e(k) at t = 87.5 over
-1 <= k <= k_max.  The paper: attenuation grows with St_K; with and without adhesion nearly the
+1 <= k <= k_max; and the share of the forcing power that the particles' drag dissipates
+(``drag_dissipation / power_in``, mean over 12.5 <= t <= 87.5), the direct and far less noisy
+measure of how strongly the particles act on the fluid.  The paper: attenuation grows with St_K; with and without adhesion nearly the
 same except at the largest St_K, where adhesion attenuates a little more.
 
 Runs that are missing or unfinished are listed and left out.
@@ -78,8 +80,8 @@ def _q_at(run, t):
     return float(ts["q"][int(np.argmin(np.abs(ts["t"] - t)))])
 
 
-def _q_mean(run, window):
-    t, q = run.timeseries["t"], run.timeseries["q"]
+def _q_mean(run, window, name="q"):
+    t, q = run.timeseries["t"], run.timeseries[name]
     sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
     return float(np.mean(q[sel]))
 
@@ -110,6 +112,7 @@ def spectra(root: Path):
             row[f"q_{tag}"] = _q_at(run, LATE[1]) / q_ref
             row[f"q_run_{tag}"] = _q_mean(run, RUN) / q_ref_run
             row[f"q_late_{tag}"] = _q_mean(run, LATE) / q_ref_late
+            row[f"drag_share_{tag}"] = _q_mean(run, RUN, "drag_dissipation") / _q_mean(run, RUN, "power_in")
         if ra is not None and rb is not None:
             k, ea, ta = _spectrum_at(ra, LATE[1])
             _, eb, tb = _spectrum_at(rb, LATE[1])
