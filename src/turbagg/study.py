@@ -46,7 +46,7 @@ REDUCED = (StudyRun("hit48", "study-hit48"),) + tuple(
 SPECTRA = (StudyRun("hit48", "study-hit48"),) + tuple(
     StudyRun(f"case{c}-two-way", f"study-case{c}",
              ("coupling.mode=two-way", "fluid.init='{out}/hit48/checkpoint.h5'"))
-    for c in (1, 5, 2, 6, 3, 7, 4, 8)  # pairs with and without adhesion, in order of cost
+    for c in (2, 6, 1, 5, 3, 7, 4, 8)  # pairs with and without adhesion; case 2 first (Fig. 2a)
 )
 
 STUDIES = {"demo": DEMO, "reduced": REDUCED, "spectra": SPECTRA}
