@@ -7,7 +7,9 @@ call, each with its own Δt_c = Δt_f / (n_p n_c).
     python benchmarks/dem_substep_split.py
 
 Prints medians in ms (30 pair loops and gathers, 5 advances).  The gather is timed on copies of
-the particle arrays (a few per cent of its time), so the state stays fixed.
+the particle arrays (a few per cent of its time), so the state stays fixed.  Last, the pair loop
+with fewer sub-models (JKR always; then without twisting and rolling, without sliding, without
+damping) shows what each costs.
 """
 import time
 
@@ -62,6 +64,19 @@ def main():
     for k in (40, 12):
         per = median_ms(lambda: advance(s, None, k, dt_p / k, None, None, cs), 5) / k
         print(f"advance({k}): {per:.2f} ms per sub-step")
+    full = contact_models(cfg)
+    for drop in ((), ("twisting", "rolling"), ("twisting", "rolling", "sliding"),
+                 ("twisting", "rolling", "sliding", "damping")):
+        models = dict(full, **{axis: "none" for axis in drop})
+        d = DEMSystem(dem.state.copy(), mat, models=models, overlap_tol=None)
+        c, st = d.contacts, d.state  # the same agglomerates: overlapping pairs bond at the first step
+        advance(st, None, 3, dt, None, None, c)
+
+        def loop():
+            c.law.pair_loop_cached(st.x, st.v, st.omega, st.radius, st.mass, st.box, c.nlist.pi, c.nlist.pj,
+                                   act, c.law.params, c.hist, dt, c.f_pair, c.ti_pair, c.tj_pair, c.scales)
+        label = "full law" if not drop else "without " + ", ".join(drop)
+        print(f"pair loop, {label}: {median_ms(loop, 20):.2f} ms ({d.n_bonded()} bonded)")
 
 
 if __name__ == "__main__":
