@@ -16,7 +16,8 @@ by about 6 % in this forced turbulence), and the
 largest relative difference of the adhesive and non-adhesive e(k) at t = 87.5 over
 1 <= k <= k_max; and the share of the forcing power that the particles' drag dissipates
 (``drag_dissipation / power_in``, mean over 12.5 <= t <= 87.5), the direct and far less noisy
-measure of how strongly the particles act on the fluid.  The paper: attenuation grows with St_K; with and without adhesion nearly the
+measure of how strongly the particles act on the fluid; and ε (the fluid's own dissipation,
+weighted to high k) over 12.5 <= t <= 87.5 relative to the particle-free fluid's.  The paper: attenuation grows with St_K; with and without adhesion nearly the
 same except at the largest St_K, where adhesion attenuates a little more.
 
 Runs that are missing or unfinished are listed and left out.
@@ -113,6 +114,7 @@ def spectra(root: Path):
             row[f"q_run_{tag}"] = _q_mean(run, RUN) / q_ref_run
             row[f"q_late_{tag}"] = _q_mean(run, LATE) / q_ref_late
             row[f"drag_share_{tag}"] = _q_mean(run, RUN, "drag_dissipation") / _q_mean(run, RUN, "power_in")
+            row[f"eps_run_{tag}"] = _q_mean(run, RUN, "epsilon") / _q_mean(ref, RUN, "epsilon")
         if ra is not None and rb is not None:
             k, ea, ta = _spectrum_at(ra, LATE[1])
             _, eb, tb = _spectrum_at(rb, LATE[1])

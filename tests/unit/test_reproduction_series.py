@@ -30,6 +30,7 @@ def _run(root, name, q, e_scale, radius=0.05, gamma=0.5, mode="two-way", finishe
         f["timeseries/q"] = q(t)
         f["timeseries/drag_dissipation"] = 0.1 * q(t)
         f["timeseries/power_in"] = np.full_like(t, 0.015)
+        f["timeseries/epsilon"] = 0.15 * q(t)
         ts = np.array([0.0, 87.5])
         f["spectra/t"] = ts
         f["spectra/k"] = k
@@ -56,6 +57,7 @@ def test_spectra_ratios_against_the_particle_free_run(tmp_path, capsys):
     assert r["q_late_adhesive"] == pytest.approx(0.8)
     assert r["q_no_adhesion"] == pytest.approx(0.85)
     assert r["drag_share_no_adhesion"] == pytest.approx(0.0085 / 0.015)
+    assert r["eps_run_no_adhesion"] == pytest.approx(0.85)
     assert r["max_rel_diff_e"] == pytest.approx(0.9 / 0.8 - 1)  # e ratio is 9/8 at every k
     assert "q_adhesive" not in rows[2]  # case 3 unfinished: no entry
     mod.main(["spectra", str(tmp_path), "--csv", str(tmp_path / "s.csv")])
