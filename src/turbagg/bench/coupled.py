@@ -63,11 +63,10 @@ def substep_profile(run_dir) -> dict:
     """``{"substepped_fraction": f, "bonded_per_substepped": c, "source": path}`` from the
     timeseries of a finished coupled run (module docstring, Projection); c is None when no
     particle was ever sub-stepped."""
+    import json
     from pathlib import Path
 
     import h5py
-
-    import json
 
     path = Path(run_dir) / "run.h5"
     if not path.is_file():
