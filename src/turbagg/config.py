@@ -193,6 +193,11 @@ class CouplingConfig(_Section):
         4.0, gt=0, description="Local volume fraction for the crowding correction: other particles within this "
         "many radii of the centre (physics.md §2.1 [choice])."
     )
+    phi_update: Literal["particle_step", "fluid_step"] = Field(
+        "particle_step", description="When the local volume fraction is recomputed: every particle step (with the "
+        "forces), or once per fluid step at its start and held, like the frozen fluid field (about 10x cheaper; "
+        "[choice], see turbagg.coupling.stepper)."
+    )
 
 
 class TimeConfig(_Section):

@@ -43,6 +43,7 @@ class CoupledPart:
             fluid.solver, particles.system, mode=c.mode, particle_substeps=cfg.time.particle_substeps,
             collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation, kernel=c.kernel,
             lift=c.lift, drag_crowding=c.drag_crowding, phi_radius_factor=c.phi_radius,
+            phi_update=c.phi_update,
         )
         self.particles = particles
         self.fluid = fluid

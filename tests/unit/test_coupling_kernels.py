@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from turbagg.coupling import forces, kernels, reference
-from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES
+from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES, interpolate
 from turbagg.coupling.spreading import SPREADING_KERNELS, _slabs
 from turbagg.coupling.stencil import locate
 
@@ -54,6 +54,30 @@ def test_gather_matches_reference(name, dtype):
     out2 = np.empty((m, 5))
     kernels.gather(nm, base, w, order, out2)
     np.testing.assert_array_equal(out2, out)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("name", sorted(INTERPOLATION_SCHEMES))
+def test_gather6_node_major_is_gather(name, dtype):
+    """The register-accumulating kernel for 6 node-major fields gives the generic kernel's bits
+    (same terms, same order), and ``interpolate`` picks it only for that layout."""
+    rng = np.random.default_rng(4)
+    n, m = 16, 400
+    x = _points(rng, m)
+    nm = rng.standard_normal((n, n, n, 6)).astype(dtype)
+    fields = np.moveaxis(nm, -1, 0)
+    base, w = locate(x, n, STENCILS[name])
+    order = rng.permutation(m)
+    out, out6 = np.empty((m, 6)), np.empty((m, 6))
+    kernels.gather(fields, base, w, order, out)
+    kernels.gather6_node_major(nm, base, w, order, out6)
+    np.testing.assert_array_equal(out6, out)
+    out_r = np.empty((m, 6))
+    reference.gather(fields, base, w, out_r)
+    np.testing.assert_allclose(out6, out_r, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(interpolate(fields, x, name), out)
+    # component-major memory takes the generic kernel, with the same values
+    np.testing.assert_array_equal(interpolate(np.ascontiguousarray(fields), x, name), out)
 
 
 @pytest.mark.parametrize("name", sorted(SPREADING_KERNELS))

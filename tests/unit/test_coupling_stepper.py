@@ -12,7 +12,7 @@ from turbagg.coupling import mts
 from turbagg.coupling.interpolation import interpolate, velocity_vorticity_fields
 from turbagg.coupling.stepper import CoupledStepper, check_particle_size
 from turbagg.fluid import initial
-from turbagg.fluid.solver import FluidSolver
+from turbagg.fluid.solver import FluidSolver, FluidState
 from turbagg.particles.material import Material, contact_scales
 from turbagg.particles.state import ParticleState
 from turbagg.particles.system import DEMSystem
@@ -181,11 +181,14 @@ def test_selection_takes_approaching_pair_with_its_cluster():
     pi, pj = np.array([0, 0, 1, 2]), np.array([1, 3, 2, 3])
     bonded = np.array([0.0, 0.0, 1.0, 0.0])
     mask = np.empty(4, np.uint8)
-    n = mts.substep_mask(pi, pj, bonded, x, v, accel, radius, L, dt_p, DELTA_C, 1.0, mask)
-    assert n == 2 and mask.tolist() == [1, 1, 1, 0]
+    n, late = mts.substep_mask(pi, pj, bonded, x, v, accel, radius, L, dt_p, DELTA_C, 1.0, mask)
+    assert (n, late) == (2, 0) and mask.tolist() == [1, 1, 1, 0]
     v[0, 0] = 0.1  # now closes only 5e-5: no longer active; the bonded pair stays
     mts.substep_mask(pi, pj, bonded, x, v, accel, radius, L, dt_p, DELTA_C, 2.0, mask)
     assert mask.tolist() == [0, 1, 1, 0]
+    x[1, 0] = 1.0 + 2 * RAD - 1e-5  # overlapping, yet not bonded: a late contact, taken now
+    _, late = mts.substep_mask(pi, pj, bonded, x, v, accel, radius, L, dt_p, DELTA_C, 2.0, mask)
+    assert late == 1 and mask.tolist() == [1, 1, 1, 0]
 
 
 def test_selection_kernels_match_numpy_twins():
@@ -200,10 +203,10 @@ def test_selection_kernels_match_numpy_twins():
     x %= L
     bonded = (rng.random(p) < 0.05).astype(float)
     mask = np.empty(m, np.uint8)
-    n = mts.substep_mask(pi, pj, bonded, x, v, a, radius, L, 1e-3, 1e-4, 2.0, mask)
-    mask_ref, n_ref = mts.substep_mask_reference(pi, pj, bonded, x, v, a, radius, L, 1e-3,
-                                                 1e-4, 2.0)
-    assert n == n_ref and 0 < n < p
+    n, late = mts.substep_mask(pi, pj, bonded, x, v, a, radius, L, 1e-3, 1e-4, 2.0, mask)
+    mask_ref, n_ref, late_ref = mts.substep_mask_reference(pi, pj, bonded, x, v, a, radius, L,
+                                                           1e-3, 1e-4, 2.0)
+    assert (n, late) == (n_ref, late_ref) and 0 < n < p and late > 0
     np.testing.assert_array_equal(mask, mask_ref)
     x_ref = (x + rng.normal(0, 1e-3, x.shape)) % L
     got = mts.lookahead(x, x_ref, v, a, L, 1e-3, 2.0)
@@ -222,14 +225,33 @@ def test_fields_match_velocity_vorticity_fields(dtype, threads, dealias):
     st = CoupledStepper(solver, _dem(_particles()), mode="two-way")
     ref = velocity_vorticity_fields(fs.u_hat, solver.fft.backward)
     tol = (1e-14 if dtype == "float64" else 1e-5) * np.abs(ref).max()
-    st._build_fields(fs.u_hat)
+    st._build_fields(fs)
     np.testing.assert_allclose(st._fields, ref, rtol=0, atol=tol)
     # a spectrum with energy outside the retained modes: the fields of its retained part
     # (what the solver itself evolves)
     raw = initial.random_field(solver.grid, 9, 0.1, 6.0)
-    st._build_fields(raw)
+    st._build_fields(FluidState(raw.astype(solver.grid.complex_dtype), None, 0.0, 0))
     ref = velocity_vorticity_fields(raw * solver.grid.dealias_mask(), solver.fft.backward)
     np.testing.assert_allclose(st._fields, ref, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_solver_step_reuses_the_physical_fields(dtype):
+    """step(fields_ready=True) after physical_fields() is step() bit for bit, and it refuses
+    fields of another state or of an earlier step."""
+    solver = _solver(power=0.01, dtype=dtype)
+    a, b = _fluid(solver), _fluid(solver)
+    for _ in range(3):
+        solver.step(a)
+        phys = solver.physical_fields(b)
+        assert not phys.flags.writeable and phys.shape == (6, N, N, N)
+        solver.step(b, fields_ready=True)
+        np.testing.assert_array_equal(b.u_hat, a.u_hat)
+    with pytest.raises(ValueError, match="physical_fields"):
+        solver.step(b, fields_ready=True)  # the fields belong to the previous step
+    solver.physical_fields(a)
+    with pytest.raises(ValueError, match="physical_fields"):
+        solver.step(b, fields_ready=True)  # another state
 
 
 # --- snapshot fields ---------------------------------------------------------------------------
@@ -338,6 +360,7 @@ def test_check_particle_size_warns_naming_the_key():
     (dict(mode="one-way", interpolation="cubic"), "interpolation"),
     (dict(mode="one-way", substepping="never"), "substepping"),
     (dict(mode="one-way", rho_f=0.0), "rho_f"),
+    (dict(mode="one-way", phi_update="never"), "phi_update"),
 ])
 def test_bad_arguments_raise(kw, match):
     with pytest.raises(ValueError, match=match):
@@ -349,3 +372,48 @@ def test_box_must_be_the_fluid_box():
     ps = ParticleState(x, np.zeros((1, 3)), np.zeros((1, 3)), RAD, RHO, 1.0)
     with pytest.raises(ValueError, match="2 pi"):
         CoupledStepper(_solver(), _dem(ps), mode="one-way")
+
+
+# --- local volume fraction held over a fluid step ----------------------------------------------
+def _run_phi(phi_update, n_p, monkeypatch, steps=3):
+    from turbagg.coupling import stepper as stepper_mod
+    from turbagg.coupling.volume_fraction import local_volume_fraction as real
+
+    calls = []
+    monkeypatch.setattr(stepper_mod, "local_volume_fraction",
+                        lambda x, *a: calls.append(x.copy()) or real(x, *a))
+    solver = _solver()
+    fluid = _fluid(solver)
+    ps = _particles(n_side=4, clusters=3, vstd=0.05)
+    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=n_p,
+                        collision_substeps=4, phi_update=phi_update)
+    st.init_particles_from_fluid(fluid)
+    for _ in range(steps):
+        st.step(fluid)
+    return ps, fluid, calls
+
+
+def test_phi_held_over_the_fluid_step(monkeypatch):
+    """phi_update = "fluid_step" computes phi once per fluid step, at its start positions; with
+    one particle step per fluid step that is the same computation as every particle step, so the
+    runs agree bit for bit; with n_p = 4 they differ only where phi changes within a step."""
+    ps_a, fl_a, calls_a = _run_phi("particle_step", 1, monkeypatch)
+    ps_b, fl_b, calls_b = _run_phi("fluid_step", 1, monkeypatch)
+    assert len(calls_a) == len(calls_b) == 3
+    np.testing.assert_array_equal(ps_a.x, ps_b.x)
+    np.testing.assert_array_equal(fl_a.u_hat, fl_b.u_hat)
+    ps_c, _, calls_c = _run_phi("particle_step", 4, monkeypatch)
+    ps_d, _, calls_d = _run_phi("fluid_step", 4, monkeypatch)
+    assert (len(calls_c), len(calls_d)) == (12, 3)
+    np.testing.assert_array_equal(calls_d[0], calls_c[0])  # held: the fluid step's start
+    # the 2x2x2 clusters feel phi = 7 (r/R_phi)^3 = 0.11 (crowding factor ~1.4), and no centre
+    # crosses a ball's surface within these steps: phi is constant over each fluid step, so the
+    # held phi is the right one and the runs agree bit for bit (they would not if the held phi
+    # were lost after the first particle step: f = 1 for the clusters)
+    from turbagg.coupling.volume_fraction import local_volume_fraction as phi_of
+    phis = [phi_of(x, RAD, 4.0) for x in calls_c]
+    assert max(p.max() for p in phis) > 0.1
+    for k in range(3):
+        for j in range(1, 4):
+            np.testing.assert_array_equal(phis[4 * k + j], phis[4 * k])
+    np.testing.assert_array_equal(ps_c.x, ps_d.x)

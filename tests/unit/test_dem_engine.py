@@ -9,7 +9,7 @@ import pytest
 from turbagg.particles import reference as ref
 from turbagg.particles.contacts import evaluate
 from turbagg.particles.history import merge_history
-from turbagg.particles.integrator import active_mask, advance, kick, kick_drift
+from turbagg.particles.integrator import active_mask, advance, free_flight, kick, kick_drift
 from turbagg.particles.material import Material, contact_scales
 from turbagg.particles.neighbors import build_neighbor_list
 from turbagg.particles.state import ParticleState
@@ -216,6 +216,73 @@ def test_external_force_free_flight():
     np.testing.assert_allclose(st.unwrapped()[0], [0.6, 0.5, 1.5], rtol=1e-12)
     np.testing.assert_allclose(st.v[0], [0.1, 0.0, 2.0], rtol=1e-12)
     assert st.image[0, 2] == 1 and 0 <= st.x[0, 2] < 1.0
+
+
+@pytest.mark.parametrize("loads", ["both", "force", "none"])
+def test_free_flight_is_advance_without_contacts(loads):
+    """free_flight gives advance(k=1)'s bits for particles without contacts (a bonded cluster
+    beside them stays frozen in both), including box crossings."""
+    st = cluster(n=6, keep=0.8, seed=7, margin=3.0)  # the cluster fills the middle third
+    rng = np.random.default_rng(8)
+    far = np.arange(st.n) >= st.n - 10  # 10 particles moved off the cluster, 3.6 d apart
+    st.x[far] = 0.1 * st.box
+    st.x[far, 0] = (np.arange(10) + 0.5) * st.box / 10
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    assert s.contacts.nlist.n_pairs > 0
+    f_ext = rng.normal(0.0, 1e-3, (st.n, 3)) if loads != "none" else None
+    m_ext = rng.normal(0.0, 1e-6, (st.n, 3)) if loads == "both" else None
+    st.v[far] = rng.normal(0.0, 1.0, (10, 3)) - [0.0, 0.0, 150.0]  # cross z = 0, together
+    a, b = st.copy(), st.copy()
+    dt = 1e-3
+    advance(a, far, 1, dt, f_ext, m_ext, s.contacts)
+    free_flight(b, far, dt, f_ext, m_ext)
+    for name in ("x", "v", "omega", "image"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+    assert (b.image[far] != 0).any()
+    np.testing.assert_array_equal(b.x[~far], st.x[~far])
+    # the NumPy twin: kick-drift and kick with zero contact force
+    c = st.copy()
+    zero = np.zeros((st.n, 3))
+    fe = zero if f_ext is None else f_ext
+    me = zero if m_ext is None else m_ext
+    act = far.astype(np.uint8)
+    inv_m, inv_i = 1.0 / c.mass, 1.0 / c.inertia
+    ref.kick_drift(c.x, c.v, c.omega, c.image, zero, zero, fe, me, inv_m, inv_i, act, dt, c.box)
+    ref.kick(c.v, c.omega, zero, zero, fe, me, inv_m, inv_i, act, dt)
+    for name in ("x", "v", "omega", "image"):
+        np.testing.assert_allclose(getattr(b, name), getattr(c, name), rtol=1e-15, atol=1e-17)
+
+
+def test_reused_forces_join_calls_as_sub_steps():
+    """With reuse_forces=True, k calls of one sub-step give one call of k sub-steps bit for bit
+    (the opening re-evaluation is what made them differ); without it, they differ in the
+    dashpot forces; after a list build the forces are re-evaluated whatever the flag."""
+    runs = {}
+    for mode in ("one call", "reuse", "re-evaluate"):
+        st = cluster(n=5, keep=0.8, seed=9)
+        s = DEMSystem(st, ADHESIVE, models=FULL, skin=0.5 * RAD)
+        f_ext = np.zeros((st.n, 3))
+        f_ext[:, 0] = 1e-4
+        advance(st, None, 3, DT, f_ext, None, s.contacts)
+        rebuilds0 = s.contacts.n_rebuilds
+        if mode == "one call":
+            advance(st, None, 12, DT, f_ext, None, s.contacts, reuse_forces=True)
+        else:
+            for _ in range(12):
+                advance(st, None, 1, DT, f_ext, None, s.contacts, reuse_forces=mode == "reuse")
+        assert s.contacts.n_rebuilds == rebuilds0 and s.contacts.current
+        runs[mode] = (st, s)
+    a, b, c = (runs[m][0] for m in ("one call", "reuse", "re-evaluate"))
+    for name in ("x", "v", "omega"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+    assert not np.array_equal(c.v, a.v)
+    st, s = runs["reuse"]
+    evals = s.contacts.n_evaluations
+    from turbagg.particles.contacts import rebuild
+    rebuild(s.contacts, st)
+    assert not s.contacts.current
+    advance(st, None, 1, DT, None, None, s.contacts, reuse_forces=True)
+    assert s.contacts.n_evaluations == evals + 2  # the opening evaluation, then the sub-step
 
 
 def test_fused_gather_kick_matches_gather_then_kick():

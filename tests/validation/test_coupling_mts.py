@@ -80,12 +80,14 @@ def _run(substepping, margin_safety=2.0, mode="one-way"):
     st = CoupledStepper(solver, dem, mode=mode, particle_substeps=10, collision_substeps=40,
                         substepping=substepping, margin_safety=margin_safety)
     contacts0 = dem.n_contacts()
-    frac = [st.step(fs)["substepped_fraction"]]  # the first step also compiles: not timed
+    stats = [st.step(fs)]  # the first step also compiles: not timed
     t0 = time.perf_counter()
     for _ in range(STEPS - 1):
-        frac.append(st.step(fs)["substepped_fraction"])
+        stats.append(st.step(fs))
     wall = time.perf_counter() - t0
-    return ps, dem, contacts0, float(np.mean(frac)), wall, fs
+    frac = float(np.mean([s["substepped_fraction"] for s in stats]))
+    late = sum(s.get("late_contacts", 0) for s in stats)
+    return ps, dem, contacts0, frac, wall, fs, late
 
 
 def _unwrapped_difference(a, b):
@@ -94,8 +96,9 @@ def _unwrapped_difference(a, b):
 
 @pytest.mark.parametrize("mode", ["one-way", "two-way"])
 def test_mts_matches_uniform_collision_stepping(mode):
-    ref, dem_ref, bonded0, frac_ref, wall_ref, fs_ref = _run("all", mode=mode)
-    mts, dem_mts, _, frac_mts, wall_mts, fs_mts = _run("adaptive", mode=mode)
+    ref, dem_ref, bonded0, frac_ref, wall_ref, fs_ref, _ = _run("all", mode=mode)
+    mts, dem_mts, _, frac_mts, wall_mts, fs_mts, late = _run("adaptive", mode=mode)
+    assert late == 0  # the closing criterion took every contact in time
     # the run agglomerates: the clusters and singles collide and stick
     assert bonded0 == 4 * 12  # the bonds of the four cubes
     assert dem_ref.n_bonded() >= bonded0 + 3
@@ -119,6 +122,7 @@ def test_without_the_margin_contacts_are_missed():
     departs from the uniform reference by orders of magnitude more than TOL (the criterion
     matters: the agreement above is not automatic)."""
     ref = _run("all")[0]
-    bad = _run("adaptive", margin_safety=0.0)[0]
+    bad, *_, late = _run("adaptive", margin_safety=0.0)
     err = _unwrapped_difference(bad, ref)
     assert err > 1e4 * TOL, err
+    assert late > 0  # and the stepper reports the contacts it took late

@@ -174,7 +174,8 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
                              collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
                              kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
-                             phi_radius_factor=c.phi_radius, substepping=substepping)
+                             phi_radius_factor=c.phi_radius, phi_update=c.phi_update,
+                             substepping=substepping)
     fs = fluid_state.copy()
     stepper.init_particles_from_fluid(fs)
     for _ in range(warmup):

@@ -70,7 +70,8 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
     x : (M, 3) positions.   scheme : key of ``INTERPOLATION_SCHEMES``.
     out : optional (M, c) float64 to fill.
     Returns (M, c) float64.  Numba kernels :func:`turbagg.coupling.stencil.locate` and
-    :func:`turbagg.coupling.kernels.gather`, parallel over particles.
+    :func:`turbagg.coupling.kernels.gather` (:func:`~turbagg.coupling.kernels.gather6_node_major`
+    for 6 node-major fields), parallel over particles.
     """
     st = get_scheme(scheme)
     _check_fields(fields)
@@ -82,7 +83,11 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
     elif out.shape != (m, nc) or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out must be C-contiguous float64 of shape {(m, nc)}")
     order, _ = kernels.column_order(base, n, n, 1)
-    kernels.gather(fields, base, w, order, out)
+    nm = np.moveaxis(fields, 0, -1)
+    if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]: same bits, ~2x faster
+        kernels.gather6_node_major(nm, base, w, order, out)
+    else:
+        kernels.gather(fields, base, w, order, out)
     return out
 
 

@@ -87,6 +87,48 @@ def gather(fields, base, w, order, out):
 
 
 @njit(cache=True, parallel=True)
+def gather6_node_major(fields_nm, base, w, order, out):
+    """:func:`gather` for exactly 6 fields stored node-major, ``fields_nm`` (N, N, N, 6)
+    C-contiguous (the stepper's ``[u; omega]``): the same terms in the same order, so the same
+    bits, with the six sums held in registers and the node's components read as one contiguous
+    run (measured about 2x faster than :func:`gather` on the strided view at N = 128)."""
+    n0, n1, n2 = fields_nm.shape[0], fields_nm.shape[1], fields_nm.shape[2]
+    m = base.shape[0]
+    width = w.shape[2]
+    for q in prange(m):
+        p = order[q]
+        bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
+        s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+        for a in range(width):
+            ix = bx + a
+            if ix >= n0:
+                ix -= n0
+            wa = w[p, 0, a]
+            for b in range(width):
+                iy = by + b
+                if iy >= n1:
+                    iy -= n1
+                wab = wa * w[p, 1, b]
+                for g in range(width):
+                    iz = bz + g
+                    if iz >= n2:
+                        iz -= n2
+                    wt = wab * w[p, 2, g]
+                    s0 += wt * fields_nm[ix, iy, iz, 0]
+                    s1 += wt * fields_nm[ix, iy, iz, 1]
+                    s2 += wt * fields_nm[ix, iy, iz, 2]
+                    s3 += wt * fields_nm[ix, iy, iz, 3]
+                    s4 += wt * fields_nm[ix, iy, iz, 4]
+                    s5 += wt * fields_nm[ix, iy, iz, 5]
+        out[p, 0] = s0
+        out[p, 1] = s1
+        out[p, 2] = s2
+        out[p, 3] = s3
+        out[p, 4] = s4
+        out[p, 5] = s5
+
+
+@njit(cache=True, parallel=True)
 def fill_zero(grid):
     """grid[...] = 0 for a (c, N, N, N) array, parallel over the x planes."""
     nc, n0, n1, n2 = grid.shape

@@ -46,12 +46,15 @@ def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safe
     """mask[p] = 1 for the endpoints of active pairs, 0 otherwise (module docstring).
 
     pi, pj (P,) int64 listed pairs;  bonded (P,) float64 history flag (nonzero = bonded);
-    x, v, accel (N, 3);  radius (N,);  mask (N,) uint8, overwritten.  Returns the number of
-    active pairs.  Serial: a few ns per pair, and no two writes can race.
+    x, v, accel (N, 3);  radius (N,);  mask (N,) uint8, overwritten.  Returns (the number of
+    active pairs, the number of *late* contacts: unbonded pairs already overlapping, h_ij < 0,
+    which the criterion should have taken one particle step earlier; see
+    ``CoupledStepper.step``).  Serial: a few ns per pair, and no two writes can race.
     """
     for p in range(mask.shape[0]):
         mask[p] = 0
     n_active = 0
+    n_late = 0
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
@@ -74,15 +77,18 @@ def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safe
             ar = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
             margin = safety * (vr + 0.5 * ar * dt_p) * dt_p + delta_sep
             active = gap < margin
+            if gap < 0.0:
+                n_late += 1
         if active:
             mask[i] = 1
             mask[j] = 1
             n_active += 1
-    return n_active
+    return n_active, n_late
 
 
 def substep_mask_reference(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety):
-    """NumPy twin of :func:`substep_mask`: returns (mask (N,) uint8, number of active pairs)."""
+    """NumPy twin of :func:`substep_mask`: returns (mask (N,) uint8, number of active pairs,
+    number of late contacts)."""
     d = x[pj] - x[pi]
     d -= box * np.floor(d / box + 0.5)
     gap = np.sqrt((d * d).sum(axis=1)) - radius[pi] - radius[pj]
@@ -93,7 +99,7 @@ def substep_mask_reference(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta
     mask = np.zeros(x.shape[0], dtype=np.uint8)
     mask[pi[active]] = 1
     mask[pj[active]] = 1
-    return mask, int(active.sum())
+    return mask, int(active.sum()), int(((bonded == 0.0) & (gap < 0.0)).sum())
 
 
 @njit(cache=True, parallel=True)
@@ -130,64 +136,11 @@ def lookahead_reference(x, x_ref, v, accel, box, dt_p, safety):
 
 
 # --- grid fields for the fluid forces -------------------------------------------------------------
-def wavenumbers(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """1-D integer wavenumbers (float64) of the (N, N, N//2+1) half spectrum along x, y, z with
-    the Nyquist entries set to 0 (their derivatives are not real fields), as in
-    :mod:`turbagg.coupling.interpolation`."""
-    k = np.fft.fftfreq(n) * n
-    k[n // 2] = 0.0
-    kz = np.arange(n // 2 + 1, dtype=np.float64)
-    kz[n // 2] = 0.0
-    return k.copy(), k.copy(), kz
-
-
-@njit(cache=True, parallel=True)
-def spectral_component(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, comp, out):
-    """out = spectrum of field ``comp`` of [u; omega] from u_hat (3, N, N, N//2+1), on the
-    retained modes ``keep_x[i] and keep_y[j] and l < nz_keep`` (0 on the other modes with
-    ``l < nz_end``; entries ``l >= nz_end`` are not written, see the pruned transforms of
-    turbagg.fluid.fft).  comp 0-2: the velocity u_hat[comp]; 3-5: the vorticity
-    omega_hat = i k x u_hat, written ``1j * (k_a u_b - k_b u_a)`` as in
-    ``interpolation.velocity_vorticity_fields``."""
-    n0, n1 = out.shape[0], out.shape[1]
-    for i in prange(n0):
-        for j in range(n1):
-            if keep_x[i] and keep_y[j]:
-                for l in range(nz_keep):
-                    if comp < 3:
-                        out[i, j, l] = u_hat[comp, i, j, l]
-                    elif comp == 3:
-                        out[i, j, l] = 1j * (ky[j] * u_hat[2, i, j, l]
-                                             - kz[l] * u_hat[1, i, j, l])
-                    elif comp == 4:
-                        out[i, j, l] = 1j * (kz[l] * u_hat[0, i, j, l]
-                                             - kx[i] * u_hat[2, i, j, l])
-                    else:
-                        out[i, j, l] = 1j * (kx[i] * u_hat[1, i, j, l]
-                                             - ky[j] * u_hat[0, i, j, l])
-                for l in range(nz_keep, nz_end):
-                    out[i, j, l] = 0
-            else:
-                for l in range(nz_end):
-                    out[i, j, l] = 0
-
-
-@njit(cache=True, parallel=True)
-def store_component(phys, fields_nm, comp):
-    """fields_nm[i, j, l, comp] = phys[i, j, l]: one real field into node-major storage
-    (N, N, N, c), the layout the interpolation gather reads fastest."""
-    n0, n1, n2 = phys.shape
-    for i in prange(n0):
-        for j in range(n1):
-            for l in range(n2):
-                fields_nm[i, j, l, comp] = phys[i, j, l]
-
-
 @njit(cache=True, parallel=True)
 def store_pair(phys_a, phys_b, fields_nm, comp):
     """fields_nm[..., comp] = phys_a and fields_nm[..., comp + 1] = phys_b in one pass (two
-    neighbouring entries of each node share a cache line: half the write traffic of two
-    :func:`store_component` calls)."""
+    neighbouring entries of each node share a cache line: half the write traffic of one
+    component at a time)."""
     n0, n1, n2 = phys_a.shape
     for i in prange(n0):
         for j in range(n1):

@@ -4,17 +4,34 @@
 Three time levels, ``dt_f > dt_p = dt_f / n_p > dt_c = dt_p / n_c`` (paper: 0.005, 10, 40).
 One call of :meth:`CoupledStepper.step` advances fluid and particles by ``dt_f``:
 
-1. *Fields.*  ``u`` and ``omega = curl u`` on the grid from the retained modes of u_hat^n (6
-   inverse FFTs planned once on the stepper's own buffers; as in the solver, pruned with the
-   2/3 rule and run on its FFT workers two components at a time), stored node-major for the
-   gather.  The fluid is frozen at t^n over the whole fluid step (physics.md section 3).
+1. *Fields.*  ``u`` and ``omega = curl u`` on the grid from the retained modes of u_hat^n:
+   the six inverse FFTs the solver's step needs for ``u x omega`` anyway
+   (``FluidSolver.physical_fields``; its step 5 below reuses them, ``fields_ready``), copied
+   node-major for the gather.  The fluid is frozen at t^n over the whole fluid step
+   (physics.md section 3).
 2. *Particle steps*, ``n_p`` times ``dt_p``.  Each interpolates u and omega to the particle
    centres, computes the local volume fraction phi (when ``drag_crowding``) and the fluid force
    and torque once (Di Felice drag, viscous torque, Saffman and Magnus lift when ``lift``;
-   :mod:`.forces`) and holds them fixed over the step.  The particles in contact, or whose
-   gap could close within the step, together with their whole contact cluster, take ``n_c``
+   :mod:`.forces`) and holds them fixed over the step.  With ``phi_update = "fluid_step"``
+   phi is computed once, at the start of the fluid step, and held over its ``n_p`` particle
+   steps ([choice], off by default).  Why that is allowed: phi counts whole particles within
+   ``R_phi = 4 r_p``, so it changes in steps of ``(r_p / R_phi)^3 = 1/64`` when a centre crosses
+   the ball's surface, and within one fluid step a centre moves ``|v_i - v_j| dt_f`` (about
+   1e-3 at case 2's 0.2 and 0.005), under 2 % of ``R_phi``: holding phi delays such a step by
+   at most ``dt_f``, as the frozen field delays the fluid's change.  In agglomerated states
+   phi is the largest per-particle-step cost outside the DEM (a clustered ball holds dozens of
+   neighbours; 57 ms against 24 ms for the interpolation, case 2's tree state, 1 thread), and
+   10x cheaper held.  The particles in contact, or whose gap could close within the step,
+   together with their whole contact cluster, take ``n_c``
    collision sub-steps of ``dt_c`` (one DEM ``advance`` on that subset); all others take one
-   step of ``dt_p`` (they have no contact by construction).  The criterion, its margin
+   velocity-Verlet step of ``dt_p`` under the fluid force alone (``free_flight``: they have
+   no contact by construction, so no contact is evaluated for them; a contact the criterion
+   missed is counted in ``late_contacts`` and taken at the next particle step).  From the
+   second particle step of a fluid step on, the DEM reuses the contact forces its previous
+   call ended with (``advance(reuse_forces=True)``: the sub-stepped particles have not moved
+   since, and the free ones have no contact), so the particle steps join as its sub-steps do;
+   the first particle step re-evaluates them, so that a run restarted from a checkpoint (always
+   at a fluid step's start) takes the same steps.  The criterion, its margin
    ``c_s (|v_i - v_j| + |a_i - a_j| dt_p / 2) dt_p + delta_sep`` and why the set is closed
    under contacts are in :mod:`.mts`.
 3. *Impulse.*  Each particle's fluid impulse ``J = sum_k dt_p F_F^k`` over the step: exactly
@@ -27,8 +44,9 @@ One call of :meth:`CoupledStepper.step` advances fluid and particles by ``dt_f``
    ``rho_f dt_f f_p_hat[:, 0, 0, 0] (2 pi)^3 = -sum_p J_p`` to round-off: the fluid's mean
    momentum changes by exactly minus what the particles received (``FluidSolver.step``
    applies ``f_p_hat`` with its own Euler weight, not AB2-extrapolated).
-5. *Fluid.*  ``solver.step(state, f_p_hat)``; one-way passes ``None``, so the fluid is
-   bit-for-bit the particle-free run.
+5. *Fluid.*  ``solver.step(state, f_p_hat, fields_ready=True)``; one-way passes ``None``,
+   so the fluid is bit-for-bit the particle-free run (the reused fields are the numbers its
+   step would compute).
 
 Statistics returned by :meth:`~CoupledStepper.step` (means over the ``n_p`` particle steps,
 forces and velocities at the start of each particle step; box volume ``V = (2 pi)^3``)
@@ -47,6 +65,12 @@ forces and velocities at the start of each particle step; box volume ``V = (2 pi
     impulse              (3,) ``sum_p J_p`` over the step, the momentum the fluid gave the
                          particles (the fluid got minus this in two-way).
     list_rebuilds        neighbour-list rebuilds forced by the look-ahead check (.mts).
+    late_contacts        unbonded listed pairs found overlapping at a selection: contacts the
+                         closing criterion missed, which opened during a particle's free step
+                         and are taken (sub-stepped) from this particle step on.  0 when the
+                         criterion holds; a count > 0 says to raise ``margin_safety``.
+                         (The overlapping pairs of a fresh DEM system, whose contacts were
+                         never evaluated, are not counted.)
     timing               wall seconds: ``fluid`` (solver.step), ``interpolation`` (the 6
                          inverse FFTs and the gathers), ``fluid_forces`` (phi, forces,
                          impulse, statistics), ``collisions`` (selection and DEM advance),
@@ -67,13 +91,13 @@ half the grid memory; the rate of deformation D (snapshots, paper eq. 31) comes 
 ``velocity_gradient_fields`` in :meth:`~CoupledStepper.particle_fields`.  The step allocates no
 grid-sized array: every grid buffer and FFT plan is made in ``__init__`` (tested).
 
-Cost (N = 128, 46,656 particles on the paper's lattice, no contacts yet, two-way, 2 threads on
-the 2-core development machine while other jobs ran, load average 2-4; medians of 5 steps):
-lagrange4 1.4 s per fluid step (fluid 0.24, fields and 10 gathers 0.67, of which the 6
-transforms ~0.15; phi and forces 0.29, phi ~16 ms per particle step; selection and DEM 0.12;
-spreading with its 3 forward transforms 0.07), trilinear 0.63 s.  Uniform sub-stepping
-(``"all"``) of the same particles spends 0.58 s per fluid step in the DEM against 0.08 s with
-MTS (measured with a 32^3 fluid).
+Cost (N = 128, 46,656 particles, case 2 at n_c = 12 with phi held, two-way, 2 threads on the
+2-core development machine; ``turbagg bench coupled``, docs/performance.md): 0.35 s per fluid
+step dispersed, 1.13 s in an agglomerated state of random trees (0.98 bonded contacts per
+particle), of which 0.80 s are collisions (120 sub-steps and the selection); fields and 10
+gathers 0.19 s, phi and forces 0.06 s, the solver's remaining step 0.04 s, spreading with its
+3 forward transforms 0.04 s.  Uniform sub-stepping (``"all"``) of the dispersed particles takes
+0.55 s against 0.42 s with MTS at n_c = 12, 0.88 s against 0.45 s at the paper's n_c = 40.
 """
 from __future__ import annotations
 
@@ -86,7 +110,7 @@ import numpy as np
 from turbagg.fluid.executor import ComponentExecutor, split
 from turbagg.particles.contact.compose import HIST_FIELDS
 from turbagg.particles.contacts import rebuild as rebuild_neighbor_list
-from turbagg.particles.integrator import advance
+from turbagg.particles.integrator import advance, free_flight, mass_terms
 
 from . import kernels as grid_kernels
 from . import mts
@@ -95,12 +119,18 @@ from .interpolation import get_scheme, interpolate, sample_flow, velocity_gradie
 from .spreading import get_kernel, spread_add
 from .volume_fraction import local_volume_fraction
 
-__all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "TIMING_KEYS",
-           "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
+__all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "PHI_UPDATE",
+           "TIMING_KEYS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
 
 BOX = 2.0 * math.pi
 BOX_VOLUME = BOX ** 3
 MODES = ("one-way", "two-way")
+#: When the local volume fraction phi of the crowding factor is recomputed (key =
+#: ``coupling.phi_update``; module docstring, step 2).
+PHI_UPDATE = {
+    "particle_step": "at every particle step, with the fluid forces",
+    "fluid_step": "once per fluid step, at its start, then held (like the frozen fluid field)",
+}
 #: Which particles take collision sub-steps (numerics as data; key = ``substepping``).
 SUBSTEPPING = {
     "adaptive": "contacts, pairs whose gap could close within dt_p, and their clusters (MTS)",
@@ -169,6 +199,7 @@ class CoupledStepper:
     kernel : spreading kernel of :mod:`.spreading` (``"roma"``, ``"uniform"``; two-way only).
     lift : Saffman and Magnus lift on.   drag_crowding : Di Felice crowding factor on.
     phi_radius_factor : R_phi / r_p of the local volume fraction (:mod:`.volume_fraction`).
+    phi_update : key of ``PHI_UPDATE`` (config ``coupling.phi_update``).
     rho_f : fluid density (mu = rho_f nu; the solver's equations are per unit mass).
     substepping : key of ``SUBSTEPPING``; ``"all"`` is the uniform-dt_c reference.
     margin_safety : the factor c_s of the closing criterion (.mts); below 1 contacts between
@@ -179,9 +210,13 @@ class CoupledStepper:
                  collision_substeps: int = 40, interpolation: str = "lagrange4",
                  kernel: str = "roma", lift: bool = True, drag_crowding: bool = True,
                  phi_radius_factor: float = 4.0, rho_f: float = 1.0,
-                 substepping: str = "adaptive", margin_safety: float = MARGIN_SAFETY):
+                 substepping: str = "adaptive", margin_safety: float = MARGIN_SAFETY,
+                 phi_update: str = "particle_step"):
         if mode not in MODES:
             raise ValueError(f"coupling mode must be one of {MODES}, got {mode!r}")
+        if phi_update not in PHI_UPDATE:
+            raise ValueError(f"phi_update must be one of {sorted(PHI_UPDATE)}, "
+                             f"got {phi_update!r}")
         if substepping not in SUBSTEPPING:
             raise ValueError(f"substepping must be one of {sorted(SUBSTEPPING)}, "
                              f"got {substepping!r}")
@@ -206,6 +241,7 @@ class CoupledStepper:
         self.interpolation, self.kernel = interpolation, kernel
         self.lift, self.drag_crowding = bool(lift), bool(drag_crowding)
         self.phi_radius_factor, self.rho_f = float(phi_radius_factor), float(rho_f)
+        self.phi_update = phi_update
         self.margin_safety = float(margin_safety)
         self.dt_f = float(solver.dt)
         self.dt_p = self.dt_f / self.n_p
@@ -215,31 +251,21 @@ class CoupledStepper:
                                        saffman=self.lift, magnus=self.lift)
         self.delta_sep = float(dem.contacts.law.separation_gap(state.radius)) if state.n else 0.0
 
-        # grid buffers and FFT plans, once (planning may scribble on the buffers).  Like the
-        # solver: transforms of different components run concurrently on its FFT workers, and
-        # with the 2/3 rule they are the pruned ones (band-limited data, see fluid/fft.py)
+        # grid buffers and FFT plans, once (planning may scribble on the buffers).  The fields
+        # [u; omega] come from the solver (FluidSolver.physical_fields: the transforms its step
+        # needs anyway); the stepper plans only the forward transforms of the reaction (two-way,
+        # run concurrently on its workers, pruned with the 2/3 rule like the solver's) and one
+        # inverse transform for particle_fields
         fft, grid = solver.fft, solver.grid
         n = self.n = solver.n
-        self._kx, self._ky, self._kz = mts.wavenumbers(n)
-        self._keep_x, self._keep_y = grid.keep_x, grid.keep_y
-        self._nz_keep = int(grid.keep_z.sum())
         self._keep = grid.dealias_mask()
-        workers = self._workers = min(int(solver.fft_workers), 2)
+        workers = min(int(solver.fft_workers), 2)
         self._executor = ComponentExecutor(workers)
         pruned = solver.dealias == "2/3"
         k_max = grid.k_keep_max
-        self._spec = [fft.empty_spectral() for _ in range(workers)]
-        self._phys = [fft.empty_real() for _ in range(workers)]
-        if pruned:
-            self._bwd = [fft.plan_backward_truncated(a, b, k_max)
-                         for a, b in zip(self._spec, self._phys)]
-            self._nz_end = self._nz_keep  # the pruned c2r never writes kz > k_max: zero once
-        else:
-            self._bwd = [fft.plan_backward(a, b) for a, b in zip(self._spec, self._phys)]
-            self._nz_end = grid.spectral_shape[2]
-        for a in self._spec:
-            a[...] = 0
-        self._bwd_groups = [[run] for run in self._bwd]
+        self._spec1, self._phys1 = fft.empty_spectral(), fft.empty_real()
+        self._bwd1 = (fft.plan_backward_truncated(self._spec1, self._phys1, k_max) if pruned
+                      else fft.plan_backward(self._spec1, self._phys1))
         self._fields_nm = np.empty((n, n, n, 6), dtype=fft.real_dtype)
         self._fields = np.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
         if self.two_way:
@@ -278,27 +304,19 @@ class CoupledStepper:
             self._alloc_particles(self.dem.state.n)
 
     # ------------------------------------------------------------------ fields
-    def _build_fields(self, u_hat):
-        """[u; omega] of u_hat (its retained modes) on the grid into the node-major buffer:
-        6 planned c2r, ``workers`` at a time."""
-        w = self._workers
-        for c0 in range(0, 6, w):
-            for k in range(w):
-                mts.spectral_component(u_hat, self._kx, self._ky, self._kz, self._keep_x,
-                                       self._keep_y, self._nz_keep, self._nz_end, c0 + k,
-                                       self._spec[k])
-            self._executor.run(self._bwd_groups)
-            if w == 2:
-                mts.store_pair(self._phys[0], self._phys[1], self._fields_nm, c0)
-            else:
-                mts.store_component(self._phys[0], self._fields_nm, c0)
+    def _build_fields(self, fluid_state):
+        """[u; omega] of the fluid state into the node-major buffer: the solver's own fields
+        (``FluidSolver.physical_fields``), which its next step then reuses."""
+        phys = self.solver.physical_fields(fluid_state)
+        for c0 in (0, 2, 4):
+            mts.store_pair(phys[c0], phys[c0 + 1], self._fields_nm, c0)
 
     def _backward(self, x_hat):
         """Normalised inverse transform of the retained modes of one spectrum, on the planned
         buffers, for the interpolation primitives; the result is overwritten by the next call."""
-        np.multiply(x_hat, self._keep, out=self._spec[0], casting="same_kind")
-        self._bwd[0]()
-        return self._phys[0]
+        np.multiply(x_hat, self._keep, out=self._spec1, casting="same_kind")
+        self._bwd1()
+        return self._phys1
 
     def _sample(self, x):
         """u, omega at x from the current fields, into the particle buffers."""
@@ -312,7 +330,7 @@ class CoupledStepper:
         """Set v = u(X) and Omega = omega(X)/2 at the particle centres (physics.md [choice]:
         particles start moving and spinning with the fluid)."""
         self._check_fluid(fluid_state)
-        self._build_fields(fluid_state.u_hat)
+        self._build_fields(fluid_state)
         s = self.dem.state
         u, w = self._sample(s.x)
         s.v[...] = u
@@ -342,26 +360,29 @@ class CoupledStepper:
         clock = time.perf_counter
 
         t0 = clock()
-        self._build_fields(fluid_state.u_hat)
+        self._build_fields(fluid_state)
         timing["interpolation"] += clock() - t0
 
         m = s.n
         dt_p = self.dt_p
         diameter = 2.0 * s.radius
-        mass = s.mass
+        masses = mass_terms(s)  # once per fluid step, for the n_p selections and advances
+        mass = masses[0]
         force, moment, impulse = self._force, self._moment, self._impulse
         impulse.fill(0.0)
         frac = diss = power = 0.0
-        rebuilds = 0
+        rebuilds = late = 0
         mid = self.n_p // 2
+        phi = None
+        held = self.phi_update == "fluid_step"
         for k in range(self.n_p):
             if self.two_way and k == mid:
                 np.copyto(self._x_spread, s.x)
             t0 = clock()
             u, w = self._sample(s.x)
             t1 = clock()
-            phi = (local_volume_fraction(s.x, s.radius, self.phi_radius_factor)
-                   if self.drag_crowding else None)
+            if self.drag_crowding and not (held and k > 0):
+                phi = local_volume_fraction(s.x, s.radius, self.phi_radius_factor)
             fluid_forces(self.params, u, w, s.v, s.omega, diameter, phi, force=force,
                          moment=moment)
             np.subtract(u, s.v, out=self._slip)
@@ -373,15 +394,18 @@ class CoupledStepper:
             if self.substepping == "all":
                 n_sub = m
                 if m:
-                    advance(s, None, self.n_c, self.dt_c, force, moment, cs)
+                    advance(s, None, self.n_c, self.dt_c, force, moment, cs, masses,
+                            reuse_forces=k > 0)
             else:
-                n_sub, forced = self._select(s, cs, force, mass)
+                n_sub, forced, n_late = self._select(s, cs, force, mass)
                 rebuilds += forced
+                late += n_late
                 sub = self._mask.view(np.bool_)
                 if n_sub:
-                    advance(s, sub, self.n_c, self.dt_c, force, moment, cs)
+                    advance(s, sub, self.n_c, self.dt_c, force, moment, cs, masses,
+                            reuse_forces=k > 0)
                 if n_sub < m:
-                    advance(s, ~sub, 1, dt_p, force, moment, cs)
+                    free_flight(s, ~sub, dt_p, force, moment, masses)
             frac += n_sub / m if m else 0.0
             t3 = clock()
             timing["interpolation"] += t1 - t0
@@ -394,7 +418,7 @@ class CoupledStepper:
             f_p_hat = self._reaction(impulse)
             timing["spreading"] += clock() - t0
         t0 = clock()
-        self.solver.step(fluid_state, f_p_hat)
+        self.solver.step(fluid_state, f_p_hat, fields_ready=True)
         timing["fluid"] += clock() - t0
         dem.time += self.dt_f
         return {
@@ -403,13 +427,14 @@ class CoupledStepper:
             "power_to_particles": power / self.n_p / BOX_VOLUME,
             "impulse": impulse.sum(axis=0),
             "list_rebuilds": rebuilds,
+            "late_contacts": late,
             "timing": timing,
         }
 
     # ------------------------------------------------------------------ pieces of a step
     def _select(self, s, cs, force, mass):
         """Fill self._mask with the particles to sub-step (.mts); returns (count, forced
-        rebuilds)."""
+        rebuilds, late contacts)."""
         accel = self._accel
         np.divide(force, mass[:, None], out=accel)
         c_s, dt_p = self.margin_safety, self.dt_p
@@ -423,9 +448,11 @@ class CoupledStepper:
             rebuild_neighbor_list(cs, s)
             forced = 1
         nl = cs.nlist
-        mts.substep_mask(nl.pi, nl.pj, cs.hist[:, _BONDED], s.x, s.v, accel, s.radius, s.box,
-                         dt_p, self.delta_sep, c_s, self._mask)
-        return int(np.count_nonzero(self._mask)), forced
+        _, late = mts.substep_mask(nl.pi, nl.pj, cs.hist[:, _BONDED], s.x, s.v, accel, s.radius,
+                                   s.box, dt_p, self.delta_sep, c_s, self._mask)
+        if cs.n_evaluations == 0:  # a fresh system: its overlapping pairs were never evaluated
+            late = 0
+        return int(np.count_nonzero(self._mask)), forced, int(late)
 
     def _reaction(self, impulse):
         """f_p_hat of the reaction -impulse/dt_f spread at the mid-step positions (valid on the

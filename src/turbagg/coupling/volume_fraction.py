@@ -105,35 +105,55 @@ def _cell_sort(x, box, nc):
 
 @njit(cache=True, parallel=True)
 def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
-    """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3."""
+    """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3.
+
+    Neighbours are read from copies of x and r^3 sorted by cell (contiguous runs per cell),
+    and particles are visited cell by cell; the sum still runs over the 27 cells in the fixed
+    (ox, oy, oz) order and over each cell's particles in ascending index, so phi does not
+    depend on the thread count (and is the value of the unsorted loop, bit for bit)."""
+    m = x.shape[0]
+    xs = np.empty((m, 3))
+    r3 = np.empty(m)
+    for q in prange(m):
+        j = order[q]
+        xs[q, 0] = x[j, 0]
+        xs[q, 1] = x[j, 1]
+        xs[q, 2] = x[j, 2]
+        rj = radius[j]
+        r3[q] = rj * rj * rj
     reach = 1 if nc >= 3 else 0
-    for i in prange(x.shape[0]):
+    for qi in prange(m):
+        i = order[qi]
         c = cell[i]
         ix = c // (nc * nc)
         iy = (c // nc) % nc
         iz = c % nc
+        xi0 = xs[qi, 0]
+        xi1 = xs[qi, 1]
+        xi2 = xs[qi, 2]
         r2 = r_phi[i] * r_phi[i]
         acc = 0.0
         for ox in range(-reach, reach + 1):
-            cx = (ix + ox) % nc
+            cx = ix + ox
+            cx += nc if cx < 0 else (-nc if cx >= nc else 0)
             for oy in range(-reach, reach + 1):
-                cy = (iy + oy) % nc
+                cy = iy + oy
+                cy += nc if cy < 0 else (-nc if cy >= nc else 0)
                 for oz in range(-reach, reach + 1):
-                    cz = (iz + oz) % nc
+                    cz = iz + oz
+                    cz += nc if cz < 0 else (-nc if cz >= nc else 0)
                     cc = (cx * nc + cy) * nc + cz
                     for q in range(start[cc], start[cc + 1]):
-                        j = order[q]
-                        if j == i:
+                        if q == qi:
                             continue
-                        d0 = x[j, 0] - x[i, 0]
-                        d1 = x[j, 1] - x[i, 1]
-                        d2 = x[j, 2] - x[i, 2]
+                        d0 = xs[q, 0] - xi0
+                        d1 = xs[q, 1] - xi1
+                        d2 = xs[q, 2] - xi2
                         d0 -= box * math.floor(d0 / box + 0.5)
                         d1 -= box * math.floor(d1 / box + 0.5)
                         d2 -= box * math.floor(d2 / box + 0.5)
                         if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                            rj = radius[j]
-                            acc += rj * rj * rj
+                            acc += r3[q]
         phi[i] = acc / (r2 * r_phi[i])
 
 

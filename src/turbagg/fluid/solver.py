@@ -165,6 +165,7 @@ class FluidSolver:
         self._bwd_groups = split(self._bwd, self.fft_workers)
         self._fwd_groups = split(self._fwd, self.fft_workers)
         self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
+        self._fields_of = None  # (id(state), step) whose [u; omega] _phys holds
         self._diag_cache = None
         self._numba_threads = max(1, min(self.threads, kernels.numba.config.NUMBA_NUM_THREADS))
 
@@ -207,14 +208,47 @@ class FluidSolver:
         return kernels.low_mode_energy(u_hat, self._kx, self._ky, self._kz, self._keep_x,
                                        self._keep_y, self._nz_keep, self._weight_z, self._kf2)
 
-    def step(self, state: FluidState, f_p_hat: np.ndarray | None = None) -> FluidState:
+    def physical_fields(self, state: FluidState) -> np.ndarray:
+        """[u; omega] of ``state`` on the grid, (6, N, N, N) in the solver's real dtype: the
+        step's own six inverse transforms of the retained modes (pruned under the 2/3 rule),
+        i.e. exactly the fields the next :meth:`step` of ``state`` forms u x omega from.
+
+        Returns a read-only view of the solver's buffer, valid until its next step or call.
+        Then ``step(state, ..., fields_ready=True)`` reuses them instead of transforming again
+        (the coupling samples them at the particles: six transforms per fluid step saved).
+        """
+        self._check_state(state)
+        prev = kernels.set_threads(self._numba_threads)
+        try:
+            self._inverse(state.u_hat)
+        finally:
+            kernels.numba.set_num_threads(prev)
+        self._fields_of = (id(state), state.step)
+        view = self._phys.view()
+        view.flags.writeable = False
+        return view
+
+    def _inverse(self, u_hat):
+        kernels.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
+                                     self._keep_y, self._nz_keep, self._nz_end, self._iu,
+                                     self._spec)
+        self._executor.run(self._bwd_groups)
+
+    def step(self, state: FluidState, f_p_hat: np.ndarray | None = None, *,
+             fields_ready: bool = False) -> FluidState:
         """Advance ``state`` by one step dt in place (eq. 15) and return it.
 
         f_p_hat : optional particle force per unit mass, (3, N, N, N//2+1), same normalisation
             as u_hat; applied with weight dt e (not extrapolated), retained modes only.
+        fields_ready : the caller got :meth:`physical_fields` of this state since its last
+            step and did not change u_hat: reuse them (the same numbers; ValueError if they
+            belong to another state or step).
         Does not check for NaN itself: call :meth:`check_finite` at the cadence you want.
         """
         self._check_state(state)
+        if fields_ready and self._fields_of != (id(state), state.step):
+            raise ValueError("fields_ready=True needs physical_fields() of this state at this "
+                             "step first")
         u_hat = state.u_hat
         has_fp = f_p_hat is not None
         if has_fp:
@@ -230,11 +264,10 @@ class FluidSolver:
             state.rhs_prev = np.zeros_like(u_hat)
 
         prev = kernels.set_threads(self._numba_threads)
+        self._fields_of = None  # the step leaves _phys belonging to no state
         try:
-            kernels.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
-                                         self._keep_y, self._nz_keep, self._nz_end, self._iu,
-                                         self._spec)
-            self._executor.run(self._bwd_groups)
+            if not fields_ready:
+                self._inverse(u_hat)
             kernels.cross_product(self._phys, self._lamb)
             self._executor.run(self._fwd_groups)
             kernels.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,

@@ -38,6 +38,9 @@ class ContactSet:
     force, torque  (N, 3) contact force/torque on each particle from the last evaluation
     scales     (P, 4) per-pair constants (r_eff, F_c, a0, delta_c) of the current list,
                computed from the radii at each build (compose.pair_scales)
+    current    f_pair/ti_pair/tj_pair hold the law at the particles' present positions: set by
+               ``integrator.advance`` when it returns (its last pair evaluation follows its
+               last drift), cleared by every list build; see ``advance(reuse_forces=...)``
     """
 
     law: ContactLaw
@@ -54,6 +57,7 @@ class ContactSet:
     scales: np.ndarray = field(default=None, repr=False)
     n_rebuilds: int = 0
     n_evaluations: int = 0
+    current: bool = False
     _since_rebuild: int = 0
 
 
@@ -91,6 +95,7 @@ def _install_list(cs, state, new):
     cs.scales = np.empty((p, 4))
     pair_scales(state.radius, new.pi, new.pj, cs.law.params, cs.scales)
     cs._since_rebuild = 0
+    cs.current = False
 
 
 def update_list(cs, state, active):
@@ -124,6 +129,7 @@ def evaluate(cs, state, active, dt_hist, mass=None, gather_and_kick=None):
                cs.force, cs.torque, *rest)
     cs.n_evaluations += 1
     cs._since_rebuild += 1
+    cs.current = False
 
 
 def check_scales(cs):

@@ -11,8 +11,10 @@ forces, so the energy error of an undamped Hertz run stays bounded (no drift) an
 Velocity-dependent parts (dashpots, spring increments xi += v_S dt) use the half-step
 velocities, as is usual in DEM. At the start of each :func:`advance` call the contact forces are
 re-evaluated at the current state with the spring increments switched off (dt = 0), because the
-external loads and the particle subset change between calls; so one call of k sub-steps and k
-calls of one sub-step agree to O(dt) in the dashpot forces, not bit for bit.
+state may have been changed between calls; so one call of k sub-steps and k calls of one
+sub-step agree to O(dt) in the dashpot forces, not bit for bit. A caller that changes nothing
+in contact between its calls passes ``reuse_forces=True`` and gets the bit-for-bit agreement
+(and saves one pair loop per call).
 
 Implementation: the k sub-steps run inside one compiled loop (:func:`make_substep_loop`), two
 parallel passes per sub-step: the pair loop, then one particle pass (:func:`gather_kick_drift`)
@@ -45,6 +47,21 @@ def wrap_coordinate(xc, box):
             xc = 0.0
         s = np.int64(sf)
     return xc, np.int64(s)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext, inv_m, inv_i, h):
+    """Velocity and spin increments h (F + F_ext)/m, h (T + M_ext)/I of particle p for contact
+    force (f0, f1, f2) and torque (t0, t1, t2); ``has_ext`` False: no external load is read."""
+    if has_ext:
+        f0 += f_ext[p, 0]
+        f1 += f_ext[p, 1]
+        f2 += f_ext[p, 2]
+        t0 += m_ext[p, 0]
+        t1 += m_ext[p, 1]
+        t2 += m_ext[p, 2]
+    return (h * f0 * inv_m[p], h * f1 * inv_m[p], h * f2 * inv_m[p],
+            h * t0 * inv_i[p], h * t1 * inv_i[p], h * t2 * inv_i[p])
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -120,19 +137,8 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
         torque[p, 2] = t2
         if active[p] == 0:
             continue
-        if has_ext:
-            f0 += f_ext[p, 0]
-            f1 += f_ext[p, 1]
-            f2 += f_ext[p, 2]
-            t0 += m_ext[p, 0]
-            t1 += m_ext[p, 1]
-            t2 += m_ext[p, 2]
-        a0 = h * f0 * inv_m[p]
-        a1 = h * f1 * inv_m[p]
-        a2 = h * f2 * inv_m[p]
-        b0 = h * t0 * inv_i[p]
-        b1 = h * t1 * inv_i[p]
-        b2 = h * t2 * inv_i[p]
+        a0, a1, a2, b0, b1, b2 = half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext,
+                                           inv_m, inv_i, h)
         v0 = v[p, 0]
         v1 = v[p, 1]
         v2 = v[p, 2]
@@ -170,6 +176,76 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
         omega[p, 1] = w1
         omega[p, 2] = w2
     return m2
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def free_flight_kernel(x, v, omega, image, f_ext, m_ext, has_ext, inv_m, inv_i, active, dt, box):
+    """One velocity-Verlet step of ``dt`` of the active particles under the external loads
+    alone (no contact force): the operations, in the order, of ``advance(k=1)`` for particles
+    with zero contact force before and after the step (opening half kick, drift, closing half
+    kick with the same increment)."""
+    h = 0.5 * dt
+    for p in numba.prange(x.shape[0]):
+        if active[p] == 0:
+            continue
+        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+        a0, a1, a2, b0, b1, b2 = half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext,
+                                           inv_m, inv_i, h)
+        v0 = v[p, 0] + a0
+        v1 = v[p, 1] + a1
+        v2 = v[p, 2] + a2
+        for c in range(3):
+            vc = v0 if c == 0 else (v1 if c == 1 else v2)
+            xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
+            image[p, c] += s
+            x[p, c] = xc
+        v[p, 0] = v0 + a0
+        v[p, 1] = v1 + a1
+        v[p, 2] = v2 + a2
+        omega[p, 0] = omega[p, 0] + b0 + b0
+        omega[p, 1] = omega[p, 1] + b1 + b1
+        omega[p, 2] = omega[p, 2] + b2 + b2
+
+
+def mass_terms(state):
+    """(m, 1/m, 1/I), each (N,), of ``state``: what :func:`advance` and :func:`free_flight`
+    compute per call unless given (``masses=``) by a caller that advances the same particles
+    many times (radii and densities are fixed during a run)."""
+    mass = state.mass
+    return mass, 1.0 / mass, 1.0 / state.inertia
+
+
+def _mass_terms(state, masses):
+    if masses is None:
+        return mass_terms(state)
+    if len(masses) != 3 or any(a.shape != (state.n,) for a in masses):
+        raise ValueError(f"masses must be (m, 1/m, 1/I), three arrays of shape ({state.n},)")
+    return masses
+
+
+def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
+    """Advance the particles in ``subset`` by one velocity-Verlet step of ``dt`` under the fixed
+    external loads only, with no contact evaluation.
+
+    For particles that have no contact force at the start or the end of the step this is
+    bit for bit what ``advance(state, subset, 1, dt, f_ext, m_ext, contacts)`` does (tested), at
+    a fraction of its cost (one pass over the subset instead of two pair loops and two passes
+    over all particles).  The caller guarantees that: the multiple-time-step loop gives it only
+    particles that no active pair touches (``turbagg.coupling.mts``), and counts the contacts
+    that nevertheless open unseen (they are taken one particle step later, ``late_contacts``).
+    The neighbour list is not checked here; the caller's look-ahead check covers it.
+    ``masses``: optional :func:`mass_terms` of ``state``, as in :func:`advance`.
+    """
+    n = state.n
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be positive and finite, got {dt}")
+    active = active_mask(n, subset)
+    has_ext = f_ext is not None or m_ext is not None
+    f_ext = _load(f_ext, n, "f_ext") if has_ext else np.zeros((0, 3))
+    m_ext = _load(m_ext, n, "m_ext") if has_ext else np.zeros((0, 3))
+    _, inv_m, inv_i = _mass_terms(state, masses)
+    free_flight_kernel(state.x, state.v, state.omega, state.image, f_ext, m_ext, has_ext,
+                       inv_m, inv_i, active, dt, state.box)
 
 
 def make_substep_loop(pair_loop_cached):
@@ -247,7 +323,7 @@ def _load(a, n, name):
     return a
 
 
-def advance(state, subset, k, dt, f_ext, m_ext, contacts):
+def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False):
     """Advance the particles in ``subset`` by ``k`` velocity-Verlet sub-steps of ``dt`` under
     fixed external forces ``f_ext`` and torques ``m_ext`` ((N, 3) or None for zero), with the
     contact law and history in ``contacts`` (a ContactSet). ``subset``: None (all), an index
@@ -260,6 +336,15 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts):
     is exchanged with the frozen set, so choose subsets closed under contact, as the multiple
     time step loop does with whole contact clusters). Pairs of two frozen particles are not
     evaluated and keep their history. Positions stay wrapped; ``state.image`` counts crossings.
+    ``masses``: optional :func:`mass_terms` of ``state`` (m, 1/m, 1/I), computed once by a
+    caller that advances the same particles many times (the values computed here otherwise).
+    ``reuse_forces``: skip the opening re-evaluation when the pair results of the previous
+    ``advance`` still describe the present positions (``contacts.current``: no list build and
+    no other evaluation since).  The caller vouches that no particle with a nonzero pair
+    result was moved or given new velocities in between (the multiple-time-step loop moves only
+    contact-free particles between its calls).  The opening half kick then uses the forces of
+    the last sub-step, with half-step velocities in the dashpots, exactly as between the
+    sub-steps of one call: k calls of one sub-step give one call of k sub-steps bit for bit.
     Returns the number of neighbour-list rebuilds done.
     """
     n = state.n
@@ -273,12 +358,13 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts):
     has_ext = f_ext is not None or m_ext is not None
     f_ext = _load(f_ext, n, "f_ext") if has_ext else np.zeros((0, 3))
     m_ext = _load(m_ext, n, "m_ext") if has_ext else np.zeros((0, 3))
-    mass = state.mass
-    inv_m = 1.0 / mass
-    inv_i = 1.0 / state.inertia
+    mass, inv_m, inv_i = _mass_terms(state, masses)
+    reuse = reuse_forces and cs.current
     rebuilds = int(update_list(cs, state, active))
     check_scales(cs)
-    _pair_eval(cs, state, mass, active, 0.0)  # forces at the current state, springs frozen
+    if not (reuse and cs.current):  # forces at the current state, springs frozen
+        _pair_eval(cs, state, mass, active, 0.0)
+    cs.current = False
     run = _substep_loop(cs.law)
     s = 0
     while True:
@@ -298,4 +384,5 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts):
         rebuilds += 1
         _pair_eval(cs, state, mass, active, dt)
         s += 1
+    cs.current = True
     return rebuilds

@@ -14,14 +14,14 @@ NEWTON_TOL = 1e-14
 # -- vector helpers -------------------------------------------------------------------------
 def to_tangent_plane(xi, n):
     xi = np.asarray(xi, float)
-    mag = np.linalg.norm(xi)
-    if mag == 0.0:
+    mag2 = np.dot(xi, xi)
+    if mag2 == 0.0:
         return np.zeros(3)
     p = xi - np.dot(xi, n) * n
-    pm = np.linalg.norm(p)
-    if pm <= 1e-300:
+    pm2 = np.dot(p, p)
+    if pm2 == 0.0:
         return np.zeros(3)
-    return p * (mag / pm)
+    return p * np.sqrt(mag2 / pm2)
 
 
 # -- normal ---------------------------------------------------------------------------------
@@ -92,13 +92,14 @@ DAMPING = {"none": lambda a, e, m, alpha: 0.0,
 # -- sliding --------------------------------------------------------------------------------
 def sliding_marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     x = to_tangent_plane(xi, n) + np.asarray(v_s) * dt
-    fs = k_t * np.linalg.norm(x)
-    if fs > f_crit:
-        x = x * (f_crit / fs)
+    fc2 = f_crit * f_crit
+    fs2 = k_t * k_t * np.dot(x, x)
+    if fs2 > fc2:
+        x = x * (f_crit / np.sqrt(fs2))
     f = -k_t * x - eta_t * np.asarray(v_s)
-    fm = np.linalg.norm(f)
-    if fm > f_crit:
-        f = f * (f_crit / fm)
+    fm2 = np.dot(f, f)
+    if fm2 > fc2:
+        f = f * (f_crit / np.sqrt(fm2))
     return f, x
 
 
@@ -109,9 +110,9 @@ SLIDING = {"none": lambda xi, v, n, k, e, fc, dt: (np.zeros(3), np.zeros(3)),
 # -- rolling --------------------------------------------------------------------------------
 def rolling_marshall(xi, v_l, n, k_r, xi_crit, dt):
     x = to_tangent_plane(xi, n) + np.asarray(v_l) * dt
-    xm = np.linalg.norm(x)
-    if xm > xi_crit:
-        x = x * (xi_crit / xm)
+    xm2 = np.dot(x, x)
+    if xm2 > xi_crit * xi_crit:
+        x = x * (xi_crit / np.sqrt(xm2))
     return -k_r * np.cross(x, n), x
 
 

@@ -50,14 +50,15 @@ def to_tangent_plane(xi, n):
 
     The contact normal rotates between sub-steps; the spring must stay tangent without changing its
     stored elastic displacement (objectivity, Marshall 2009 sec. 3). A vector parallel to ``n`` has
-    no tangent direction left and is dropped.
+    no tangent direction left and is dropped. The rescaling factor |xi| / |p| is taken as
+    (|xi|^2 / |p|^2)^(1/2): one square root instead of two (a hot path of the pair loop).
     """
-    mag = norm(xi)
-    if mag == 0.0:
+    mag2 = dot(xi, xi)
+    if mag2 == 0.0:
         return (0.0, 0.0, 0.0)
     xn = dot(xi, n)
     p = (xi[0] - xn * n[0], xi[1] - xn * n[1], xi[2] - xn * n[2])
-    pm = norm(p)
-    if pm <= 1e-300:
+    pm2 = dot(p, p)
+    if pm2 == 0.0:
         return (0.0, 0.0, 0.0)
-    return scale(mag / pm, p)
+    return scale(math.sqrt(mag2 / pm2), p)

@@ -52,7 +52,7 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
     loop can compute them once per neighbour-list build instead of once per pair and sub-step
     (a cube root and three divisions); ``pair`` computes them and calls it."""
 
-    @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+    @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
     def pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params, h, dt):
         """As ``pair`` with r_eff = r_i r_j/(r_i + r_j) and the JKR scales (F_c, a0, delta_c)
         of :func:`.normal.jkr_scales` given."""

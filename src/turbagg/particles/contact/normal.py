@@ -47,7 +47,7 @@ def jkr_scales(r_eff, e_eff, surface_energy):
     return f_c, a0, delta_c
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def jkr_contact_radius(delta, delta_c, s_prev):
     """Invert eq. 10 for s = (a/a0)^(1/2): solve g(s) = 2 s^4 - (4/3) s - D = 0,
     D = delta / (6^(1/3) delta_c), on the stable branch s >= 6^(-1/3) by Newton.
@@ -104,7 +104,7 @@ def hertz(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_rati
     return (4.0 / 3.0) * e_eff * a * a * a / r_eff, a, 1.0
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def jkr(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio):
     """JKR (paper eqs. 10-11; Marshall 2009 eqs. 9-10), x = a/a0:
     delta/delta_c = 6^(1/3) (2 x^2 - (4/3) x^(1/2)),  F_ne/F_c = 4 x^3 - 4 x^(3/2).

@@ -10,9 +10,11 @@ k_r     rolling stiffness 4 F_c (a/a0)^(3/2) (paper eq. 14)
 xi_crit critical rolling displacement theta_crit R
 m_r     rolling torque on particle i (3-tuple); particle j receives -m_r
 """
+import math
+
 import numba
 
-from ._vec import FASTMATH, cross, norm, scale, to_tangent_plane
+from ._vec import FASTMATH, cross, dot, scale, to_tangent_plane
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
@@ -31,9 +33,9 @@ def marshall(xi, v_l, n, k_r, xi_crit, dt):
     """
     p = to_tangent_plane(xi, n)
     x = (p[0] + v_l[0] * dt, p[1] + v_l[1] * dt, p[2] + v_l[2] * dt)
-    xm = norm(x)
-    if xm > xi_crit:
-        x = scale(xi_crit / xm, x)
+    xm2 = dot(x, x)  # the limit is tested on squares: a root only when it is hit
+    if xm2 > xi_crit * xi_crit:
+        x = scale(xi_crit / math.sqrt(xm2), x)
     return scale(-k_r, cross(x, n)), x
 
 

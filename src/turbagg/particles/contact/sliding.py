@@ -11,9 +11,11 @@ k_t     tangential stiffness 8 G a;  eta_t tangential dashpot (= eta_N)
 f_crit  Coulomb limit mu_f |F_ne + 2 F_c|
 f_s     sliding force on particle i (3-tuple); particle j receives -f_s
 """
+import math
+
 import numba
 
-from ._vec import FASTMATH, norm, scale, to_tangent_plane
+from ._vec import FASTMATH, dot, scale, to_tangent_plane
 
 ZERO3 = (0.0, 0.0, 0.0)
 
@@ -24,7 +26,7 @@ def none(xi, v_s, n, k_t, eta_t, f_crit, dt):
     return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
 def marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     """Marshall (2009, eqs. 26-30): F_s = -k_T xi_s - eta_T v_S, xi_s = int v_S dt.
 
@@ -34,13 +36,14 @@ def marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     """
     p = to_tangent_plane(xi, n)
     x = (p[0] + v_s[0] * dt, p[1] + v_s[1] * dt, p[2] + v_s[2] * dt)
-    fs = k_t * norm(x)
-    if fs > f_crit:
-        x = scale(f_crit / fs, x) if fs > 0.0 else x
+    fc2 = f_crit * f_crit  # the limits are tested on squares: a root only when one is hit
+    fs2 = k_t * k_t * dot(x, x)
+    if fs2 > fc2:
+        x = scale(f_crit / math.sqrt(fs2), x)
     f = (-k_t * x[0] - eta_t * v_s[0], -k_t * x[1] - eta_t * v_s[1], -k_t * x[2] - eta_t * v_s[2])
-    fm = norm(f)
-    if fm > f_crit:
-        f = scale(f_crit / fm, f)
+    fm2 = dot(f, f)
+    if fm2 > fc2:
+        f = scale(f_crit / math.sqrt(fm2), f)
     return f, x
 
 
