@@ -28,6 +28,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from turbagg.particles.neighbors import wrap_cell
+
 BOX = 2.0 * np.pi
 R_PHI_FACTOR = 4.0  # default R_phi / r_p
 
@@ -134,14 +136,11 @@ def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
         r2 = r_phi[i] * r_phi[i]
         acc = 0.0
         for ox in range(-reach, reach + 1):
-            cx = ix + ox
-            cx += nc if cx < 0 else (-nc if cx >= nc else 0)
+            cx = wrap_cell(ix + ox, nc)
             for oy in range(-reach, reach + 1):
-                cy = iy + oy
-                cy += nc if cy < 0 else (-nc if cy >= nc else 0)
+                cy = wrap_cell(iy + oy, nc)
                 for oz in range(-reach, reach + 1):
-                    cz = iz + oz
-                    cz += nc if cz < 0 else (-nc if cz >= nc else 0)
+                    cz = wrap_cell(iz + oz, nc)
                     cc = (cx * nc + cy) * nc + cz
                     for q in range(start[cc], start[cc + 1]):
                         if q == qi:

@@ -237,12 +237,9 @@ def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
     ``masses``: optional :func:`mass_terms` of ``state``, as in :func:`advance`.
     """
     n = state.n
-    if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt must be positive and finite, got {dt}")
+    _check_dt(dt)
     active = active_mask(n, subset)
-    has_ext = f_ext is not None or m_ext is not None
-    f_ext = _load(f_ext, n, "f_ext") if has_ext else np.zeros((0, 3))
-    m_ext = _load(m_ext, n, "m_ext") if has_ext else np.zeros((0, 3))
+    has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
     _, inv_m, inv_i = _mass_terms(state, masses)
     free_flight_kernel(state.x, state.v, state.omega, state.image, f_ext, m_ext, has_ext,
                        inv_m, inv_i, active, dt, state.box)
@@ -323,6 +320,20 @@ def _load(a, n, name):
     return a
 
 
+def _check_dt(dt):
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be positive and finite, got {dt}")
+
+
+def _external_loads(f_ext, m_ext, n):
+    """(has_ext, f_ext, m_ext) for the kernels: checked (N, 3) arrays, a missing one as zeros;
+    both missing: has_ext False and empty placeholders the kernels do not read."""
+    has_ext = f_ext is not None or m_ext is not None
+    if not has_ext:
+        return False, np.zeros((0, 3)), np.zeros((0, 3))
+    return True, _load(f_ext, n, "f_ext"), _load(m_ext, n, "m_ext")
+
+
 def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False):
     """Advance the particles in ``subset`` by ``k`` velocity-Verlet sub-steps of ``dt`` under
     fixed external forces ``f_ext`` and torques ``m_ext`` ((N, 3) or None for zero), with the
@@ -350,19 +361,15 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     n = state.n
     if k < 0 or int(k) != k:
         raise ValueError(f"k must be a non-negative integer, got {k}")
-    if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt must be positive and finite, got {dt}")
+    _check_dt(dt)
     k = int(k)
     cs = contacts
     active = active_mask(n, subset)
-    has_ext = f_ext is not None or m_ext is not None
-    f_ext = _load(f_ext, n, "f_ext") if has_ext else np.zeros((0, 3))
-    m_ext = _load(m_ext, n, "m_ext") if has_ext else np.zeros((0, 3))
+    has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
     mass, inv_m, inv_i = _mass_terms(state, masses)
-    reuse = reuse_forces and cs.current
-    rebuilds = int(update_list(cs, state, active))
+    rebuilds = int(update_list(cs, state, active))  # a rebuild clears cs.current
     check_scales(cs)
-    if not (reuse and cs.current):  # forces at the current state, springs frozen
+    if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
         _pair_eval(cs, state, mass, active, 0.0)
     cs.current = False
     run = _substep_loop(cs.law)

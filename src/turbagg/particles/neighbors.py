@@ -50,7 +50,8 @@ def _close(x, radius, box, reach, i, j):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _wrap_cell(c, nc):
+def wrap_cell(c, nc):
+    """Periodic cell index c in [-1, nc] mapped into [0, nc) (no modulo in the hot loops)."""
     if c < 0:
         return c + nc
     if c >= nc:
@@ -70,11 +71,11 @@ def _scan_cells(x, radius, box, reach, nc, cell, start, order, counts, row_ptr, 
         cnt = 0
         base = row_ptr[i] if fill else 0
         for ox in range(-1, 2):
-            jx = _wrap_cell(ix + ox, nc)
+            jx = wrap_cell(ix + ox, nc)
             for oy in range(-1, 2):
-                jy = _wrap_cell(iy + oy, nc)
+                jy = wrap_cell(iy + oy, nc)
                 for oz in range(-1, 2):
-                    cc = (jx * nc + jy) * nc + _wrap_cell(iz + oz, nc)
+                    cc = (jx * nc + jy) * nc + wrap_cell(iz + oz, nc)
                     for q in range(start[cc], start[cc + 1]):
                         j = order[q]
                         if j > i and _close(x, radius, box, reach, i, j):
