@@ -7,6 +7,8 @@ import pytest
 
 from turbagg.particles import reference as ref
 from turbagg.particles.contact import compose
+from turbagg.particles.contact.damping import tsuji
+from turbagg.particles.contact import sliding, twisting
 from turbagg.particles.contact.normal import jkr_scales
 from turbagg.particles.material import Material
 
@@ -86,6 +88,99 @@ def test_twisting_stiffness_and_yield(name, factor):
     assert elastic.sum() > 10
     np.testing.assert_allclose(-mx[elastic], k_q * w * t[elastic], rtol=1e-6)
     assert -mx[-1] == pytest.approx(m_lim, rel=1e-6)
+
+
+DELTA_LOAD = 3 * D_EQ  # compressed past equilibrium: F_ne > 0, so the limit carries a load
+
+
+def _loaded_axis(lw, axis):
+    """The pair held at DELTA_LOAD (constant normal load): returns (stiffness, dashpot, limit)
+    of the sliding (k_T, eta_T, mu_f |F_ne + 2 F_c|) or twisting (k_Q, eta_Q, (2/3) a F_s,crit)
+    axis, with F_ne read from the law's normal force."""
+    f, _, _, h = lw.pair((2 * RAD - DELTA_LOAD, 0.0, 0.0), Z, Z, Z, Z, RAD, RAD, MASS, MASS,
+                         lw.params, (0.0,) * 8 + (1.0,), 1e-5)
+    f_ne, a = -f[0], h[7]
+    assert f_ne > 0.5 * F_C
+    k_t = 8 * MAT.g_eff * a
+    eta_t = tsuji(a, MAT.e_eff, MASS / 2, lw.params[4])
+    f_crit = MAT.friction * abs(f_ne + 2 * F_C)
+    if axis == "sliding":
+        return k_t, eta_t, f_crit
+    return 0.5 * k_t * a * a, 0.5 * eta_t * a * a, (2 / 3) * a * f_crit
+
+
+def _slide_then_stop(axis, beta, travel=4.0, steps_per_xc=1000, stop_steps=5):
+    """Drive the loaded pair at a constant rate (slip velocity v_S along y, or twist rate
+    Omega_T about n = x) with eta rate = beta * limit, over ``travel`` elastic ranges
+    x_c = limit / k, then hold it still. Returns (q, rate, dt, steps, k, eta, limit): q is the
+    resisting force (torque) component against the motion at every step."""
+    lw = law(damping="tsuji", sliding="marshall", twisting="marshall")
+    k, eta, limit = _loaded_axis(lw, axis)
+    rate = beta * limit / eta
+    dt = limit / k / (rate * steps_per_xc)
+    steps = int(travel * steps_per_xc)
+    h = (0.0,) * 8 + (1.0,)
+    q = []
+    for step in range(steps + stop_steps):
+        r = rate if step < steps else 0.0
+        vi, wi = ((0.0, r, 0.0), Z) if axis == "sliding" else (Z, (r, 0.0, 0.0))
+        f, ti, _, h = lw.pair((2 * RAD - DELTA_LOAD, 0.0, 0.0), vi, Z, wi, Z, RAD, RAD, MASS,
+                              MASS, lw.params, h, dt)
+        q.append(-f[1] if axis == "sliding" else -ti[0])
+    return np.array(q), rate, dt, steps, k, eta, limit
+
+
+@pytest.mark.parametrize("axis", ["sliding", "twisting"])
+def test_friction_work_with_dashpot(axis):
+    """Steady sliding (twisting) under a constant normal load with the dashpot carrying half
+    the limit, eta v_S = f_crit / 2, so the spring alone stays below the limit; then an abrupt
+    stop. The driver's work W splits into the spring energy left at rest, E = q_rest^2 / (2 k)
+    (at rest the force is the spring's), the dashpot's eta v^2 dt over the steps that stick
+    (force below the cap) and the work against friction, which must be f_crit per unit slip
+    (slip = travel over the steps at the cap; twisting: limit (2/3) a f_crit, slip an angle):
+    W - E - W_stick = f_crit s. With the spring reset to xi = -(f_crit t + eta v_S) / k the
+    balance holds to the discretisation, below v dt / s ~ 3e-4 (the step that reaches the cap is
+    counted as slip); 1 % is the tolerance. A spring rescaled only when it alone exceeds the
+    limit keeps loading at the cap and ends at f_crit / k instead of (f_crit - eta v) / k: the
+    balance is then off by (beta - beta^2 / 2) x_c / s = 0.375 / 3.5, about -11 %.
+    Once stopped, the force is the reset spring, f_crit - eta v, within the limit."""
+    beta = 0.5
+    q, rate, dt, steps, k, eta, limit = _slide_then_stop(axis, beta)
+    slide, rest = q[:steps], q[steps:]
+    at_cap = slide >= limit * (1 - 1e-9)
+    assert 0 < (~at_cap).sum() < steps  # both phases present
+    assert (slide <= limit * (1 + 1e-12)).all()
+    w = slide.sum() * rate * dt
+    e = rest[-1] ** 2 / (2 * k)
+    w_stick = (~at_cap).sum() * eta * rate ** 2 * dt
+    s = at_cap.sum() * rate * dt
+    assert (w - e - w_stick) / (limit * s) == pytest.approx(1.0, rel=1e-2)
+    assert (np.abs(rest) <= limit * (1 + 1e-12)).all()
+    np.testing.assert_allclose(rest, (1 - beta) * limit, rtol=1e-6)
+
+
+@pytest.mark.parametrize("axis", ["sliding", "twisting"])
+def test_spring_within_limit_after_stop(axis):
+    """With a dashpot above twice the limit (eta v = 2.5 f_crit) the reset spring holds
+    |f_crit - eta v| = 1.5 f_crit while sliding; at the first step at rest the trial force is
+    that spring alone, so it is capped and reset to the limit: no force above f_crit remains
+    once sliding stops (bound to round-off, 1e-12)."""
+    q, rate, dt, steps, k, eta, limit = _slide_then_stop(axis, 2.5, travel=2.0, steps_per_xc=50)
+    assert (np.abs(q) <= limit * (1 + 1e-12)).all()
+    np.testing.assert_allclose(np.abs(q[steps:]), limit, rtol=1e-9)
+
+
+def test_yield_without_stiffness():
+    """At a = 0 (k_T = k_Q = 0) a dashpot above the limit is capped without dividing by the
+    stiffness: the force is the limit along -v_S, the spring is emptied (no NaN), compiled and
+    NumPy point functions agree."""
+    n, v_s = (1.0, 0.0, 0.0), (0.0, 2.0, -1.0)
+    for fn, nn in ((sliding.marshall, n), (ref.sliding_marshall, np.array(n))):
+        f, x = fn((0.0, 1e-6, 0.0), v_s, nn, 0.0, 1.0, 0.5, 1e-5)
+        np.testing.assert_allclose(f, -0.5 * np.array(v_s) / math.sqrt(5.0), rtol=1e-12)
+        assert tuple(x) == (0.0, 0.0, 0.0)
+    for fn in (twisting._spring_dashpot, ref._twist):
+        assert fn(1e-3, 3.0, 0.0, 1.0, 0.5, 1e-5) == (-0.5, 0.0)
 
 
 def _random_pair(rng, overlap_scale=1.0):

@@ -91,15 +91,13 @@ DAMPING = {"none": lambda a, e, m, alpha: 0.0,
 
 # -- sliding --------------------------------------------------------------------------------
 def sliding_marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
-    x = to_tangent_plane(xi, n) + np.asarray(v_s) * dt
-    fc2 = f_crit * f_crit
-    fs2 = k_t * k_t * np.dot(x, x)
-    if fs2 > fc2:
-        x = x * (f_crit / np.sqrt(fs2))
-    f = -k_t * x - eta_t * np.asarray(v_s)
+    v_s = np.asarray(v_s)
+    x = to_tangent_plane(xi, n) + v_s * dt
+    f = -k_t * x - eta_t * v_s
     fm2 = np.dot(f, f)
-    if fm2 > fc2:
+    if fm2 > f_crit * f_crit:
         f = f * (f_crit / np.sqrt(fm2))
+        x = (-1.0 / k_t) * (f + eta_t * v_s) if k_t > 0.0 else np.zeros(3)
     return f, x
 
 
@@ -123,11 +121,10 @@ ROLLING = {"none": lambda xi, v, n, k, xc, dt: (np.zeros(3), np.zeros(3)),
 # -- twisting -------------------------------------------------------------------------------
 def _twist(xi_t, omega_t, k_q, eta_q, m_crit, dt):
     x = xi_t + omega_t * dt
-    if k_q * abs(x) > m_crit:
-        x = math.copysign(m_crit / k_q, x)
     m = -k_q * x - eta_q * omega_t
     if abs(m) > m_crit:
         m = math.copysign(m_crit, m)
+        x = -(m + eta_q * omega_t) / k_q if k_q > 0.0 else 0.0
     return m, x
 
 

@@ -30,6 +30,12 @@ def marshall(xi, v_l, n, k_r, xi_crit, dt):
     xi_R = int v_L dt is carried onto the current tangent plane (magnitude kept); beyond
     |xi_R| = xi_crit the contact rolls freely and xi_R is rescaled to xi_crit (maximum torque
     k_R xi_crit = 4 F_c theta_crit R at a = a0).
+
+    The rolling law has no dashpot, so this rescale already is the reset used for sliding and
+    twisting (Luding 2008, Granular Matter 10:235): with eta = 0 the rule
+    xi = -(M_crit t + eta v_L) / k_R reduces to xi_R = xi_crit xi_R / |xi_R|, the spring holding
+    exactly the limiting torque. Testing the displacement rather than the torque also covers
+    k_R = 0 (a = 0) without a division.
     """
     p = to_tangent_plane(xi, n)
     x = (p[0] + v_l[0] * dt, p[1] + v_l[1] * dt, p[2] + v_l[2] * dt)

@@ -31,19 +31,32 @@ def marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     """Marshall (2009, eqs. 26-30): F_s = -k_T xi_s - eta_T v_S, xi_s = int v_S dt.
 
     The stored xi_s is first carried onto the current tangent plane (magnitude kept), then
-    incremented. Yield: if the spring force exceeds f_crit the spring is rescaled to the limit
-    (slip), and the total force is capped at f_crit.
+    incremented, xi_s = xi_s + v_S dt, and the trial force F_s = -k_T xi_s - eta_T v_S formed.
+
+    Yield (Coulomb slip), as in Luding (2008, "Cohesive, frictional powders: contact models for
+    tension", Granular Matter 10:235) and LAMMPS's mindlin/history tangential models: if
+    |F_s| > f_crit the force is capped along its own direction t = F_s / |F_s| and the spring is
+    reset so that spring plus dashpot equal the limit,
+
+        F_s = f_crit t,    xi_s = -(f_crit t + eta_T v_S) / k_T.
+
+    The limit is checked on the total force, dashpot included: rescaling only a spring that alone
+    exceeds f_crit would let it keep loading while the force sits at the cap, and release the
+    energy so stored once sliding stops. For k_T = 0 (contact radius a = 0) the spring holds
+    nothing and xi_s = 0.
     """
     p = to_tangent_plane(xi, n)
     x = (p[0] + v_s[0] * dt, p[1] + v_s[1] * dt, p[2] + v_s[2] * dt)
-    fc2 = f_crit * f_crit  # the limits are tested on squares: a root only when one is hit
-    fs2 = k_t * k_t * dot(x, x)
-    if fs2 > fc2:
-        x = scale(f_crit / math.sqrt(fs2), x)
     f = (-k_t * x[0] - eta_t * v_s[0], -k_t * x[1] - eta_t * v_s[1], -k_t * x[2] - eta_t * v_s[2])
-    fm2 = dot(f, f)
-    if fm2 > fc2:
+    fm2 = dot(f, f)  # the limit is tested on squares: a root only when it is hit
+    if fm2 > f_crit * f_crit:
         f = scale(f_crit / math.sqrt(fm2), f)
+        if k_t > 0.0:
+            c = -1.0 / k_t
+            x = (c * (f[0] + eta_t * v_s[0]), c * (f[1] + eta_t * v_s[1]),
+                 c * (f[2] + eta_t * v_s[2]))
+        else:
+            x = ZERO3
     return f, x
 
 
