@@ -1,7 +1,13 @@
 """The ``turbagg`` command: run | demo | cases | show | analyze | plot | bench.
 
-Exit status: 0 success, 2 invalid input (config, files), 3 a run stopped on a numerical
-failure, 130 interrupted (a checkpoint was written; continue with ``--resume``).
+Exit status (docs/output.md):
+
+* 0 success;
+* 2 invalid input (config, files), also a ``--resume`` that finds no sound checkpoint;
+* 3 a run stopped on a numerical failure (the last good checkpoint is kept);
+* 74 an output could not be written (full disk, any OSError; sysexits' EX_IOERR): the partial
+  write is removed, the last good checkpoint and every earlier output are kept;
+* 130 interrupted (a checkpoint was written; continue with ``--resume``).
 """
 from __future__ import annotations
 
@@ -287,8 +293,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Exit status when an output could not be written (sysexits' EX_IOERR).
+EXIT_OUTPUT = 74
+
+
 def main(argv: list[str] | None = None) -> int:
-    from turbagg.simulation import RunError
+    from turbagg.simulation import OutputError, RunError
 
     args = build_parser().parse_args(argv)
     try:
@@ -299,6 +309,9 @@ def main(argv: list[str] | None = None) -> int:
     except RunError as err:
         print(f"turbagg: run stopped: {err}", file=sys.stderr)
         return 3
+    except OutputError as err:
+        print(f"turbagg: output failed: {err}", file=sys.stderr)
+        return EXIT_OUTPUT
 
 
 if __name__ == "__main__":

@@ -1,19 +1,29 @@
 """Assemble a run from a config and own its main loop.
 
 A run directory holds ``config.toml`` (the resolved config), ``run.h5`` (timeseries, spectra,
-snapshots; :mod:`turbagg.io.h5`), ``checkpoint.h5`` (:mod:`turbagg.io.checkpoint`) and
-``summary.json``. The loop advances whole outer (fluid) steps; the time is always
-``t = step · dt`` (never accumulated), so schedules and restarts are exact.
+snapshots; :mod:`turbagg.io.h5`), ``checkpoint.h5`` and ``checkpoint.prev.h5``
+(:mod:`turbagg.io.checkpoint`) and ``summary.json``. The loop advances whole outer (fluid)
+steps; the time is always ``t = step · dt`` (never accumulated), so schedules and restarts are
+exact.
 
 Interrupts: SIGINT (Ctrl-C) only sets a flag; the loop finishes the step in progress, writes a
 checkpoint and returns, so an interrupted run resumes bit-for-bit with ``turbagg run --resume``.
+
+Resume continues from the newest checkpoint that passes its checksums; when the newest fails,
+a line on stderr says why, the run continues from ``checkpoint.prev.h5`` and the failed file is
+kept as ``checkpoint.bad.h5``. Every write goes through :meth:`Simulation._writing`: a write that
+fails (a full disk, any OSError), or that would leave less than :data:`SPACE_MARGIN` bytes free,
+stops the run with :class:`OutputError`, naming the file and what is kept.
 """
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import signal
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,22 +31,41 @@ from typing import Any
 import numpy as np
 
 from turbagg.config import ConfigError, RunConfig, config_from_toml_text, to_toml
-from turbagg.io.checkpoint import read_checkpoint, write_checkpoint
+from turbagg.io.checkpoint import (CheckpointError, bad_path, is_checksummed, load_sound_checkpoint, read_checkpoint,
+                                   remove_checkpoints, write_checkpoint, write_text_atomic)
 from turbagg.io.h5 import FieldWriter, RunWriter, read_timeseries
 from turbagg.io.xdmf import write_xdmf
 from turbagg.io.provenance import provenance_attrs
 from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
 from turbagg.dem_part import DEM_SERIES, DEMPart
 
-__all__ = ["Simulation", "RunError", "RESUMABLE_KEYS"]
+__all__ = ["Simulation", "RunError", "OutputError", "RESUMABLE_KEYS", "SPACE_MARGIN"]
 
 #: Config keys a resume may change: the end time and output schedules. Anything else would
 #: make the continued run a different run.
 RESUMABLE_KEYS = ("time.t_end", "output.")
 
 
+#: Free bytes a write must leave on the disk of the run folder. Stopping cleanly before the disk
+#: is full keeps HDF5 from failing half-way through a write.
+SPACE_MARGIN = 8 * 2**20
+
+
 class RunError(RuntimeError):
     """A run stopped on a physical or numerical failure (non-finite field, CFL too large)."""
+
+
+class OutputError(RuntimeError):
+    """A run stopped because an output could not be written (full disk, any OSError)."""
+
+
+@dataclass(frozen=True)
+class _GoodCheckpoint:
+    """The checkpoint a failed run can continue from: one this run wrote or verified."""
+
+    path: Path
+    t: float
+    verified: bool = True
 
 
 @dataclass
@@ -116,6 +145,7 @@ class FluidPart:
             path = Path(fc.init)
             if not path.is_file():
                 raise ConfigError(f"fluid.init: {fc.init!r} is neither a known initial field nor an existing file")
+            _check_initial_file(path)
             u_hat = initial.from_hdf5(path, grid)
         return self.solver.make_state(u_hat)
 
@@ -136,6 +166,15 @@ class FluidPart:
         return FluidState(u_hat=arrays["fluid/u_hat"], rhs_prev=arrays.get("fluid/rhs_prev"), t=t, step=step)
 
 
+def _check_initial_file(path: Path) -> None:
+    """Refuse a ``fluid.init`` file HDF5 cannot open, or a checkpoint failing its checksums."""
+    try:
+        if is_checksummed(path):
+            read_checkpoint(path)
+    except CheckpointError as err:
+        raise ConfigError(f"fluid.init: {err}") from None
+
+
 #: The timeseries quantities of a fluid run, in file order after ``t``.
 FLUID_SERIES = ("q", "epsilon", "u0", "l0", "lambda", "eta", "re_lambda", "re_lambda_q", "t_l", "tau_eta",
                 "u_eta", "power_in", "cfl")
@@ -149,9 +188,10 @@ class Simulation:
 
     def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
                  step: int = 0, wisdom=None, append: bool = False, wall_before: float = 0.0,
-                 progress: bool | None = None):
+                 progress: bool | None = None, resumed_from: _GoodCheckpoint | None = None):
         self.cfg = cfg
         self.out = Path(out_dir)
+        self._last_good = resumed_from
         self.dt = cfg.fluid.dt
         self.n_end = steps_for(cfg.time.t_end, self.dt)
         self.fluid = FluidPart(cfg, wisdom=wisdom) if cfg.kind in ("fluid", "coupled") else None
@@ -209,29 +249,51 @@ class Simulation:
         from turbagg.config import validate_config
 
         cfg = validate_config(apply_overrides(data, overrides), str(cfg_path))
-        arrays, attrs = read_checkpoint(out / "checkpoint.h5")
+        loaded = _load_for_resume(out)
+        arrays, attrs = loaded.arrays, loaded.attrs
         step = int(attrs["step"])
         if float(attrs["dt"]) != cfg.fluid.dt:
-            raise ConfigError("checkpoint dt differs from config fluid.dt")
+            raise ConfigError(f"{loaded.path}: checkpoint dt differs from config fluid.dt")
         wisdom = tuple(bytes(arrays[f"fft/wisdom{i}"].tobytes()) for i in range(3)) if "fft/wisdom0" in arrays else None
+        good = _GoodCheckpoint(loaded.path, step * cfg.fluid.dt, loaded.verified)
         return cls(cfg, out, checkpoint=arrays, step=step, wisdom=wisdom, append=True,
-                   wall_before=float(attrs.get("wall_s", 0.0)), **kw)
+                   wall_before=float(attrs.get("wall_s", 0.0)), resumed_from=good, **kw)
 
     # -- main loop --------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Advance to ``time.t_end``, writing outputs on their schedules; returns the summary."""
         cfg = self.cfg
-        self.out.mkdir(parents=True, exist_ok=True)
         text = to_toml(cfg)
         attrs = provenance_attrs(text)
-        (self.out / "config.toml").write_text(text)
-        writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
-        self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append) if self.fluid else None
+        with self._writing(self.out):
+            self.out.mkdir(parents=True, exist_ok=True)
+        with self._writing(self.out / "config.toml", len(text)):
+            write_text_atomic(self.out / "config.toml", text)
+        if not self.append:  # a folder being overwritten must not fall back to the old run's checkpoints
+            with self._writing(self.out / "checkpoint.h5"):
+                remove_checkpoints(self.out / "checkpoint.h5")
+        with self._writing(self.out / "run.h5"):
+            writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
+        self._fields = None
+        if self.fluid is not None:
+            with self._writing(self.out / "fields.h5"):
+                self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append)
         if self.append:
-            writer.truncate_after(self.t)
-            if self._fields is not None:
-                self._fields.truncate_after(self.t)
+            self._prepare_append(writer)
         return self._loop(writer, attrs)
+
+    def _prepare_append(self, writer: RunWriter) -> None:
+        """On resume: keep a newest checkpoint that failed its checks aside (so the next
+        rotation cannot push the sound one out), and drop outputs later than the state."""
+        newest = self.out / "checkpoint.h5"
+        if self._last_good is not None and self._last_good.path != newest and newest.exists():
+            with self._writing(bad_path(newest)):
+                os.replace(newest, bad_path(newest))
+        with self._writing(writer.path):
+            writer.truncate_after(self.t)
+        if self._fields is not None:
+            with self._writing(self._fields.path):
+                self._fields.truncate_after(self.t)
 
     def _loop(self, writer: RunWriter, attrs: dict[str, str]) -> dict[str, Any]:
         cfg, dt = self.cfg, self.dt
@@ -271,8 +333,9 @@ class Simulation:
                 signal.signal(signal.SIGINT, previous)
             if bar is not None:
                 bar.close()
-        summary = self._summary(clock, interrupted)
-        (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        with self._writing(self.out / "summary.json"):
+            summary = self._summary(clock, interrupted)
+            write_text_atomic(self.out / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
     def _request_stop(self, signum, frame) -> None:
@@ -303,7 +366,37 @@ class Simulation:
             self.state.t = self.t
 
     def _where(self) -> str:
-        return f"the last good checkpoint is {self.out / 'checkpoint.h5'}"
+        """Which checkpoint a stopped run can continue from (one written or verified by this run)."""
+        good = self._last_good
+        if good is None:
+            return "no checkpoint was written"
+        note = "" if good.verified else " (written without checksums, not verified)"
+        return f"the last good checkpoint is {good.path}{note}, t = {good.t:.6g}"
+
+    # -- writes -----------------------------------------------------------------------------
+    @contextmanager
+    def _writing(self, target: Path, nbytes: int = 0):
+        """Run a write of ``target``: first check that ``nbytes`` plus :data:`SPACE_MARGIN` are
+        free, then turn any OSError of the write into an :class:`OutputError` naming the file
+        and what is kept (the writers have already removed their partial output)."""
+        try:
+            free = shutil.disk_usage(_existing_folder(target)).free
+            if free < nbytes + SPACE_MARGIN:
+                raise OutputError(f"could not write {target}: only {free / 2**20:.1f} MiB free on its disk "
+                                  f"(needs {(nbytes + SPACE_MARGIN) / 2**20:.1f} MiB); nothing was written; "
+                                  f"{self._kept()}")
+            yield
+        except OSError as err:
+            raise OutputError(f"could not write {target} ({_reason(err)}); the partial write was removed; "
+                              f"{self._kept()}") from None
+
+    def _kept(self) -> str:
+        """What a run stopped by a failed write leaves to continue from."""
+        good = self._last_good
+        if good is None or not good.path.exists():
+            return "no checkpoint to continue from: start the run again once there is space"
+        return (f"kept: {good.path} (t = {good.t:.6g}) and every output written before; make space and continue "
+                f"with 'turbagg run --resume {self.out}'")
 
     def _guard(self, sample: dict[str, float]) -> None:
         if self.fluid is not None:
@@ -334,23 +427,29 @@ class Simulation:
             if self.coupled is not None:
                 row.update(self.coupled.sample(self.state))
             self._guard(sample)
-            writer.append_timeseries(row)
+            with self._writing(writer.path, 8 * sum(np.size(v) for v in row.values())):
+                writer.append_timeseries(row)
         if self.fluid is not None and (force or last or every_spec.due(self.step)):
             k, e = self.fluid.solver.spectrum(self.state)
-            writer.append_spectrum(self.t, k, e)
+            with self._writing(writer.path, 8 * np.size(e)):
+                writer.append_spectrum(self.t, k, e)
         if self.particles is not None and (force or last or every_snap.due(self.step)):
             snap = self.particles.snapshot()
             if self.coupled is not None:
                 snap.update(self.coupled.snapshot(self.state))
-            writer.write_snapshot(self.t, snap)
+            with self._writing(writer.path, sum(np.asarray(v).nbytes for v in snap.values())):
+                writer.write_snapshot(self.t, snap)
             sidecar = True
         else:
             sidecar = False
         if self._fields is not None and (force or last or self._every_field.due(self.step)):
-            self._fields.write(self.t, self.fluid.solver.velocity(self.state))
+            u = self.fluid.solver.velocity(self.state)
+            with self._writing(self._fields.path, np.size(u) * 4):
+                self._fields.write(self.t, u)
             sidecar = True
         if sidecar:
-            write_xdmf(self.out)
+            with self._writing(self.out / "run.xdmf"):
+                write_xdmf(self.out)
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
         arrays: dict[str, np.ndarray] = {}
@@ -373,7 +472,10 @@ class Simulation:
             arrays.update(self.coupled.checkpoint_arrays())
         ck_attrs = dict(attrs)
         ck_attrs.update(step=self.step, t=self.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
-        write_checkpoint(self.out / "checkpoint.h5", arrays, ck_attrs)
+        target = self.out / "checkpoint.h5"
+        with self._writing(target, sum(np.asarray(a).nbytes for a in arrays.values())):
+            write_checkpoint(target, arrays, ck_attrs)
+        self._last_good = _GoodCheckpoint(target, self.t)
 
     def _summary(self, clock: _Clock, interrupted: bool) -> dict[str, Any]:
         ts = read_timeseries(self.out / "run.h5")
@@ -395,6 +497,38 @@ class Simulation:
             "wall_total_s": self.wall_before + wall,
             "s_per_step": wall / clock.steps if clock.steps else None,
         }
+
+
+def _load_for_resume(out: Path):
+    """The newest sound checkpoint of ``out``, saying on stderr which one failed and why."""
+    newest = out / "checkpoint.h5"
+    try:
+        loaded = load_sound_checkpoint(newest)
+    except CheckpointError as err:
+        raise ConfigError(f"cannot resume {out}: {err}") from None
+    t = int(loaded.attrs["step"]) * float(loaded.attrs["dt"])
+    for problem in loaded.problems:
+        aside = f"; it is kept as {bad_path(newest).name}" if newest.exists() else ""
+        print(f"resume: {problem}{aside}; continuing from {loaded.path} (t = {t:.6g})", file=sys.stderr)
+    if not loaded.verified:
+        print(f"resume: {loaded.path} has no checksums (written by an older turbagg); continuing from it "
+              "unchecked", file=sys.stderr)
+    return loaded
+
+
+def _existing_folder(path: Path) -> Path:
+    """The nearest existing folder at or above ``path`` (whose disk a write would use)."""
+    path = Path(path).absolute()
+    while not path.is_dir() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _reason(err: OSError) -> str:
+    """A short reason for a failed write: the system's words for its errno, else its message."""
+    if err.errno:
+        return os.strerror(err.errno)
+    return " ".join(str(err).split())
 
 
 def _finite_or_none(values: np.ndarray) -> float | None:

@@ -9,8 +9,12 @@ Layout (``docs/output.md``):
 
 Every dataset is chunked and resizable. The file is opened for each write and closed right
 after, so between outputs it is always complete and closed: another process can read a live
-run (``turbagg plot`` while it runs), and a run killed at any moment leaves a readable file. On resume, rows written after the checkpoint are dropped
-(:meth:`RunWriter.truncate_after`) so the file continues exactly where the state does.
+run (``turbagg plot`` while it runs), and a run killed at any moment leaves a readable file.
+A write that fails (a full disk) is undone before the error is raised: the rows of a
+timeseries append are cut back to their common length, a partial snapshot or field group is
+deleted. On resume, rows written after the checkpoint are dropped
+(:meth:`RunWriter.truncate_after`, which also drops a partial group a failed undo left) so the
+file continues exactly where the state does.
 """
 from __future__ import annotations
 
@@ -55,16 +59,20 @@ class RunWriter:
         with self._open() as f:
             ts = _group(f, "timeseries")
             n = ts["t"].shape[0] if "t" in ts else 0
-            for k in keys:
-                val = np.asarray(row[k], dtype=np.float64)
-                if k not in ts:
-                    ts.create_dataset(k, shape=(n,) + val.shape, maxshape=(None,) + val.shape,
-                                      dtype=np.float64, chunks=(256,) + val.shape, fillvalue=np.nan)
-                ds = ts[k]
-                if ds.shape[1:] != val.shape:
-                    raise ValueError(f"timeseries/{k}: shape {val.shape} differs from {ds.shape[1:]}")
-                ds.resize(n + 1, axis=0)
-                ds[n] = val
+            try:
+                for k in keys:
+                    val = np.asarray(row[k], dtype=np.float64)
+                    if k not in ts:
+                        ts.create_dataset(k, shape=(n,) + val.shape, maxshape=(None,) + val.shape,
+                                          dtype=np.float64, chunks=(256,) + val.shape, fillvalue=np.nan)
+                    ds = ts[k]
+                    if ds.shape[1:] != val.shape:
+                        raise ValueError(f"timeseries/{k}: shape {val.shape} differs from {ds.shape[1:]}")
+                    ds.resize(n + 1, axis=0)
+                    ds[n] = val
+            except BaseException:
+                _undo(lambda: _cut_rows(ts.values(), n))
+                raise
 
     # -- spectra ----------------------------------------------------------------------------
     def append_spectrum(self, t: float, k: np.ndarray, e: np.ndarray) -> None:
@@ -80,10 +88,14 @@ class RunWriter:
             elif g["k"].shape != k.shape or not np.array_equal(g["k"][...], k):
                 raise ValueError("spectra/k differs from the run's wavenumbers")
             n = g["t"].shape[0]
-            g["t"].resize(n + 1, axis=0)
-            g["t"][n] = t
-            g["e"].resize(n + 1, axis=0)
-            g["e"][n] = np.asarray(e, dtype=np.float64)
+            try:
+                g["t"].resize(n + 1, axis=0)
+                g["t"][n] = t
+                g["e"].resize(n + 1, axis=0)
+                g["e"][n] = np.asarray(e, dtype=np.float64)
+            except BaseException:
+                _undo(lambda: _cut_rows((g["t"], g["e"]), n))
+                raise
 
     # -- snapshots --------------------------------------------------------------------------
     def write_snapshot(self, t: float, arrays: Mapping[str, np.ndarray]) -> str:
@@ -91,10 +103,14 @@ class RunWriter:
         with self._open() as f:
             g = _group(f, "snapshots")
             name = f"{len(g):06d}"
-            s = g.create_group(name)
-            s.attrs["t"] = float(t)
-            for k, v in arrays.items():
-                s.create_dataset(k, data=np.asarray(v))
+            try:
+                s = g.create_group(name)
+                s.attrs["t"] = float(t)
+                for k, v in arrays.items():
+                    s.create_dataset(k, data=np.asarray(v))
+            except BaseException:
+                _undo(lambda: _delete(g, name))
+                raise
         return name
 
     # -- resume -----------------------------------------------------------------------------
@@ -103,19 +119,12 @@ class RunWriter:
         with self._open() as f:
             ts = _group(f, "timeseries")
             if "t" in ts:
-                keep = int(np.count_nonzero(ts["t"][...] <= t + tol))
-                for ds in ts.values():
-                    ds.resize(keep, axis=0)
+                _cut_rows(ts.values(), int(np.count_nonzero(ts["t"][...] <= t + tol)))
             if "spectra" in f and "t" in f["spectra"]:
                 g = f["spectra"]
-                keep = int(np.count_nonzero(g["t"][...] <= t + tol))
-                g["t"].resize(keep, axis=0)
-                g["e"].resize(keep, axis=0)
+                _cut_rows((g["t"], g["e"]), int(np.count_nonzero(g["t"][...] <= t + tol)))
             if "snapshots" in f:
-                g = f["snapshots"]
-                for name in list(g):
-                    if g[name].attrs["t"] > t + tol:
-                        del g[name]
+                _drop_groups_after(f["snapshots"], t + tol)
 
 
 def _group(f: h5py.File, name: str) -> h5py.Group:
@@ -123,6 +132,35 @@ def _group(f: h5py.File, name: str) -> h5py.Group:
     if name in f:
         return f[name]
     return f.create_group(name, track_order=True)
+
+
+def _cut_rows(datasets, keep: int) -> None:
+    """Shorten every dataset to at most ``keep`` rows (never lengthens one)."""
+    datasets = list(datasets)
+    keep = min([keep] + [ds.shape[0] for ds in datasets])
+    for ds in datasets:
+        ds.resize(keep, axis=0)
+
+
+def _delete(group: h5py.Group, name: str) -> None:
+    if name in group:
+        del group[name]
+
+
+def _drop_groups_after(group: h5py.Group, t: float) -> None:
+    """Delete the members later than ``t``, and any partial one (without its ``t``)."""
+    for name in list(group):
+        if "t" not in group[name].attrs or group[name].attrs["t"] > t:
+            del group[name]
+
+
+def _undo(action) -> None:
+    """Undo a failed write as far as the file still allows; the original error is the one
+    raised, and a resume's :meth:`RunWriter.truncate_after` repairs what an undo could not."""
+    try:
+        action()
+    except Exception:
+        pass
 
 
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
@@ -148,14 +186,16 @@ class FieldWriter:
         with h5py.File(self.path, "a") as f:
             g = _group(f, "fields")
             name = f"{len(g):06d}"
-            s = g.create_group(name)
-            s.attrs["t"] = float(t)
-            s.create_dataset("u", data=np.ascontiguousarray(np.moveaxis(u, 0, -1), dtype=np.float32))
+            try:
+                s = g.create_group(name)
+                s.attrs["t"] = float(t)
+                s.create_dataset("u", data=np.ascontiguousarray(np.moveaxis(u, 0, -1), dtype=np.float32))
+            except BaseException:
+                _undo(lambda: _delete(g, name))
+                raise
         return name
 
     def truncate_after(self, t: float, tol: float = 1e-9) -> None:
+        """Drop every field later than ``t`` (+tol), and a partial one."""
         with h5py.File(self.path, "a") as f:
-            g = _group(f, "fields")
-            for name in list(g):
-                if g[name].attrs["t"] > t + tol:
-                    del g[name]
+            _drop_groups_after(_group(f, "fields"), t + tol)

@@ -14,12 +14,13 @@ The sidecar is rewritten from the HDF5 contents after every snapshot, so it alwa
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
+
+from turbagg.io.checkpoint import write_text_atomic
 
 __all__ = ["write_xdmf"]
 
@@ -87,7 +88,8 @@ def _fluid_grids(fields_h5: Path) -> list[str]:
 
 def write_xdmf(run_dir: str | Path) -> Path:
     """(Re)write ``run_dir/run.xdmf`` describing the particle snapshots of ``run.h5`` and the
-    fluid fields of ``fields.h5`` (atomically: temporary file, then rename)."""
+    fluid fields of ``fields.h5`` (atomically: temporary file, then rename; when the write
+    fails the temporary file is removed and the previous ``run.xdmf`` stays as it was)."""
     run_dir = Path(run_dir)
     blocks = []
     for title, grids in (("particles", _particle_grids(run_dir / "run.h5")),
@@ -98,7 +100,5 @@ def write_xdmf(run_dir: str | Path) -> Path:
     text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0">\n<Domain>\n' + "\n".join(blocks)
             + "\n</Domain>\n</Xdmf>\n")
     path = run_dir / "run.xdmf"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
     return path
