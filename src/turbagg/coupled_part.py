@@ -15,17 +15,21 @@ from typing import Any
 
 import numpy as np
 
-from turbagg.config import RunConfig
+from turbagg.config import ConfigError, RunConfig
+from turbagg.coupling.stepper import TIMING_KEYS  # wall-time split of a fluid step (bench coupled)
 
 __all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "TIMING_KEYS"]
 
-#: Step statistics averaged over each sampling interval (timeseries names).
-STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles")
-#: Wall-time split of a coupled fluid step, seconds (``turbagg bench coupled`` reports them).
-TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "spreading")
-#: Timeseries a coupled run adds to the fluid and particle ones.
-COUPLED_SERIES = STEP_STATS + ("n_agglomerates", "mean_n", "rgyr_weighted", "v_par", "v_rel", "penetration",
-                               "momentum_fluid")
+#: Step statistics averaged over each sampling interval (timeseries names): the hand-over counts
+#: (particle steps redone, particles they added, contacts the look-ahead took late) are means per
+#: fluid step (turbagg.coupling.stepper, turbagg.particles.handover).
+STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "handover_redos",
+              "handover_added", "late_contacts")
+#: Timeseries a coupled run adds to the fluid and particle ones. mean_n and rgyr_weighted leave
+#: box-spanning agglomerates out (turbagg.analysis.analyze_snapshot); mean_n_all and
+#: rgyr_weighted_all keep them; n_spanning counts them.
+COUPLED_SERIES = STEP_STATS + ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted",
+                               "rgyr_weighted_all", "v_par", "v_rel", "penetration", "momentum_fluid")
 
 BOX_VOLUME = (2 * math.pi) ** 3
 
@@ -55,6 +59,10 @@ class CoupledPart:
         else:
             self._acc = np.asarray(checkpoint["coupling/accumulated"], dtype=np.float64).copy()
             self._count = int(checkpoint["coupling/accumulated_steps"][()])
+            if self._acc.shape != (n_acc,):
+                raise ConfigError(f"the checkpoint holds {self._acc.size} accumulated step statistics, this "
+                                  f"version keeps {n_acc} ({', '.join(STEP_STATS + TIMING_KEYS)}): it was "
+                                  f"written by another version of turbagg and cannot be resumed by this one")
         self.timing_total = dict.fromkeys(TIMING_KEYS, 0.0)
 
     def step(self, fluid_state) -> None:
@@ -69,7 +77,8 @@ class CoupledPart:
 
     def sample(self, fluid_state) -> dict[str, Any]:
         """Coupled timeseries row: interval means of the step statistics, agglomerate measures
-        (turbagg.analysis), and the fluid's total momentum (2π)³ ρ_f û(k=0)."""
+        (turbagg.analysis; mean_n and rgyr_weighted without, the ``*_all`` forms with the box-spanning
+        agglomerates, n_spanning of them), and the fluid's total momentum (2π)³ ρ_f û(k=0)."""
         from turbagg.analysis import analyze_snapshot
 
         means = self._acc / self._count if self._count else np.zeros_like(self._acc)
@@ -80,7 +89,8 @@ class CoupledPart:
         s = self.particles.system.state
         res = analyze_snapshot(s.x, s.radius, self.particles.system.bonded_pairs(), s.box, v=s.v,
                                u=fields["u_fluid"])
-        for k in ("n_agglomerates", "mean_n", "rgyr_weighted", "v_par", "v_rel", "penetration"):
+        for k in ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted", "rgyr_weighted_all",
+                  "v_par", "v_rel", "penetration"):
             v = res.get(k)
             row[k] = np.nan if v is None else float(v)
         row["momentum_fluid"] = BOX_VOLUME * fluid_state.u_hat[:, 0, 0, 0].real.astype(np.float64)

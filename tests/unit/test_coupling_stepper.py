@@ -3,6 +3,7 @@ one-way bit-for-bit, Stokes relaxation through the full loop, initial particle v
 sub-step selection, particle fields, bit-for-bit restart, kernels vs NumPy twins, and no grid
 allocation per step."""
 import math
+import time
 import tracemalloc
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from turbagg.coupling import mts
 from turbagg.coupling.interpolation import interpolate, velocity_vorticity_fields
-from turbagg.coupling.stepper import CoupledStepper, check_particle_size
+from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper, check_particle_size
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver, FluidState
 from turbagg.particles.material import Material, contact_scales
@@ -332,18 +333,36 @@ def test_step_allocates_no_grid_sized_array():
     assert peak < 0.5 * grid_bytes, peak
 
 
-def test_stats_and_timing_keys():
+def test_step_statistics_against_their_definitions():
+    """One particle step (n_p = 1) of particles at rest, drag only: the statistics are the
+    module docstring's sums, computed here from the fluid at the particle centres with the
+    Stokes drag 3 pi mu d (u - v) (lift and crowding off, so the force is that alone):
+    drag_dissipation = sum F.(u - v)/V = 3 pi mu d sum |u|^2 / V, power_to_particles = 0
+    (v = 0), impulse = dt_p sum F; the three bonded cubes of 8 and nothing else sub-stepped;
+    no hand-over event; and the wall-time split has every phase, each counted once (their sum
+    cannot exceed the call's wall time)."""
     solver = _solver()
     fs = _fluid(solver)
     ps = _particles()
-    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=2,
-                        collision_substeps=4)
+    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=1,
+                        collision_substeps=4, lift=False, drag_crowding=False)
+    fields = velocity_vorticity_fields(fs.u_hat, solver.fft.backward)
+    u = interpolate(fields, ps.x, "lagrange4")[:, :3]
+    drag = 3.0 * math.pi * solver.nu * 2.0 * RAD * u  # rho_f = 1: mu = nu
+    t0 = time.perf_counter()
     out = st.step(fs)
-    assert set(out["timing"]) == {"fluid", "interpolation", "fluid_forces", "collisions",
-                                  "spreading"}
-    assert all(t >= 0 for t in out["timing"].values())
-    assert out["drag_dissipation"] > 0  # particles at rest in a moving fluid
-    assert out["power_to_particles"] > 0  # ... which it accelerates along the slip
+    wall = time.perf_counter() - t0
+    np.testing.assert_allclose(out["drag_dissipation"], (drag * u).sum() / VOL, rtol=1e-12)
+    assert out["power_to_particles"] == 0.0
+    np.testing.assert_allclose(out["impulse"], st.dt_p * drag.sum(axis=0), rtol=1e-12,
+                               atol=1e-15 * np.abs(drag).sum() * st.dt_p)
+    assert out["substepped_fraction"] == 24 / ps.n
+    for key in ("late_contacts", "handover_redos", "handover_added", "frozen_contacts",
+                "missed_contacts"):
+        assert out[key] == 0, key
+    assert tuple(out["timing"]) == TIMING_KEYS
+    assert all(t > 0 for k, t in out["timing"].items() if k != "handover")
+    assert 0 <= out["timing"]["handover"] and sum(out["timing"].values()) <= wall
 
 
 def test_check_particle_size_warns_naming_the_key():
@@ -361,6 +380,7 @@ def test_check_particle_size_warns_naming_the_key():
     (dict(mode="one-way", substepping="never"), "substepping"),
     (dict(mode="one-way", rho_f=0.0), "rho_f"),
     (dict(mode="one-way", phi_update="never"), "phi_update"),
+    (dict(mode="one-way", handover="never"), "handover"),
 ])
 def test_bad_arguments_raise(kw, match):
     with pytest.raises(ValueError, match=match):

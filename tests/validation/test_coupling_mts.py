@@ -8,13 +8,13 @@ Why the two must agree to round-off, and the tolerance: with the fluid force hel
 particle step, a particle without contacts has constant acceleration, which velocity Verlet
 integrates exactly, x + v dt_p + a dt_p^2 / 2, in one step of dt_p as in n_c steps of dt_c.
 Particles with contacts are advanced identically in both runs (same subset closure, same
-sub-steps).  So the runs differ only by round-off (~1e-16 relative per step), amplified by the
-collisions (a stiff JKR contact multiplies a perturbation by a large factor per collision).  A
-contact that the selection missed would instead start with a free particle flying a whole
-dt_p into its partner: an overlap up to v_rel dt_p ~ 3e-4 (~15 delta_c, ~1e-2 r), six orders of
-magnitude above the tolerance 1e-8 r used below (observed: ~3e-12 r after 80 fluid steps).
-The last test shows that this is not automatic: with the velocity term of the margin switched
-off (margin_safety = 0) the runs differ by far more than the tolerance.
+sub-steps, and the exact hand-over of turbagg.particles.handover for contacts the look-ahead
+could not foresee).  So the runs differ only by round-off: the uniform run adds 400 small
+increments per fluid step to each free particle's position (~1e-14 after the first fluid step,
+measured), amplified by the collisions.  A contact that the selection missed would instead start
+with a free particle flying a whole dt_p into its partner: an overlap up to v_rel dt_p ~ 3e-4
+(~15 delta_c, ~1e-2 r), six orders of magnitude above the tolerance 1e-8 r used below
+(observed: 1.2e-9 r after 80 fluid steps).  The last test shows that this is not automatic.
 """
 import functools
 import math
@@ -72,13 +72,14 @@ def _clusters(seed=0):
 
 
 @functools.lru_cache(maxsize=None)  # the one-way reference serves two tests
-def _run(substepping, margin_safety=2.0, mode="one-way"):
+def _run(substepping, margin_safety=2.0, mode="one-way", handover="redo"):
     solver = FluidSolver(16, 0.01, 0.005, threads=1)
     fs = solver.make_state(initial.random_field(solver.grid, 7, 0.02, 2.0))
     ps = _clusters()
     dem = DEMSystem(ps, ADHESIVE)
     st = CoupledStepper(solver, dem, mode=mode, particle_substeps=10, collision_substeps=40,
-                        substepping=substepping, margin_safety=margin_safety)
+                        substepping=substepping, margin_safety=margin_safety,
+                        handover=handover)
     contacts0 = dem.n_contacts()
     stats = [st.step(fs)]  # the first step also compiles: not timed
     t0 = time.perf_counter()
@@ -86,8 +87,9 @@ def _run(substepping, margin_safety=2.0, mode="one-way"):
         stats.append(st.step(fs))
     wall = time.perf_counter() - t0
     frac = float(np.mean([s["substepped_fraction"] for s in stats]))
-    late = sum(s.get("late_contacts", 0) for s in stats)
-    return ps, dem, contacts0, frac, wall, fs, late
+    late = sum(s["late_contacts"] for s in stats)
+    redos = sum(s["handover_redos"] for s in stats)
+    return ps, dem, contacts0, frac, wall, fs, late, redos
 
 
 def _unwrapped_difference(a, b):
@@ -96,8 +98,8 @@ def _unwrapped_difference(a, b):
 
 @pytest.mark.parametrize("mode", ["one-way", "two-way"])
 def test_mts_matches_uniform_collision_stepping(mode):
-    ref, dem_ref, bonded0, frac_ref, wall_ref, fs_ref, _ = _run("all", mode=mode)
-    mts, dem_mts, _, frac_mts, wall_mts, fs_mts, late = _run("adaptive", mode=mode)
+    ref, dem_ref, bonded0, frac_ref, wall_ref, fs_ref, *_ = _run("all", mode=mode)
+    mts, dem_mts, _, frac_mts, wall_mts, fs_mts, late, _ = _run("adaptive", mode=mode)
     assert late == 0  # the closing criterion took every contact in time
     # the run agglomerates: the clusters and singles collide and stick
     assert bonded0 == 4 * 12  # the bonds of the four cubes
@@ -118,11 +120,18 @@ def test_mts_matches_uniform_collision_stepping(mode):
 
 
 def test_without_the_margin_contacts_are_missed():
-    """margin = delta_sep only: free particles fly into contact within one dt_p and the run
-    departs from the uniform reference by orders of magnitude more than TOL (the criterion
-    matters: the agreement above is not automatic)."""
+    """margin = delta_sep only: free particles fly into contact within one dt_p.  Without the
+    exact hand-over (``handover="count"``, the scheme before it) the run departs from the
+    uniform reference by orders of magnitude more than TOL, and the stepper reports the
+    contacts it took late: the agreement above is not automatic.  With the hand-over, each
+    free particle that reaches a sub-stepped one is caught and its particle step redone, so no
+    contact is late and the run stays in the round-off class of the runs above (observed
+    3 TOL, against 2e5 TOL without), at the price of the redos the margin avoids."""
     ref = _run("all")[0]
-    bad, *_, late = _run("adaptive", margin_safety=0.0)
+    bad, *_, late, _ = _run("adaptive", margin_safety=0.0, handover="count")
     err = _unwrapped_difference(bad, ref)
     assert err > 1e4 * TOL, err
-    assert late > 0  # and the stepper reports the contacts it took late
+    assert late > 0
+    caught, *_, late, redos = _run("adaptive", margin_safety=0.0)
+    assert late == 0 and redos > 0
+    assert _unwrapped_difference(caught, ref) < 1e3 * TOL

@@ -19,9 +19,11 @@ range of negative overlap down to separation) or when its surface gap
 the factor covers a particle of a cluster whose velocity the contacts change within the step.
 The particles taking ``n_c`` collision sub-steps are the endpoints of active pairs.  That set is
 closed: it is the union of the connected components of the active-pair graph, i.e. every
-particle of a contact cluster together with anything about to hit it (so the DEM never sees a
-contact between a sub-stepped and a frozen particle).  The others have no contact and none can
-start within the step: they take one step of ``dt_p``.
+particle of a contact cluster together with anything about to hit it on the motion at the start
+of the step.  The others have no contact and none can start among them within the step: they
+take one step of ``dt_p``.  What the look-ahead cannot foresee, a contact force inside the
+sub-steps driving a member of the set into a free particle, is left to the exact hand-over of
+``turbagg.particles.handover``, which grows the set and redoes the particle step.
 
 Only listed pairs are examined, so the list must hold every pair that could meet the criterion.
 A pair missing from the list had a gap of at least ``gap + skin`` when the list was built; after

@@ -20,20 +20,25 @@ One call of :meth:`CoupledStepper.step` advances fluid and particles by ``dt_f``
    1e-3 at case 2's 0.2 and 0.005), under 2 % of ``R_phi``: holding phi delays such a step by
    at most ``dt_f``, as the frozen field delays the fluid's change.  In agglomerated states
    phi is the largest per-particle-step cost outside the DEM (a clustered ball holds dozens of
-   neighbours; 57 ms against 24 ms for the interpolation, case 2's tree state, 1 thread), and
-   10x cheaper held.  The particles in contact, or whose gap could close within the step,
-   together with their whole contact cluster, take ``n_c``
-   collision sub-steps of ``dt_c`` (one DEM ``advance`` on that subset); all others take one
-   velocity-Verlet step of ``dt_p`` under the fluid force alone (``free_flight``: they have
-   no contact by construction, so no contact is evaluated for them; a contact the criterion
-   missed is counted in ``late_contacts`` and taken at the next particle step).  From the
-   second particle step of a fluid step on, the DEM reuses the contact forces its previous
-   call ended with (``advance(reuse_forces=True)``: the sub-stepped particles have not moved
-   since, and the free ones have no contact), so the particle steps join as its sub-steps do;
-   the first particle step re-evaluates them, so that a run restarted from a checkpoint (always
-   at a fluid step's start) takes the same steps.  The criterion, its margin
+   neighbours; docs/performance.md).  The particles in contact, or whose gap could close
+   within the step, together with their whole contact cluster, take ``n_c`` collision
+   sub-steps of ``dt_c``; all others take one velocity-Verlet step of ``dt_p`` under the fluid
+   force alone.  The criterion, its margin
    ``c_s (|v_i - v_j| + |a_i - a_j| dt_p / 2) dt_p + delta_sep`` and why the set is closed
-   under contacts are in :mod:`.mts`.
+   under contacts are in :mod:`.mts`.  The hand-over between the two sets is exact
+   (``turbagg.particles.handover.advance_split``, physics.md section 3 [fix]): no pair is
+   evaluated with one partner held, and when a contact force inside the sub-steps drives a
+   sub-stepped particle into range of a free one's true (free-flight) position, the particle
+   step is restored and redone with that particle sub-stepped too, until the set is closed.
+   So each particle step equals the step with every particle sub-stepped (``"all"``) up to
+   round-off, and the contact forces, acting on both partners of every pair, leave the total
+   momentum to the fluid impulse.  A contact between two free particles that the criterion
+   missed (only possible with ``margin_safety < 1``) is counted in ``late_contacts`` and taken
+   at the next particle step.  From the second particle step of a fluid step on, the DEM reuses
+   the contact forces its previous call ended with (``advance(reuse_forces=True)``: the
+   sub-stepped particles have not moved since, and the free ones have no contact), so the
+   particle steps join as its sub-steps do; the first particle step re-evaluates them, so that
+   a run restarted from a checkpoint (always at a fluid step's start) takes the same steps.
 3. *Impulse.*  Each particle's fluid impulse ``J = sum_k dt_p F_F^k`` over the step: exactly
    what the integrator applied (the fluid force enters it as the fixed external force).
 4. *Reaction* (two-way only).  ``-J / dt_f`` (the fluid force averaged over the particle
@@ -71,11 +76,21 @@ forces and velocities at the start of each particle step; box volume ``V = (2 pi
                          criterion holds; a count > 0 says to raise ``margin_safety``.
                          (The overlapping pairs of a fresh DEM system, whose contacts were
                          never evaluated, are not counted.)
+    handover_redos       particle steps restored and redone because a sub-stepped particle
+                         reached a free one (``turbagg.particles.handover``).
+    handover_added       particles those redos added to the sub-stepped set.
+    frozen_contacts      pair evaluations (pairs times sub-steps) in which the law acted
+                         against a held partner: 0 with the exact hand-over (``"redo"``), the
+                         events of the scheme before it with ``handover="count"``.
+    missed_contacts      contacts with a free particle's free-flight position that the kept
+                         particle steps did not take: 0 with ``"redo"``.
     timing               wall seconds: ``fluid`` (solver.step), ``interpolation`` (the 6
                          inverse FFTs and the gathers), ``fluid_forces`` (phi, forces,
-                         impulse, statistics), ``collisions`` (selection and DEM advance),
-                         ``spreading`` (spreading and the 3 forward FFTs); their sum is the
-                         step.
+                         impulse, statistics), ``collisions`` (selection, DEM advance with the
+                         watch of the boundary pairs, free flight), ``handover`` (marking each
+                         particle step's start, restoring it and the discarded passes of the
+                         redos), ``spreading`` (spreading and the 3 forward FFTs); their sum
+                         is the step.
 
 State: the stepper keeps no state from one step to the next (fields, forces and the selection
 are rebuilt every step from the fluid state and the DEM system), so a checkpoint of the fluid
@@ -89,15 +104,8 @@ Why 6 fields and not the 12 ``[u; grad u]`` of ``velocity_gradient_fields``: the
 need u and omega only, so the step does half the transforms, gathers half the data and holds
 half the grid memory; the rate of deformation D (snapshots, paper eq. 31) comes from
 ``velocity_gradient_fields`` in :meth:`~CoupledStepper.particle_fields`.  The step allocates no
-grid-sized array: every grid buffer and FFT plan is made in ``__init__`` (tested).
-
-Cost (N = 128, 46,656 particles, case 2 at n_c = 12 with phi held, two-way, 2 threads on the
-2-core development machine; ``turbagg bench coupled``, docs/performance.md): 0.35 s per fluid
-step dispersed, 1.13 s in an agglomerated state of random trees (0.98 bonded contacts per
-particle), of which 0.80 s are collisions (120 sub-steps and the selection); fields and 10
-gathers 0.19 s, phi and forces 0.06 s, the solver's remaining step 0.04 s, spreading with its
-3 forward transforms 0.04 s.  Uniform sub-stepping (``"all"``) of the dispersed particles takes
-0.55 s against 0.42 s with MTS at n_c = 12, 0.88 s against 0.45 s at the paper's n_c = 40.
+grid-sized array: every grid buffer and FFT plan is made in ``__init__`` (tested).  Its cost,
+split by these phases, is measured by ``turbagg bench coupled`` (docs/performance.md).
 """
 from __future__ import annotations
 
@@ -110,7 +118,8 @@ import numpy as np
 from turbagg.fluid.executor import ComponentExecutor, split
 from turbagg.particles.contact.compose import HIST_FIELDS
 from turbagg.particles.contacts import rebuild as rebuild_neighbor_list
-from turbagg.particles.integrator import advance, free_flight, mass_terms
+from turbagg.particles.handover import HANDOVER, advance_split
+from turbagg.particles.integrator import advance, mass_terms
 
 from . import kernels as grid_kernels
 from . import mts
@@ -120,7 +129,7 @@ from .spreading import get_kernel, spread_add
 from .volume_fraction import local_volume_fraction
 
 __all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "PHI_UPDATE",
-           "TIMING_KEYS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
+           "TIMING_KEYS", "HANDOVER_STATS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
 
 BOX = 2.0 * math.pi
 BOX_VOLUME = BOX ** 3
@@ -136,7 +145,7 @@ SUBSTEPPING = {
     "adaptive": "contacts, pairs whose gap could close within dt_p, and their clusters (MTS)",
     "all": "every particle, every particle step (uniform dt_c; the reference for MTS)",
 }
-TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "spreading")
+TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "handover", "spreading")
 #: d / dx above which :func:`check_particle_size` warns.
 PARTICLE_SIZE_LIMIT = 2.0
 #: Default safety factor c_s on the kinematic closing distance (see .mts).
@@ -148,6 +157,10 @@ MARGIN_SAFETY = 2.0
 #: result, only the length of the pair list.
 SKIN_GROWTH = 4.0
 _BONDED = HIST_FIELDS.index("bonded")
+#: Step statistics of the hand-over (stats key -> key of ``advance_split``'s counts), summed
+#: over the particle steps of a fluid step (module docstring).
+HANDOVER_STATS = {"handover_redos": "redos", "handover_added": "added",
+                  "frozen_contacts": "frozen_contacts", "missed_contacts": "missed_contacts"}
 
 
 def check_particle_size(radius, n: int, limit: float = PARTICLE_SIZE_LIMIT) -> float:
@@ -204,6 +217,9 @@ class CoupledStepper:
     substepping : key of ``SUBSTEPPING``; ``"all"`` is the uniform-dt_c reference.
     margin_safety : the factor c_s of the closing criterion (.mts); below 1 contacts between
         free particles can be missed (kept for tests that show the criterion matters).
+    handover : key of ``turbagg.particles.handover.HANDOVER``: ``"redo"`` (exact, the
+        default) or ``"count"`` (the scheme before the exact hand-over, which only counts the
+        pairs it evaluates against a frozen partner; for measurements and tests).
     """
 
     def __init__(self, solver, dem, *, mode: str, particle_substeps: int = 10,
@@ -211,7 +227,7 @@ class CoupledStepper:
                  kernel: str = "roma", lift: bool = True, drag_crowding: bool = True,
                  phi_radius_factor: float = 4.0, rho_f: float = 1.0,
                  substepping: str = "adaptive", margin_safety: float = MARGIN_SAFETY,
-                 phi_update: str = "particle_step"):
+                 phi_update: str = "particle_step", handover: str = "redo"):
         if mode not in MODES:
             raise ValueError(f"coupling mode must be one of {MODES}, got {mode!r}")
         if phi_update not in PHI_UPDATE:
@@ -220,6 +236,9 @@ class CoupledStepper:
         if substepping not in SUBSTEPPING:
             raise ValueError(f"substepping must be one of {sorted(SUBSTEPPING)}, "
                              f"got {substepping!r}")
+        if handover not in HANDOVER:
+            raise ValueError(f"handover must be one of {sorted(HANDOVER)}, got {handover!r}")
+        self.handover = handover
         self.n_p = _positive_int(particle_substeps, "particle_substeps")
         self.n_c = _positive_int(collision_substeps, "collision_substeps")
         get_scheme(interpolation)
@@ -372,6 +391,7 @@ class CoupledStepper:
         impulse.fill(0.0)
         frac = diss = power = 0.0
         rebuilds = late = 0
+        counts = dict.fromkeys(HANDOVER_STATS, 0)
         mid = self.n_p // 2
         phi = None
         held = self.phi_update == "fluid_step"
@@ -401,11 +421,13 @@ class CoupledStepper:
                 rebuilds += forced
                 late += n_late
                 sub = self._mask.view(np.bool_)
-                if n_sub:
-                    advance(s, sub, self.n_c, self.dt_c, force, moment, cs, masses,
-                            reuse_forces=k > 0)
-                if n_sub < m:
-                    free_flight(s, ~sub, dt_p, force, moment, masses)
+                res = advance_split(s, sub, self.n_c, dt_p, force, moment, cs, masses,
+                                    reuse_forces=k > 0, handover=self.handover)
+                for key, name in HANDOVER_STATS.items():
+                    counts[key] += res[name]
+                timing["handover"] += res["redo_s"]
+                timing["collisions"] -= res["redo_s"]
+                n_sub = int(np.count_nonzero(sub))
             frac += n_sub / m if m else 0.0
             t3 = clock()
             timing["interpolation"] += t1 - t0
@@ -428,6 +450,7 @@ class CoupledStepper:
             "impulse": impulse.sum(axis=0),
             "list_rebuilds": rebuilds,
             "late_contacts": late,
+            **counts,
             "timing": timing,
         }
 

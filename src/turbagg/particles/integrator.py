@@ -29,6 +29,7 @@ import math
 import numba
 import numpy as np
 
+from .boundary import boundary_pairs, held_partner_hits
 from .contacts import check_scales, rebuild, update_list
 from .contact.compose import gather_one
 
@@ -230,9 +231,10 @@ def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
     For particles that have no contact force at the start or the end of the step this is
     bit for bit what ``advance(state, subset, 1, dt, f_ext, m_ext, contacts)`` does (tested), at
     a fraction of its cost (one pass over the subset instead of two pair loops and two passes
-    over all particles).  The caller guarantees that: the multiple-time-step loop gives it only
-    particles that no active pair touches (``turbagg.coupling.mts``), and counts the contacts
-    that nevertheless open unseen (they are taken one particle step later, ``late_contacts``).
+    over all particles).  The caller guarantees that: the split particle step of
+    :mod:`.handover` gives it only particles that no active pair touches and that no sub-stepped
+    particle reached (``turbagg.coupling.mts``), and the coupled stepper counts the contacts
+    between two free particles that nevertheless open unseen (``late_contacts``).
     The neighbour list is not checked here; the caller's look-ahead check covers it.
     ``masses``: optional :func:`mass_terms` of ``state``, as in :func:`advance`.
     """
@@ -251,27 +253,38 @@ def make_substep_loop(pair_loop_cached):
     ``run(s, k, ...)`` continues from sub-step ``s`` (its pair forces in f_pair) to ``k``: per
     sub-step gather_kick_drift then the pair loop with the spring increments on. It stops early,
     after a drift, when a particle moved more than skin / 2 since the list was built or the
-    rebuild schedule is due; it returns (s, since, rebuild_needed) and the caller rebuilds and
-    evaluates sub-step s. At s == k it closes with the last half kick."""
+    rebuild schedule is due; it returns (s, since, rebuild_needed, held, flight) and the caller
+    rebuilds and evaluates sub-step s. At s == k it closes with the last half kick. Before each
+    pair evaluation the ``boundary`` pairs (empty: none) are checked against their held
+    partners (:func:`.boundary.held_partner_hits`, flags in ``touched``); held and flight are
+    the numbers found."""
 
     @numba.njit(cache=True, error_model="numpy")
     def run(s, k, x, v, omega, image, radius, mass, box, pi, pj, row_ptr, col_ptr, col_pair,
             x_ref, active, params, hist, scales, f_pair, ti_pair, tj_pair, force, torque, f_ext,
-            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, rebuild_every, since):
+            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, rebuild_every, since, obstacles,
+            boundary, touched):
+        held = 0
+        flight = 0
         while s < k:
             d2 = gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair,
                                    force, torque, x, v, omega, image, x_ref, f_ext, m_ext,
                                    has_ext, inv_m, inv_i, dt, box, s > 0, True)
             if d2 > half_skin2 or (rebuild_every > 0 and since >= rebuild_every):
-                return s, since, True
+                return s, since, True, held, flight
+            if boundary.shape[0] > 0:
+                h, g = held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext,
+                                         radius, box, (s + 1) * dt, obstacles, touched)
+                held += h
+                flight += g
             pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                             f_pair, ti_pair, tj_pair, scales)
+                             f_pair, ti_pair, tj_pair, scales, obstacles)
             since += 1
             s += 1
         gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
                           torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
                           dt, box, k > 0, False)
-        return s, since, False
+        return s, since, False, held, flight
 
     return run
 
@@ -285,11 +298,11 @@ def _substep_loop(law):
     return _LOOPS[law.key]
 
 
-def _pair_eval(cs, state, mass, active, dt):
+def _pair_eval(cs, state, mass, active, dt, obstacles):
     nl = cs.nlist
     cs.law.pair_loop_cached(state.x, state.v, state.omega, state.radius, mass, state.box,
                             nl.pi, nl.pj, active, cs.law.params, cs.hist, dt, cs.f_pair,
-                            cs.ti_pair, cs.tj_pair, cs.scales)
+                            cs.ti_pair, cs.tj_pair, cs.scales, obstacles)
     cs.n_evaluations += 1
     cs._since_rebuild += 1
 
@@ -334,7 +347,8 @@ def _external_loads(f_ext, m_ext, n):
     return True, _load(f_ext, n, "f_ext"), _load(m_ext, n, "m_ext")
 
 
-def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False):
+def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
+            obstacles=True, watch=None):
     """Advance the particles in ``subset`` by ``k`` velocity-Verlet sub-steps of ``dt`` under
     fixed external forces ``f_ext`` and torques ``m_ext`` ((N, 3) or None for zero), with the
     contact law and history in ``contacts`` (a ContactSet). ``subset``: None (all), an index
@@ -346,7 +360,10 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     stored v and Omega still enter the relative velocity, and its reaction is dropped (momentum
     is exchanged with the frozen set, so choose subsets closed under contact, as the multiple
     time step loop does with whole contact clusters). Pairs of two frozen particles are not
-    evaluated and keep their history. Positions stay wrapped; ``state.image`` counts crossings.
+    evaluated and keep their history. ``obstacles=False``: pairs with a frozen particle are not
+    evaluated either (the frozen particles are absent for the subset; for a caller that checks,
+    with ``watch``, that no such pair came into range). Positions stay wrapped; ``state.image``
+    counts crossings.
     ``masses``: optional :func:`mass_terms` of ``state`` (m, 1/m, 1/I), computed once by a
     caller that advances the same particles many times (the values computed here otherwise).
     ``reuse_forces``: skip the opening re-evaluation when the pair results of the previous
@@ -356,6 +373,14 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     contact-free particles between its calls).  The opening half kick then uses the forces of
     the last sub-step, with half-step velocities in the dashpots, exactly as between the
     sub-steps of one call: k calls of one sub-step give one call of k sub-steps bit for bit.
+    ``watch``: a :class:`.boundary.BoundaryWatch` (N particles) to learn whether holding the
+    frozen particles mattered: before every pair evaluation of a sub-step (time t since the
+    call), each listed pair with one frozen endpoint is checked for contact range at the frozen
+    particle's position and at its free-flight position under ``f_ext`` (:mod:`.boundary`);
+    the partners that matter (in range at the free-flight position, or at the held one when
+    they are ``obstacles``) are flagged in ``watch.touched``, and both kinds are counted.  When
+    nothing is flagged the call advanced the subset as the call with every particle would, the
+    frozen ones in free flight (which the caller still has to apply: ``free_flight``).
     Returns the number of neighbour-list rebuilds done.
     """
     n = state.n
@@ -370,26 +395,53 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     rebuilds = int(update_list(cs, state, active))  # a rebuild clears cs.current
     check_scales(cs)
     if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
-        _pair_eval(cs, state, mass, active, 0.0)
+        _pair_eval(cs, state, mass, active, 0.0, obstacles)
     cs.current = False
     run = _substep_loop(cs.law)
+    touched = _NO_WATCH if watch is None else watch.touched
+    boundary = _watched_pairs(cs, active, watch)
     s = 0
     while True:
         nl = cs.nlist
         half_skin2 = (0.5 * nl.skin) ** 2  # the skin the list was built with (neighbors.py)
         since0 = cs._since_rebuild
-        s, since, need = run(s, k, state.x, state.v, state.omega, state.image, state.radius,
-                             mass, state.box, nl.pi, nl.pj, nl.row_ptr, nl.col_ptr, nl.col_pair,
-                             nl.x_ref, active, cs.law.params, cs.hist, cs.scales, cs.f_pair,
-                             cs.ti_pair, cs.tj_pair, cs.force, cs.torque, f_ext, m_ext, has_ext,
-                             inv_m, inv_i, dt, half_skin2, cs.rebuild_every, since0)
+        s, since, need, held, flight = run(
+            s, k, state.x, state.v, state.omega, state.image, state.radius, mass, state.box,
+            nl.pi, nl.pj, nl.row_ptr, nl.col_ptr, nl.col_pair, nl.x_ref, active, cs.law.params,
+            cs.hist, cs.scales, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.force, cs.torque, f_ext,
+            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, cs.rebuild_every, since0, obstacles,
+            boundary, touched)
         cs.n_evaluations += since - since0
         cs._since_rebuild = since
+        if watch is not None:
+            watch.held += held
+            watch.flight += flight
         if not need:
             break
         rebuild(cs, state)
         rebuilds += 1
-        _pair_eval(cs, state, mass, active, dt)
+        boundary = _watched_pairs(cs, active, watch)
+        if boundary.shape[0]:  # the new list's boundary pairs at this sub-step's positions
+            nl = cs.nlist
+            held, flight = held_partner_hits(boundary, nl.pi, nl.pj, active, state.x, state.v,
+                                             f_ext, inv_m, has_ext, state.radius, state.box,
+                                             (s + 1) * dt, obstacles, touched)
+            watch.held += held
+            watch.flight += flight
+        _pair_eval(cs, state, mass, active, dt, obstacles)
         s += 1
     cs.current = True
     return rebuilds
+
+
+_NO_WATCH = np.zeros(0, dtype=np.uint8)
+_NO_PAIRS = np.zeros(0, dtype=np.int64)
+
+
+def _watched_pairs(cs, active, watch):
+    """The boundary pairs of the current list when ``watch`` is given, else none."""
+    if watch is None:
+        return _NO_PAIRS
+    if watch.touched.shape != active.shape:
+        raise ValueError(f"watch must be a BoundaryWatch for {active.shape[0]} particles")
+    return boundary_pairs(cs.nlist, active)

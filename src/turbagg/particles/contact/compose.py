@@ -129,7 +129,10 @@ def pair_scales(radius, pi, pj, params, out):
 def make_pair_loop(pair_scaled, cached):
     """Parallel loop over a pair list; each pair writes only its own rows of the output and
     history arrays (no scatter, so no race). Pairs with neither particle active are skipped and
-    keep their history. A far, unbonded pair is rejected before the law is called.
+    keep their history. A pair with one inactive particle is evaluated against it as a fixed
+    obstacle (``obstacles=True``, the default) or skipped like the first kind (False: the
+    inactive particles are absent for the active ones). A far, unbonded pair is rejected
+    before the law is called. A skipped or rejected pair gets zero results.
 
     ``cached`` (fixed at build): the loop takes a trailing (P, 4) array of :func:`pair_scales`
     (the engine's path); otherwise it computes them per pair (the signature the point tests
@@ -137,15 +140,16 @@ def make_pair_loop(pair_scaled, cached):
 
     @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
     def one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-            f_out, ti_out, tj_out, scales, k):
+            f_out, ti_out, tj_out, scales, obstacles, k):
         i = pi[k]
         j = pj[k]
         for c in range(3):
             f_out[k, c] = 0.0
             ti_out[k, c] = 0.0
             tj_out[k, c] = 0.0
-        if active[i] == 0 and active[j] == 0:
-            return
+        if active[i] == 0 or active[j] == 0:
+            if not obstacles or (active[i] == 0 and active[j] == 0):
+                return
         d0 = x[j, 0] - x[i, 0]
         d1 = x[j, 1] - x[i, 1]
         d2 = x[j, 2] - x[i, 2]
@@ -183,20 +187,20 @@ def make_pair_loop(pair_scaled, cached):
     if cached:
         @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
         def pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                             f_out, ti_out, tj_out, scales):
+                             f_out, ti_out, tj_out, scales, obstacles=True):
             for k in numba.prange(pi.shape[0]):
                 one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                    f_out, ti_out, tj_out, scales, k)
+                    f_out, ti_out, tj_out, scales, obstacles, k)
 
         return pair_loop_cached
 
     @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
     def pair_loop(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                  f_out, ti_out, tj_out):
+                  f_out, ti_out, tj_out, obstacles=True):
         dummy = np.empty((0, 4))
         for k in numba.prange(pi.shape[0]):
             one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                f_out, ti_out, tj_out, dummy, k)
+                f_out, ti_out, tj_out, dummy, obstacles, k)
 
     return pair_loop
 

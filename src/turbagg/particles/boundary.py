@@ -1,0 +1,154 @@
+"""Pairs across the boundary of an advanced subset, and whether a held partner came into reach.
+
+When :func:`turbagg.particles.integrator.advance` moves a subset of the particles through its
+sub-steps, the others are held at their start positions.  The multiple-time-step loop of the
+coupling (:mod:`turbagg.particles.handover`) needs to know whether that holding ever mattered:
+whether a *boundary pair* (one endpoint advanced, the other held) came within contact range at
+some sub-step, either
+
+* at the held partner's stored position, where the pair law sees it (``held``): the law then
+  acts on the advanced particle alone, against a frozen obstacle; or
+* at the partner's free-flight position ``x + t (v + t a / 2)``, ``a = F_ext / m`` (``flight``):
+  where a particle without contacts under a fixed external force really is at time ``t``
+  (velocity Verlet integrates a constant acceleration exactly; integrator module), so the
+  uniform-step run would have evaluated the contact there.
+
+"Within contact range" is the pair loop's own test for an unbonded pair:
+``|x_j - x_i| <= r_i + r_j`` (minimum image; compose.make_pair_loop rejects the pair only when
+the distance exceeds it).  If neither happens at any sub-step, every boundary pair contributed
+exact zeros, as it would have with the partner advanced, and the held particle moved as it will
+in its free flight: the split advance equals the advance of all particles.
+"""
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, error_model="numpy")
+def split_pairs(pi, pj, active, touching, boundary):
+    """Indices of the listed pairs with at least one active endpoint into ``touching`` and of
+    those with exactly one into ``boundary`` (both (P,) int64, filled from the front, ascending).
+    Returns (number touching, number on the boundary).  Serial: one pass over the list."""
+    nt = 0
+    nb = 0
+    for k in range(pi.shape[0]):
+        a = active[pi[k]] != 0
+        b = active[pj[k]] != 0
+        if a or b:
+            touching[nt] = k
+            nt += 1
+            if a != b:
+                boundary[nb] = k
+                nb += 1
+    return nt, nb
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _within(x, p, q0, q1, q2, box, rr):
+    d0 = q0 - x[p, 0]
+    d1 = q1 - x[p, 1]
+    d2 = q2 - x[p, 2]
+    d0 -= box * math.floor(d0 / box + 0.5)
+    d1 -= box * math.floor(d1 / box + 0.5)
+    d2 -= box * math.floor(d2 / box + 0.5)
+    return d0 * d0 + d1 * d1 + d2 * d2 <= rr * rr
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, radius, box, t,
+                      obstacles, touched):
+    """For every boundary pair ``k = boundary[q]`` at time ``t`` since the start of the advance:
+    is the held partner within contact range of the advanced particle at its held position, or
+    at its free-flight position (module docstring)?  Returns the numbers of pairs found
+    (held, flight).  Sets ``touched[partner] = 1`` (uint8 (N,); concurrent writes store the same
+    value) for each partner found at its free-flight position, and, when the pair law sees the
+    held partners (``obstacles``, as in the pair loop), also for each found at its held one.
+    ``has_ext`` False: f_ext is not read (zero acceleration)."""
+    n_held = 0
+    n_flight = 0
+    for q in numba.prange(boundary.shape[0]):
+        k = boundary[q]
+        i = pi[k]
+        j = pj[k]
+        if active[i] != 0:
+            p = i
+            f = j
+        else:
+            p = j
+            f = i
+        rr = radius[i] + radius[j]
+        h = 0
+        if _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
+            h = 1
+        a0 = a1 = a2 = 0.0
+        if has_ext:
+            a0 = f_ext[f, 0] * inv_m[f]
+            a1 = f_ext[f, 1] * inv_m[f]
+            a2 = f_ext[f, 2] * inv_m[f]
+        y0 = x[f, 0] + t * (v[f, 0] + 0.5 * t * a0)
+        y1 = x[f, 1] + t * (v[f, 1] + 0.5 * t * a1)
+        y2 = x[f, 2] + t * (v[f, 2] + 0.5 * t * a2)
+        g = 0
+        if _within(x, p, y0, y1, y2, box, rr):
+            g = 1
+        if g > 0 or (obstacles and h > 0):
+            touched[f] = 1
+        n_held += h
+        n_flight += g
+    return n_held, n_flight
+
+
+def held_partner_hits_reference(boundary, pi, pj, active, x, v, f_ext, inv_m, radius, box, t,
+                                obstacles):
+    """NumPy twin of :func:`held_partner_hits`: returns (touched (N,) uint8, held, flight)."""
+    k = np.asarray(boundary, dtype=np.int64)
+    i, j = pi[k], pj[k]
+    adv = active[i] != 0
+    p = np.where(adv, i, j)
+    f = np.where(adv, j, i)
+    rr = radius[i] + radius[j]
+    a = f_ext[f] * inv_m[f][:, None]
+
+    def within(y):
+        d = y - x[p]
+        d -= box * np.floor(d / box + 0.5)
+        return (d * d).sum(axis=1) <= rr * rr
+
+    h = within(x[f])
+    g = within(x[f] + t * (v[f] + 0.5 * t * a))
+    touched = np.zeros(x.shape[0], dtype=np.uint8)
+    touched[f[(h & obstacles) | g]] = 1
+    return touched, int(h.sum()), int(g.sum())
+
+
+class BoundaryWatch:
+    """What :func:`turbagg.particles.integrator.advance` found on the boundary of its subset
+    (its ``watch=`` argument, updated in place).
+
+    touched  uint8 (N,): 1 for each held particle that came within contact range of an advanced
+             one at some sub-step (module docstring); the caller clears it between advances
+    held     boundary pairs, summed over the sub-steps, found in range at the held position:
+             with the frozen particles as obstacles, pair evaluations in which the law acted
+             against a frozen partner
+    flight   the same at the partner's free-flight position: contacts the all-particle advance
+             has and the split advance did not see
+    """
+
+    def __init__(self, n):
+        self.touched = np.zeros(n, dtype=np.uint8)
+        self.held = 0
+        self.flight = 0
+
+    def clear(self):
+        self.touched.fill(0)
+        self.held = 0
+        self.flight = 0
+
+
+def boundary_pairs(nlist, active):
+    """(P_b,) int64 indices of the pairs of ``nlist`` with exactly one endpoint active."""
+    p = nlist.n_pairs
+    touching, boundary = np.empty(p, dtype=np.int64), np.empty(p, dtype=np.int64)
+    _, nb = split_pairs(nlist.pi, nlist.pj, active, touching, boundary)
+    return boundary[:nb]
