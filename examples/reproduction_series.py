@@ -2,11 +2,20 @@
 
     python examples/reproduction_series.py sweep runs/study [--csv FILE]
     python examples/reproduction_series.py spectra runs/study [--csv FILE]
+    python examples/reproduction_series.py phi docs/reproduction [--csv FILE]
 
 ``sweep`` (Fig. 3, cases 9, 2, 10, 11, 12): per run at its last snapshot, Ad_0 (from the run's
-mean q, as Fig. 3 of ``turbagg plot``), the mean number of particles per agglomerate, the
-particle-weighted R̄_gyr/r_p (eq. 27), the largest agglomerate and d_f.  The paper: both measures
-grow with Ad_0, two-way above one-way (Fig. 3).
+mean q, as Fig. 3 of ``turbagg plot``), the mean number of particles per agglomerate and the
+particle-weighted R̄_gyr/r_p (eq. 27), both without the box-spanning agglomerates (mean_n,
+rgyr_weighted) and with them (mean_n_all, rgyr_weighted_all), their number (n_spanning), the
+largest agglomerate and d_f.  The paper: both measures grow with Ad_0, two-way above one-way
+(Fig. 3).
+
+``phi`` (Fig. 7, eq. 29): per run in a folder of ``turbagg plot`` output, from its fig05.csv and
+fig07.csv, d_f − 3 (the slope of Fig. 5a's fit line), the slope of Fig. 7b's eq. 29 fit line (the
+per-agglomerate fit, which is d_f − 3 by construction: φ_i is N_i times a power of R_gyr,i), and
+the least-squares slope of ln(mean φ) on ln(bin centre) over the bars of Fig. 7a (the bin means,
+as the paper's figure shows them), which differs from d_f − 3 only by the binning.
 
 ``spectra`` (Fig. 2b, cases 1-8, two-way): per Stokes number, the turbulent kinetic energy of
 the runs with adhesion (cases 1-4) and without (5-8) relative to the particle-free fluid (the
@@ -70,8 +79,10 @@ def sweep(root: Path):
         if res is None:
             missing.append(f"{name} (no snapshot)")
             continue
-        rows.append({"run": name, "ad_0": _ad0(run), "mean_n": res["mean_n"], "rgyr_weighted": res["rgyr_weighted"],
-                     "max_n": res.get("max_n"), "d_f": res.get("d_f"), "n_agglomerates": res["n_agglomerates"]})
+        rows.append({"run": name, "ad_0": _ad0(run), "mean_n": res.get("mean_n"),
+                     "rgyr_weighted": res.get("rgyr_weighted"), "max_n": res.get("max_n"), "d_f": res.get("d_f"), "n_agglomerates": res["n_agglomerates"],
+                     "n_spanning": res.get("n_spanning"), "mean_n_all": res.get("mean_n_all"),
+                     "rgyr_weighted_all": res.get("rgyr_weighted_all")})
     rows.sort(key=lambda r: (r["run"].endswith("two-way"), r["ad_0"]))
     return rows, missing
 
@@ -127,13 +138,46 @@ def spectra(root: Path):
     return rows, missing
 
 
+def _figure_csv(path: Path) -> dict:
+    """{run: {(panel, series): (x, y) arrays}} of a figure CSV written by ``turbagg plot``."""
+    out: dict = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            key = (r["panel"], r["series"])
+            out.setdefault(r["run"], {}).setdefault(key, []).append((float(r["x"]), float(r["y"])))
+    return {run: {k: np.array(v) for k, v in d.items()} for run, d in out.items()}
+
+
+def _line_slope(pts) -> float:
+    """Slope on log-log axes of a fit line stored as its two end points."""
+    (x0, y0), (x1, y1) = pts[0], pts[-1]
+    return float(np.log(y1 / y0) / np.log(x1 / x0))
+
+
+def phi(folder: Path):
+    f5, f7 = _figure_csv(folder / "fig05.csv"), _figure_csv(folder / "fig07.csv")
+    rows, missing = [], []
+    for run, d7 in f7.items():
+        d5 = f5.get(run, {})
+        bars = d7.get(("a", "mean_phi"))
+        if ("a", "fit") not in d5 or bars is None:
+            missing.append(f"{run} (no d_f fit or no Fig. 7a bars)")
+            continue
+        ok = bars[:, 1] > 0
+        binned = np.polyfit(np.log(bars[ok, 0]), np.log(bars[ok, 1]), 1)[0] if ok.sum() >= 2 else None
+        eq29 = _line_slope(d7[("b", "fit")]) if ("b", "fit") in d7 else None
+        rows.append({"run": run, "d_f_minus_3": _line_slope(d5[("a", "fit")]) - 3, "phi_slope": eq29,
+                     "phi_slope_binned": None if binned is None else float(binned), "bins": int(ok.sum())})
+    return rows, missing
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("series", choices=["sweep", "spectra"])
-    ap.add_argument("root", type=Path)
+    ap.add_argument("series", choices=["sweep", "spectra", "phi"])
+    ap.add_argument("root", type=Path, help="study folder (sweep, spectra) or figure folder (phi)")
     ap.add_argument("--csv", type=Path)
     args = ap.parse_args(argv)
-    rows, missing = (sweep if args.series == "sweep" else spectra)(args.root)
+    rows, missing = {"sweep": sweep, "spectra": spectra, "phi": phi}[args.series](args.root)
     if missing:
         print(f"not finished (left out): {', '.join(missing)}")
     if not rows:

@@ -106,6 +106,7 @@ def cmd_analyze(args) -> int:
     from turbagg.postprocess import analyze_file, analyze_run, summary_json
 
     target = Path(args.target)
+    tol = {}
     if target.is_dir():
         if args.box is not None:
             raise ConfigError("--box is for external particle files; a run directory knows its box")
@@ -113,17 +114,37 @@ def cmd_analyze(args) -> int:
     else:
         if args.box is None:
             raise ConfigError(f"{target} is a particle file: give its periodic box side with --box L")
-        results, out = analyze_file(target, args.box, args.tolerance)
-    print(f"{'t':>10} {'N_agg':>7} {'mean N':>8} {'max N':>7} {'Rgyr/rp':>8} {'d_f':>7} {'V_par':>7} {'V_rel':>7}")
+        from turbagg.analysis import TOUCH_RTOL
+
+        rel = TOUCH_RTOL if args.rel_tolerance is None else args.rel_tolerance
+        tol = {"tolerance": args.tolerance, "rel_tolerance": rel}
+        results, out = analyze_file(target, args.box, args.tolerance, rel_tolerance=rel)
+        print(f"contacts inferred from touching: |x_i - x_j| <= (r_i + r_j)(1 + {rel:g}) + {args.tolerance:g}"
+              " (periodic minimum image)")
+
+    def f(v, w=7, p=3):
+        return f"{'-':>{w}}" if v is None or (isinstance(v, float) and v != v) else f"{v:>{w}.{p}f}"
+
+    print(f"{'t':>10} {'N_agg':>7} {'N_span':>6} {'mean N':>8} {'(all)':>8} {'max N':>7} {'Rgyr/rp':>8} "
+          f"{'(all)':>8} {'d_f':>7} {'V_par':>7} {'V_rel':>7}")
     for r in results:
-        def f(v, w=7, p=3):
-            return f"{'-':>{w}}" if v is None or (isinstance(v, float) and v != v) else f"{v:>{w}.{p}f}"
-        print(f"{f(r.get('t'), 10, 4)} {r['n_agglomerates']:>7d} {f(r['mean_n'], 8, 2)} {r['max_n'] or 0:>7d} "
-              f"{f(r['rgyr_weighted'], 8, 2)} {f(r['d_f'])} {f(r['v_par'])} {f(r['v_rel'])}")
-    if results[-1]["d_f"] is None and results[-1].get("d_f_reason"):
-        print(f"d_f at the last snapshot: {results[-1]['d_f_reason']}")
+        print(f"{f(r.get('t'), 10, 4)} {r['n_agglomerates']:>7d} {r['n_spanning']:>6d} {f(r['mean_n'], 8, 2)} "
+              f"{f(r['mean_n_all'], 8, 2)} {r['max_n'] or 0:>7d} {f(r['rgyr_weighted'], 8, 2)} "
+              f"{f(r['rgyr_weighted_all'], 8, 2)} {f(r['d_f'])} {f(r['v_par'])} {f(r['v_rel'])}")
+    last = results[-1]
+    print("mean N and Rgyr/rp (particle-weighted) leave out the N_span box-spanning agglomerates "
+          "(no R_gyr); (all) keeps them")
+    if last["d_f"] is None and last.get("d_f_reason"):
+        print(f"d_f at the last snapshot: {last['d_f_reason']}")
+    if last["phi_slope"] is not None:
+        binned = (f"{last['phi_slope_binned']:.3f}" if last["phi_slope_binned"] is not None
+                  else f"- ({last['phi_binned_fit_reason']})")
+        df3 = f"{last['d_f'] - 3:.3f}" if last["d_f"] is not None else "-"
+        print(f"phi slope (eq. 29) at the last snapshot: {last['phi_slope']:.3f}, d_f - 3 = {df3}: derived from "
+              f"d_f (phi_i is N_i times a power of R_gyr,i), not a test of eq. 29; fit on the bin means of "
+              f"Fig. 7a: {binned} (differs from d_f - 3 only by the binning)")
     print(f"wrote {out}")
-    _write_json(args.json, summary_json(results))
+    _write_json(args.json, summary_json(results, **tol))
     return 0
 
 
@@ -264,7 +285,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("target", help="run directory, or a CSV/HDF5 particle file (then give --box)")
     s.add_argument("--box", type=float, help="periodic box side of an external particle file")
     s.add_argument("--tolerance", type=float, default=0.0,
-                   help="contact inference for external files: touching when distance <= r_i + r_j + tolerance")
+                   help="contact inference for external files, absolute: touching when distance <= "
+                        "(r_i + r_j)(1 + rel_tolerance) + tolerance (default 0)")
+    s.add_argument("--rel-tolerance", type=float, default=None,
+                   help="contact inference for external files, relative to r_i + r_j (default "
+                        "turbagg.analysis.TOUCH_RTOL = 1e-9: exactly touching spheres touch despite round-off)")
     s.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     s.set_defaults(func=cmd_analyze)
 

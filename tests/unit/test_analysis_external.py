@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from turbagg.analysis import (
+    TOUCH_RTOL,
     agglomerate_labels,
     infer_contacts,
     read_particles_csv,
@@ -104,3 +105,29 @@ def test_hdf5_reader(tmp_path):
         g["u_fluid"] = np.zeros((4, 3))
     d = read_particles_hdf5(p, "snapshots/0")
     assert d.x.shape == (4, 3) and d.u.shape == (4, 3) and d.v is None and d.strain_rate is None
+
+
+def test_exactly_touching_spheres_touch_by_default():
+    # chains at exactly r_i + r_j spacing along random directions, across the boundary: round-off
+    # leaves about half of the pairs a few 1e-16 apart, which the default relative tolerance absorbs
+    rng = np.random.default_rng(5)
+    x, bonds = [], []
+    for c in range(30):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        start = rng.uniform(0, L, 3)
+        x += [start + 0.02 * j * d for j in range(6)]
+        bonds += [(6 * c + j, 6 * c + j + 1) for j in range(5)]
+    x = np.array([[float(repr(float(v))) for v in p] for p in wrap_positions(np.array(x), L)])
+    b = np.array(bonds)
+    gap = np.linalg.norm((x[b[:, 1]] - x[b[:, 0]]) - L * np.round((x[b[:, 1]] - x[b[:, 0]]) / L), axis=1) - 0.02
+    assert np.sum(gap > 0) > 10 and np.abs(gap).max() < 1e-14  # the premise
+    assert infer_contacts(x, 0.01, L).tolist() == b.tolist()
+    assert len(infer_contacts(x, 0.01, L, rel_tolerance=0.0)) < len(b)  # what a zero tolerance gives
+    assert TOUCH_RTOL == 1e-9
+    # relative: the same spheres scaled by 1e3 (box too) still touch, a 1e-7 relative gap does not
+    assert infer_contacts(x * 1e3, 10.0, L * 1e3).tolist() == b.tolist()
+    y = np.array([[1.0, 1, 1], [1.0 + 0.02 * (1 + 1e-7), 1, 1]])
+    assert len(infer_contacts(y, 0.01, L)) == 0
+    with pytest.raises(ValueError, match="rel_tolerance"):
+        infer_contacts(y, 0.01, L, rel_tolerance=-1e-9)

@@ -63,3 +63,59 @@ def test_spectra_ratios_against_the_particle_free_run(tmp_path, capsys):
     mod.main(["spectra", str(tmp_path), "--csv", str(tmp_path / "s.csv")])
     assert "| 1 / 5 |" in capsys.readouterr().out
     assert (tmp_path / "s.csv").read_text().startswith("cases,")
+
+
+def test_phi_slopes_from_figure_csvs(tmp_path, capsys):
+    """``phi``: d_f − 3 from Fig. 5a's fit line, the eq. 29 slope from Fig. 7b's, and the fit on
+    Fig. 7a's bin means, on CSVs with known slopes (exact power laws: the fits return them to
+    round-off, 1e-12)."""
+    mod = _load()
+    rows5 = ["run,panel,series,x,y"]
+    rows7 = ["run,panel,series,x,y"]
+    for run, d_f, s_bins in (("a (one-way)", 2.1, -0.75), ("b (two-way)", 1.9, -0.95)):
+        rows5 += [f"{run},a,N,1.0,2.0", f"{run},a,fit,1.0,{2.0!r}", f"{run},a,fit,20.0,{2.0 * 20.0 ** d_f!r}"]
+        centre = np.arange(8) + 0.5
+        rows7 += [f"{run},a,mean_phi,{float(c)!r},{float(0.6 * c ** s_bins)!r}" for c in centre]
+        rows7 += [f"{run},a,fit_binned,0.5,1.0", f"{run},b,phi,1.0,0.3"]
+        rows7 += [f"{run},b,fit,1.0,{0.25!r}", f"{run},b,fit,20.0,{0.25 * 20.0 ** (d_f - 3)!r}"]
+    (tmp_path / "fig05.csv").write_text("\n".join(rows5) + "\n")
+    (tmp_path / "fig07.csv").write_text("\n".join(rows7) + "\n")
+    rows, missing = mod.phi(tmp_path)
+    assert missing == []
+    for r, d_f, s_bins in zip(rows, (2.1, 1.9), (-0.75, -0.95)):
+        assert r["d_f_minus_3"] == pytest.approx(d_f - 3, abs=1e-12)
+        assert r["phi_slope"] == pytest.approx(d_f - 3, abs=1e-12)
+        assert r["phi_slope_binned"] == pytest.approx(s_bins, abs=1e-12) and r["bins"] == 8
+    mod.main(["phi", str(tmp_path)])
+    assert "| a (one-way) | -0.9 |" in capsys.readouterr().out
+
+
+def test_sweep_reports_measures_with_and_without_spanning(tmp_path):
+    """``sweep`` on a finished run whose last snapshot holds two chains and a ring that winds
+    through the box: mean N and R̄_gyr/r_p without and with the ring, and its count."""
+    mod = _load()
+    d = tmp_path / "case9-two-way"
+    d.mkdir()
+    L, r = 2 * np.pi, 0.02
+    m = int(round(L / (2 * r)))
+    x = np.concatenate([np.c_[np.arange(2) * 2 * r + 1.0, [1.0, 1.0], [1.0, 1.0]],
+                        np.c_[np.arange(4) * 2 * r + 1.0, [2.0] * 4, [2.0] * 4],
+                        np.c_[np.arange(m) * L / m, [4.0] * m, [4.0] * m]])
+    c = np.array([(0, 1), (2, 3), (3, 4), (4, 5)] + [(6 + k, 6 + (k + 1) % m) for k in range(m)])
+    config = ('[fluid]\nn = 48\n[particles]\nradius = 0.02\ndensity = 10.0\n'
+              '[contact]\nsurface_energy = 0.1\n[coupling]\nmode = "two-way"\n')
+    with h5py.File(d / "run.h5", "w") as f:
+        f.attrs["config"] = config
+        f["timeseries/t"] = np.array([0.0, 1.0])
+        f["timeseries/q"] = np.array([0.1, 0.1])
+        g = f.create_group("snapshots/000000")
+        g.attrs["t"] = 1.0
+        g["x"], g["radius"], g["contacts"] = x, np.full(len(x), r), c
+    (d / "summary.json").write_text(json.dumps({"finished": True}))
+    rows, missing = mod.sweep(tmp_path)
+    (row,) = rows
+    assert row["n_spanning"] == 1 and row["n_agglomerates"] == 3
+    assert row["mean_n"] == pytest.approx(3.0) and row["mean_n_all"] == pytest.approx((2 + 4 + m) / 3)
+    # straight chains: R_gyr / r_p = ((N² − 1)/3)^½; weighted by N over the two chains
+    assert row["rgyr_weighted"] == pytest.approx((2 * 1.0 + 4 * np.sqrt(5)) / 6, rel=1e-9)
+    assert row["rgyr_weighted_all"] > row["rgyr_weighted"]

@@ -14,11 +14,12 @@ from .agglomerates import (
     unwrap_positions,
     wrap_positions,
 )
-from .external import ParticleData, infer_contacts, read_particles_csv, read_particles_hdf5
+from .external import TOUCH_RTOL, ParticleData, infer_contacts, read_particles_csv, read_particles_hdf5
 from .fractal import (
     FractalFit,
     InsufficientDataError,
     PowerLawFit,
+    fit_binned_volume_fraction,
     fit_fractal_dimension,
     fit_power_law,
     fit_volume_fraction,
@@ -42,9 +43,9 @@ from .store import read_analysis, write_analysis
 __all__ = [
     "SPHERE_GYRATION_FACTOR", "SPHERE_GYRATION_FACTOR_3D", "AgglomerateTable", "agglomerate_labels",
     "agglomerate_table", "minimum_image", "unwrap_positions", "wrap_positions",
-    "ParticleData", "infer_contacts", "read_particles_csv", "read_particles_hdf5",
-    "FractalFit", "InsufficientDataError", "PowerLawFit", "fit_fractal_dimension", "fit_power_law",
-    "fit_volume_fraction",
+    "TOUCH_RTOL", "ParticleData", "infer_contacts", "read_particles_csv", "read_particles_hdf5",
+    "FractalFit", "InsufficientDataError", "PowerLawFit", "fit_binned_volume_fraction",
+    "fit_fractal_dimension", "fit_power_law", "fit_volume_fraction",
     "agglomerated_velocity_means", "log2_bins", "mean_particles_per_agglomerate", "moment_by_size",
     "phi_distribution", "rgyr_distribution", "rgyr_eq27", "rgyr_weighted", "second_moment",
     "size_distribution_log2",

@@ -12,6 +12,11 @@ Units are whatever ``x`` is in (the paper's dimensionless units).
 
 Agglomerate ids are ordered by decreasing size (ties broken by smallest member index), so id 0 is
 the largest agglomerate and ``ids < 5`` are the five largest; single particles have id -1.
+
+A *box-spanning* agglomerate closes on itself through the periodic boundary (a nonzero winding
+number, :func:`spanning_flags`): it percolates, its periodic images form one infinite object, and it
+has no centre and no R_gyr. The population measures leave such agglomerates out by default
+(:mod:`.snapshot`).
 """
 from __future__ import annotations
 
@@ -126,9 +131,22 @@ def unwrap_positions(x: np.ndarray, contacts, box_length: float) -> np.ndarray:
 
 
 def spanning_flags(x_unwrapped, labels, contacts, box_length: float, n_agglomerates: int):
-    """Flag (n_agg,) agglomerates whose unwrapping is ambiguous: some contact, measured on the unwrapped
-    positions, differs from its minimum-image vector by a box period. Such an agglomerate wraps around
-    the periodic box onto itself (it percolates) and its R_gyr is not meaningful."""
+    """Flag (n_agg,) box-spanning agglomerates: those with a contact whose vector on the unwrapped
+    positions differs from its minimum image by a box period.
+
+    The unwrapping follows a spanning tree, so every tree contact agrees with its minimum image; a
+    contact that closes a loop disagrees by k·L with k the loop's winding number through the periodic
+    boundary. k ≠ 0 means the agglomerate wraps around the box onto itself (it percolates): its
+    periodic images are one infinite connected object, and the centroid and R_gyr computed on the
+    tree-unwrapped positions depend on the tree, i.e. are not meaningful. A contact is far shorter
+    than L/2 (contacts join touching spheres), so the difference is 0 or at least L in some component;
+    the test at L/4 separates the two with a wide margin.
+
+    Decision (docs/analysis.md): an agglomerate that is longer than L along some axis without closing
+    on itself is *not* flagged. Its unwrapped shape is unique (a tree, or loops of zero winding) and
+    its R_gyr well defined; it is large for the box, but it is a finite object, and the fits and means
+    keep it.
+    """
     flags = np.zeros(n_agglomerates, dtype=bool)
     c = _check_contacts(len(x_unwrapped), contacts)
     if len(c) == 0 or n_agglomerates == 0:

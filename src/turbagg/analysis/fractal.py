@@ -2,8 +2,14 @@
 
 * Fractal dimension: N_i = K (R_gyr,i / r_p)^d_f (eq. 28), fitted by ordinary least squares of
   ln N_i on ln(R_gyr,i / r_p), one point per agglomerate.
-* Volume fraction: φ_i = φ_0 (R_gyr,i / r_p)^(d_f − 3) (eq. 29), fitted the same way; the slope is
-  reported as measured (the paper compares it with d_f − 3).
+* Volume fraction: φ_i = φ_0 (R_gyr,i / r_p)^(d_f − 3) (eq. 29), fitted the same way. physics.md §4
+  [fix]: φ_i = N_i (r_p/R_eff,i)³ = g³ N_i (R_gyr,i/r_p)^(−3) (g = R_gyr/R_eff, a constant), so
+  ln φ_i = ln N_i − 3 ln(R_gyr,i/r_p) + const and the least-squares slope over the same agglomerates
+  as eq. 28 is d_f − 3 to round-off (for equal radii; polydisperse radii enter only through Σ r_j³).
+  The slope restates d_f and cannot confirm it; the paper's −0.9351 and −0.8818 are its d_f − 3
+  (−0.936, −0.882) to 1e-3.
+  :func:`fit_binned_volume_fraction` fits eq. 29 on the bin means of Figure 7a instead, as the
+  figure shows them; it differs from d_f − 3 only by the binning.
 
 A fit on too few agglomerates, or on agglomerates that all have the same R_gyr, is refused with
 :class:`InsufficientDataError` — never a NaN (``scipy.stats.linregress`` on one point returns NaN
@@ -56,8 +62,10 @@ class FractalFit:
     r_squared: float
 
 
-def fit_power_law(x, y, *, min_count: int = DEFAULT_MIN_COUNT, what: str = "power-law") -> PowerLawFit:
-    """Least-squares fit of ln y on ln x. Both must be positive and finite."""
+def fit_power_law(x, y, *, min_count: int = DEFAULT_MIN_COUNT, what: str = "power-law",
+                  unit: str = "agglomerate") -> PowerLawFit:
+    """Least-squares fit of ln y on ln x. Both must be positive and finite. ``what`` and ``unit``
+    (what one point is) name the fit in a refusal's message."""
     if min_count < 2:
         raise ValueError(f"min_count must be >= 2 (a line needs two points), got {min_count}")
     x = np.asarray(x, dtype=float).ravel()
@@ -69,13 +77,13 @@ def fit_power_law(x, y, *, min_count: int = DEFAULT_MIN_COUNT, what: str = "powe
     count = len(x)
     if count < min_count:
         raise InsufficientDataError(
-            f"{what} fit refused: {count} agglomerate(s), at least {min_count} required", count
+            f"{what} fit refused: {count} {unit}(s), at least {min_count} required", count
         )
     lx, ly = np.log(x), np.log(y)
     sxx = np.sum((lx - lx.mean()) ** 2)
     if sxx <= (1e-12 * max(1.0, np.abs(lx).max())) ** 2 * count:
         raise InsufficientDataError(
-            f"{what} fit refused: all {count} agglomerates have the same R_gyr "
+            f"{what} fit refused: all {count} {unit}s have the same R_gyr "
             f"(= {x[0]:.6g} r_p), the slope is undetermined",
             count,
         )
@@ -126,8 +134,10 @@ def fit_volume_fraction(
     n_min: int = 2,
     n_max: int | None = None,
 ) -> PowerLawFit:
-    """φ_0 (``prefactor``) and slope (``exponent``, compare with d_f − 3) of eq. 29.
+    """φ_0 (``prefactor``) and slope (``exponent``) of eq. 29, one point per agglomerate.
 
+    Over the same agglomerates as :func:`fit_fractal_dimension` the slope is d_f − 3 to round-off for
+    equal radii (module docstring): it is derived from d_f, not a test of it.
     ``n`` (per-agglomerate N_i) is needed only to apply ``n_min``/``n_max``.
     """
     phi = np.asarray(phi, dtype=float)
@@ -137,3 +147,19 @@ def fit_volume_fraction(
     else:
         keep, r = _select(n, r_gyr_over_rp, n_min, n_max)
     return fit_power_law(r[keep], phi[keep], min_count=min_count, what="volume-fraction")
+
+
+def fit_binned_volume_fraction(centre, mean, count, *, min_count: int = DEFAULT_MIN_COUNT) -> PowerLawFit:
+    """Eq. 29 on the bin means of Figure 7a: least squares of ln(mean φ) on ln(bin centre of
+    R_gyr/r_p), one point per bin holding agglomerates (each bin weighted equally, as the bars of the
+    figure), from :func:`turbagg.analysis.measures.phi_distribution`'s ``centre``, ``mean``, ``count``.
+
+    The mean of φ over a bin and the bin's centre replace each agglomerate's φ_i and R_gyr,i, so the
+    slope differs from d_f − 3 (the per-agglomerate fit) by the binning alone. Refused
+    (:class:`InsufficientDataError`, ``.count`` = bins) with fewer than ``min_count`` such bins.
+    """
+    centre = np.asarray(centre, dtype=float)
+    mean = np.asarray(mean, dtype=float)
+    keep = (np.asarray(count) > 0) & np.isfinite(mean) & (mean > 0) & (centre > 0)
+    return fit_power_law(centre[keep], mean[keep], min_count=min_count, what="binned volume-fraction",
+                         unit="bin")

@@ -5,13 +5,25 @@ a list of its results to ``analysis.h5``. The result is a plain dict (keys liste
 :data:`SCALAR_KEYS`, :data:`DISTRIBUTION_KEYS`, and ``"agglomerates"``; see docs/analysis.md).
 A measure whose input is absent is ``None``; a fit that cannot be made is ``None`` and its
 ``*_reason`` key says why.
+
+Box-spanning agglomerates (:func:`~turbagg.analysis.agglomerates.spanning_flags`) have no R_gyr. They
+are counted (``n_agglomerates``, ``n_spanning``, ``max_n``, ``size_bins``) but left out of the
+measures that average over agglomerates or use R_gyr: ``mean_n``, ``rgyr_weighted``, ``rgyr_eq27``,
+``rgyr_bins``, ``phi_bins`` and the fits. ``mean_n_all``, ``rgyr_weighted_all`` and ``rgyr_eq27_all``
+include them, as the paper's definitions do.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .agglomerates import SPHERE_GYRATION_FACTOR, agglomerate_table
-from .fractal import DEFAULT_MIN_COUNT, InsufficientDataError, fit_fractal_dimension, fit_volume_fraction
+from .fractal import (
+    DEFAULT_MIN_COUNT,
+    InsufficientDataError,
+    fit_binned_volume_fraction,
+    fit_fractal_dimension,
+    fit_volume_fraction,
+)
 from .measures import (
     agglomerated_velocity_means,
     mean_particles_per_agglomerate,
@@ -47,9 +59,36 @@ SCALAR_KEYS = (
     "fit_rgyr_max",
     "phi_0",
     "phi_slope",
+    "mean_n_all",
+    "rgyr_weighted_all",
+    "rgyr_eq27_all",
+    "phi_0_binned",
+    "phi_slope_binned",
+    "phi_binned_count",
 )
 #: Reason strings, "" when the fit was made.
-REASON_KEYS = ("d_f_reason", "phi_fit_reason")
+REASON_KEYS = ("d_f_reason", "phi_fit_reason", "phi_binned_fit_reason")
+#: Measures that leave box-spanning agglomerates out; each has a ``<name>_all`` twin that keeps them.
+SPANNING_EXCLUDED = ("mean_n", "rgyr_weighted", "rgyr_eq27")
+#: What a scalar means where its name cannot say it (analysis.h5 attribute ``description``, the
+#: ``notes`` of ``turbagg analyze --json``).
+NOTES = {
+    "mean_n": "mean N_i over agglomerates, box-spanning ones left out (mean_n_all keeps them)",
+    "rgyr_weighted": "sum N_i R_gyr,i / sum N_i / r_p (eq. 27 [fix]), box-spanning agglomerates left out "
+                     "(rgyr_weighted_all keeps them)",
+    "rgyr_eq27": "sum N_i R_gyr,i / N_agg / r_p (eq. 27 as printed), box-spanning agglomerates left out",
+    "mean_n_all": "mean N_i over all agglomerates, box-spanning ones included",
+    "rgyr_weighted_all": "sum N_i R_gyr,i / sum N_i / r_p over all agglomerates, box-spanning ones included "
+                         "(their R_gyr is not meaningful)",
+    "rgyr_eq27_all": "eq. 27 as printed over all agglomerates, box-spanning ones included",
+    "phi_slope": "eq. 29 least-squares slope over the agglomerates of the eq. 28 fit; derived from d_f: "
+                 "phi_i is N_i times a power of R_gyr,i, so it equals d_f - 3 to round-off (equal radii) "
+                 "and does not test eq. 29",
+    "phi_slope_binned": "eq. 29 fitted on the bin means of Fig. 7a (ln mean phi on ln R_gyr/r_p bin centre, "
+                        "one point per bin); differs from d_f - 3 only by the binning",
+}
+#: The analysis.h5 attribute ``derived_from`` of a scalar computed from another one.
+DERIVED_FROM = {"phi_slope": "d_f"}
 #: Binned distributions (dicts of equal-length arrays, or None).
 DISTRIBUTION_KEYS = ("size_bins", "rgyr_bins", "phi_bins", "moment_slip_bins", "moment_strain_bins")
 #: Columns of the per-agglomerate table (ids ordered by decreasing N).
@@ -82,11 +121,16 @@ def analyze_snapshot(
     (default mean radius). ``min_fit_count``: fewest agglomerates a fit is made on; ``fit_n_min``:
     smallest N_i included in the fits; ``rgyr_bin_width``: width of the R_gyr/r_p bins.
 
-    Scalars: n_agglomerates, mean_n, max_n, rgyr_weighted (Σ N_i R_i / Σ N_i, the default, physics.md
-    §4) and rgyr_eq27 (eq. 27 literally), both / r_p; v_par, v_rel, penetration (eq. 30; None
-    without v / u); d_f, k_f, fit_count, fit_rgyr_min/max (eq. 28); phi_0, phi_slope (eq. 29).
-    Distributions: size_bins (log₂ N), rgyr_bins, phi_bins (mean φ per R_gyr/r_p bin), and mean μ
-    per log₂ N bin of F = |v − u| (moment_slip_bins) and F = S (moment_strain_bins).
+    Scalars: n_agglomerates, n_spanning, mean_n, max_n, rgyr_weighted (Σ N_i R_i / Σ N_i, the
+    default, physics.md §4) and rgyr_eq27 (eq. 27 literally), both / r_p; mean_n, rgyr_weighted and
+    rgyr_eq27 leave box-spanning agglomerates out (None when every agglomerate spans the box), their
+    ``*_all`` twins keep them; v_par, v_rel, penetration (eq. 30; None without v / u); d_f, k_f,
+    fit_count, fit_rgyr_min/max (eq. 28); phi_0, phi_slope (eq. 29 per agglomerate: d_f − 3 to
+    round-off, see :mod:`.fractal`); phi_0_binned, phi_slope_binned, phi_binned_count (eq. 29 on the
+    bin means of Fig. 7a, over the same agglomerates).
+    Distributions: size_bins (log₂ N, all agglomerates), rgyr_bins, phi_bins (mean φ per R_gyr/r_p
+    bin; both without box-spanning agglomerates), and mean μ per log₂ N bin of F = |v − u|
+    (moment_slip_bins) and F = S (moment_strain_bins), all agglomerates.
     ``agglomerates``: per-agglomerate table (TABLE_KEYS); ``agglomerate_id`` (N,) per particle
     (-1 single); ``largest``: ids of the ``n_largest`` largest agglomerates.
     """
@@ -99,23 +143,28 @@ def analyze_snapshot(
     res: dict = {k: None for k in SCALAR_KEYS}
     res.update({k: "" for k in REASON_KEYS})
     res.update({k: None for k in DISTRIBUTION_KEYS})
+    # Measures over agglomerates whose unwrapping is unambiguous (a box-spanning one has no R_gyr);
+    # the *_all forms keep every agglomerate. With agglomerates but none left, the mean is undefined.
+    ok = ~tab.spanning
+    undefined = n_agg > 0 and not ok.any()
     res.update(
         t=None if t is None else float(t),
         n_particles=int(len(x)),
         n_agglomerates=int(n_agg),
         n_in_agglomerates=int(tab.n.sum()),
         n_spanning=int(tab.spanning.sum()),
-        mean_n=mean_particles_per_agglomerate(tab.n),
+        mean_n=None if undefined else mean_particles_per_agglomerate(tab.n[ok]),
         max_n=int(tab.n.max()) if n_agg else 0,
         r_p=tab.r_p,
-        rgyr_weighted=rgyr_weighted(tab.n, r_over),
-        rgyr_eq27=rgyr_eq27(tab.n, r_over),
+        rgyr_weighted=None if undefined else rgyr_weighted(tab.n[ok], r_over[ok]),
+        rgyr_eq27=None if undefined else rgyr_eq27(tab.n[ok], r_over[ok]),
+        mean_n_all=mean_particles_per_agglomerate(tab.n),
+        rgyr_weighted_all=rgyr_weighted(tab.n, r_over),
+        rgyr_eq27_all=rgyr_eq27(tab.n, r_over),
     )
     if v is not None:
         res["v_par"], res["v_rel"], res["penetration"] = agglomerated_velocity_means(v, tab.labels, u)
 
-    # Fits on agglomerates whose unwrapping is unambiguous (a box-spanning one has no R_gyr).
-    ok = ~tab.spanning
     try:
         ff = fit_fractal_dimension(tab.n[ok], r_over[ok], min_count=min_fit_count, n_min=fit_n_min)
         res.update(
@@ -132,8 +181,18 @@ def analyze_snapshot(
         res["phi_fit_reason"] = str(e)
 
     res["size_bins"] = size_distribution_log2(tab.n)
-    res["rgyr_bins"] = rgyr_distribution(r_over, rgyr_bin_width)
-    res["phi_bins"] = phi_distribution(tab.phi, r_over, rgyr_bin_width)
+    res["rgyr_bins"] = rgyr_distribution(r_over[ok], rgyr_bin_width)
+    res["phi_bins"] = phi_distribution(tab.phi[ok], r_over[ok], rgyr_bin_width)
+    # eq. 29 on the bin means (Fig. 7a), over the agglomerates of the eq. 28 fit
+    fit_set = ok & (tab.n >= fit_n_min)
+    fb = res["phi_bins"] if fit_set.sum() == ok.sum() else phi_distribution(
+        tab.phi[fit_set], r_over[fit_set], rgyr_bin_width)
+    try:
+        bf = fit_binned_volume_fraction(fb["centre"], fb["mean"], fb["count"], min_count=min_fit_count)
+        res.update(phi_0_binned=bf.prefactor, phi_slope_binned=bf.exponent, phi_binned_count=bf.count)
+    except InsufficientDataError as e:
+        res["phi_binned_fit_reason"] = str(e)
+        res["phi_binned_count"] = e.count
 
     mu_slip = mu_strain = None
     if v is not None and u is not None:

@@ -1,11 +1,13 @@
 """``analysis.h5``: the results of :func:`~turbagg.analysis.snapshot.analyze_snapshot` over a run.
 
-Layout (format ``turbagg-analysis``, version 1; documented in docs/analysis.md)::
+Layout (format ``turbagg-analysis``, version 2; documented in docs/analysis.md)::
 
     /                       attrs: format, format_version, turbagg_version, last_snapshot, + caller's attrs
     /timeseries/            one 1-D dataset per scalar over the analysed snapshots, `t` first;
-                            None stored as NaN; d_f_reason, phi_fit_reason (strings, "" = fitted);
-                            snapshot (names of the snapshot groups, same order)
+                            None stored as NaN; d_f_reason, phi_fit_reason, phi_binned_fit_reason
+                            (strings, "" = fitted); snapshot (names of the snapshot groups, same
+                            order). Dataset attributes: ``description`` where the name cannot say
+                            it (snapshot.NOTES), ``derived_from`` (phi_slope: "d_f")
     /snapshots/<name>/      attrs t; one group per distribution (size_bins, rgyr_bins, phi_bins,
                             moment_slip_bins, moment_strain_bins; absent when None) holding its arrays
     /snapshots/<name>/agglomerates/   per-agglomerate table (n, centroid, r_gyr, r_gyr_over_rp, phi,
@@ -13,6 +15,11 @@ Layout (format ``turbagg-analysis``, version 1; documented in docs/analysis.md):
                             written for the last snapshot, or for all with tables="all"
 
 The file is written to a temporary name, flushed to disk and moved into place.
+
+Version 2 leaves box-spanning agglomerates out of mean_n, rgyr_weighted, rgyr_eq27, rgyr_bins and
+phi_bins and adds their ``*_all`` twins. In a version-1 file those three scalars included them:
+:func:`read_analysis` returns them under the ``*_all`` names, so that no reader takes them for the
+version-2 measures (rgyr_bins and phi_bins of a version-1 file include them too).
 """
 from __future__ import annotations
 
@@ -21,10 +28,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .snapshot import DISTRIBUTION_KEYS, REASON_KEYS, SCALAR_KEYS, TABLE_KEYS
+from .snapshot import (
+    DERIVED_FROM,
+    DISTRIBUTION_KEYS,
+    NOTES,
+    REASON_KEYS,
+    SCALAR_KEYS,
+    SPANNING_EXCLUDED,
+    TABLE_KEYS,
+)
 
 FORMAT = "turbagg-analysis"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def _version() -> str:
@@ -66,6 +81,10 @@ def write_analysis(path, results, *, names=None, attrs=None, tables: str = "last
         ts = f.create_group("timeseries")
         for k in SCALAR_KEYS:
             ts[k] = np.array([np.nan if r.get(k) is None else float(r[k]) for r in results], dtype=float)
+            if k in NOTES:
+                ts[k].attrs["description"] = NOTES[k]
+            if k in DERIVED_FROM:
+                ts[k].attrs["derived_from"] = DERIVED_FROM[k]
         for k in REASON_KEYS:
             ts.create_dataset(k, data=[str(r.get(k) or "") for r in results], dtype=str_dt)
         ts.create_dataset("snapshot", data=names, dtype=str_dt)
@@ -97,8 +116,10 @@ def write_analysis(path, results, *, names=None, attrs=None, tables: str = "last
 
 def read_analysis(path) -> dict:
     """Read ``analysis.h5`` back into nested dicts mirroring the layout:
-    {"attrs", "timeseries": {name: array}, "snapshots": {name: {"t", <distribution>: {..},
-    "agglomerates": {..}}}, "last_snapshot"}. Reason strings come back as lists of str."""
+    {"attrs", "timeseries": {name: array}, "descriptions": {name: str}, "snapshots": {name: {"t",
+    <distribution>: {..}, "agglomerates": {..}}}, "last_snapshot"}. Reason strings come back as lists
+    of str. A version-1 file's mean_n, rgyr_weighted and rgyr_eq27, which included box-spanning
+    agglomerates, come back as mean_n_all, rgyr_weighted_all and rgyr_eq27_all."""
     import h5py
 
     def str_list(ds):
@@ -108,10 +129,18 @@ def read_analysis(path) -> dict:
         if f.attrs.get("format") != FORMAT:
             raise ValueError(f"{path} is not a {FORMAT} file (format={f.attrs.get('format')!r})")
         out = {"attrs": {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}}
-        ts = {}
+        ts, desc = {}, {}
         for k, ds in f["timeseries"].items():
             ts[k] = str_list(ds) if ds.dtype.kind in "OS" else np.asarray(ds[()])
+            if "description" in ds.attrs:
+                d = ds.attrs["description"]
+                desc[k] = d.decode() if isinstance(d, bytes) else str(d)
+        if int(f.attrs.get("format_version", 1)) < 2:
+            for k in SPANNING_EXCLUDED:
+                if k in ts:
+                    ts[f"{k}_all"] = ts.pop(k)
         out["timeseries"] = ts
+        out["descriptions"] = desc
         snaps = {}
         for name in ts["snapshot"]:
             g = f["snapshots"][name]

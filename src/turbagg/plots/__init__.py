@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .figures import FIGURES, Skipped
+from .figures import DRAW, FIGURES, Skipped, artist_gid
 from .load import RunRecord, last_result, load_run, load_snapshot, series
 
 
@@ -31,4 +31,5 @@ def plot_all(run_dirs, out_dir) -> tuple[list[Path], list[tuple[str, str]]]:
     return written, skipped
 
 
-__all__ = ["FIGURES", "RunRecord", "Skipped", "last_result", "load_run", "load_snapshot", "plot_all", "series"]
+__all__ = ["DRAW", "FIGURES", "RunRecord", "Skipped", "artist_gid", "last_result", "load_run", "load_snapshot",
+           "plot_all", "series"]

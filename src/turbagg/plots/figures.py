@@ -1,9 +1,13 @@
-"""The paper's Figures 1–10, one function each: ``figure_NN(runs, out_dir) -> Path | Skipped``.
+"""The paper's Figures 1–10, one pair of functions each: ``draw_NN(runs) -> _Figure | Skipped`` draws
+it, ``figure_NN(runs, out_dir) -> Path | Skipped`` draws and writes it.
 
-Each takes a list of :class:`~turbagg.plots.load.RunRecord` and writes ``figNN.png`` and
-``figNN.csv`` (the plotted data, long format: run, panel, series, x, y) into ``out_dir``. A figure
-whose data no run provides returns :class:`Skipped` with the reason. Styles follow the captions:
-one-way dashed with deltas, two-way solid with circles; bars blue (one-way) and red (two-way).
+Each takes a list of :class:`~turbagg.plots.load.RunRecord`. ``figure_NN`` writes ``figNN.png`` and
+``figNN.csv`` (the plotted data, long format: run, panel, series, x, y) into ``out_dir``. Every artist
+that shows data carries the gid "run|panel|series" of its CSV rows (:func:`artist_gid`), so the
+figure can be checked against its CSV. A figure whose data no run provides returns :class:`Skipped`
+with the reason. Styles follow the captions: one-way dashed with deltas, two-way solid with circles;
+bars blue (one-way) and red (two-way). Measures with box-spanning agglomerates (``*_all``) are drawn
+faint beside the default ones, which leave them out (docs/analysis.md).
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ class Skipped:
 
 _LINE = {"one-way": dict(ls="--", marker="^"), "two-way": dict(ls="-", marker="o"), "none": dict(ls=":", marker="s")}
 _BAR = {"one-way": "tab:blue", "two-way": "tab:red", "none": "tab:gray"}
+#: Style added to a measure drawn with the box-spanning agglomerates (``*_all``).
+_FAINT = dict(alpha=0.5, lw=0.9, mfc="none")
 
 
 def _line_style(run: RunRecord, n_points: int) -> dict:
@@ -48,12 +54,25 @@ def _bar_colour(run: RunRecord, k: int) -> str:
     return _BAR.get(run.coupling_mode, f"C{k + 2}")
 
 
-class _Figure:
-    """Collects the plotted rows and writes PNG + CSV."""
+def _point_colour(run: RunRecord, runs) -> str:
+    return {"one-way": "tab:blue", "two-way": "tab:red"}.get(run.coupling_mode, f"C{runs.index(run)}")
 
-    def __init__(self, name: str, n_panels: int, out_dir, three_d: bool = False, width: float = 5.0):
+
+def _num(v) -> float:
+    return np.nan if v is None else float(v)
+
+
+def artist_gid(run: str, panel: str, series_name: str) -> str:
+    """The gid of the artists that show the CSV rows (run, panel, series)."""
+    return f"{run}|{panel}|{series_name}"
+
+
+class _Figure:
+    """A drawn figure: ``fig``, ``axes`` and the plotted rows (run, panel, series, x, y). The drawing
+    methods plot and record in one call, and tag the artists with :func:`artist_gid`."""
+
+    def __init__(self, name: str, n_panels: int, three_d: bool = False, width: float = 5.0):
         self.name = name
-        self.out_dir = Path(out_dir)
         self.rows: list = []
         kw = {"subplot_kw": {"projection": "3d"}} if three_d else {}
         self.fig, axes = plt.subplots(1, n_panels, figsize=(width * n_panels, 4.2), squeeze=False, **kw)
@@ -63,16 +82,34 @@ class _Figure:
         for xi, yi in zip(np.ravel(x), np.ravel(y)):
             self.rows.append((run, panel, series_name, float(xi), float(yi)))
 
-    def save(self) -> Path:
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+    def line(self, ax, run: str, panel: str, series_name: str, x, y, fmt: str = "", **kw):
+        """``ax.plot(x, y, fmt)``, recorded under (run, panel, series)."""
+        (ln,) = ax.plot(x, y, *([fmt] if fmt else []), gid=artist_gid(run, panel, series_name), **kw)
+        self.record(run, panel, series_name, x, y)
+        return ln
+
+    def bars(self, ax, run: str, panel: str, series_name: str, x_drawn, x, height, width, **kw):
+        """Bars of ``height`` drawn at ``x_drawn`` (bins side by side), recorded at the bin's ``x``."""
+        ax.bar(x_drawn, height, width=width, gid=artist_gid(run, panel, series_name), **kw)
+        self.record(run, panel, series_name, x, height)
+
+    def note(self, ax, run: str, panel: str, series_name: str, x, y, value: int, text: str):
+        """A text at (x, y) giving an integer ``value``, recorded as (x, value)."""
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
+                    gid=artist_gid(run, panel, series_name))
+        self.record(run, panel, series_name, [x], [value])
+
+    def save(self, out_dir) -> Path:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
         for ax in self.axes:
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=7)
         self.fig.tight_layout()
-        png = self.out_dir / f"{self.name}.png"
+        png = out_dir / f"{self.name}.png"
         self.fig.savefig(png, dpi=120)
         plt.close(self.fig)
-        with open(self.out_dir / f"{self.name}.csv", "w", newline="") as fh:
+        with open(out_dir / f"{self.name}.csv", "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["run", "panel", "series", "x", "y"])
             w.writerows(self.rows)
@@ -82,13 +119,17 @@ class _Figure:
         plt.close(self.fig)
 
 
-def _time_series_figure(name, runs, out_dir, panels, xlabel="t"):
-    """panels: list of (panel id, [(quantity, ylabel)], log-y)."""
-    fig = _Figure(name, len(panels), out_dir)
+def _save(drawn, out_dir):
+    return drawn if isinstance(drawn, Skipped) else drawn.save(out_dir)
+
+
+def _time_series_figure(name, runs, panels, xlabel="t"):
+    """panels: list of (panel id, y label, [(quantity, legend, extra style)], log-y)."""
+    fig = _Figure(name, len(panels))
     drawn = 0
-    for ax, (pid, quantities, logy) in zip(fig.axes, panels):
+    for ax, (pid, ylabel, quantities, logy) in zip(fig.axes, panels):
         for run in runs:
-            for q, ylabel in quantities:
+            for q, legend, extra in quantities:
                 s = series(run, q)
                 if s is None:
                     continue
@@ -96,24 +137,25 @@ def _time_series_figure(name, runs, out_dir, panels, xlabel="t"):
                 ok = np.isfinite(y)
                 if not ok.any():
                     continue
-                lab = run.label if len(quantities) == 1 else f"{ylabel}, {run.label}"
-                ax.plot(t[ok], y[ok], label=lab, color=f"C{runs.index(run)}", **_line_style(run, ok.sum()))
-                fig.record(run.label, pid, q, t[ok], y[ok])
+                lab = run.label if len(quantities) == 1 else f"{legend}, {run.label}"
+                style = {**_line_style(run, ok.sum()), **extra}
+                fig.line(ax, run.label, pid, q, t[ok], y[ok], label=lab, color=f"C{runs.index(run)}", **style)
                 drawn += 1
         ax.set_xlabel(xlabel)
-        ax.set_ylabel(" / ".join(lbl for _, lbl in quantities))
+        ax.set_ylabel(ylabel)
         if logy:
             ax.set_yscale("log")
         ax.set_title(f"({pid})")
     if drawn == 0:
         fig.discard()
-        return Skipped(name, "no run has " + ", ".join(q for _, qs, _ in panels for q, _ in qs))
-    return fig.save()
+        return Skipped(name, "no run has " + ", ".join(q for _, _, qs, _ in panels for q, _, _ in qs))
+    return fig
 
 
-def figure_01(runs, out_dir):
+def draw_01(runs):
     """Figure 1: (a) turbulent kinetic energy q(t), (b) dissipation rate ε(t)."""
-    return _time_series_figure("fig01", runs, out_dir, [("a", [("q", "q")], False), ("b", [("epsilon", "ε")], False)])
+    return _time_series_figure("fig01", runs, [("a", "q", [("q", "q", {})], False),
+                                               ("b", "ε", [("epsilon", "ε", {})], False)])
 
 
 def _kolmogorov_line(ax, k, e):
@@ -133,10 +175,11 @@ def _spectrum_limits(ax, spectra):
     ax.set_ylim(peak * 1e-10, peak * 3)
 
 
-def figure_02(runs, out_dir):
+def draw_02(runs):
     """Figure 2: (a) spectrum of the two-way run at t = 0, mid-run (paper: 50) and end (87.5);
-    (b) spectra of the two-way runs (all runs when none is two-way) at min(87.5, last stored time), coloured by particle radius (Stokes number),
-    solid with adhesion (surface_energy > 0), dashed without."""
+    (b) spectra of the two-way runs (all runs when none is two-way) at min(87.5, last stored time),
+    coloured by particle radius (Stokes number), solid with adhesion (surface_energy > 0), dashed
+    without."""
     with_spec = [r for r in runs if r.spectra is not None and len(r.spectra["t"])]
     if not with_spec:
         return Skipped("fig02", "no run has spectra")
@@ -146,7 +189,7 @@ def figure_02(runs, out_dir):
     i0 = nearest_time_index(ts, 0.0)
     if i0 is None:
         return Skipped("fig02", f"{ref.label}: no spectrum at t = 0 (first at t = {ts.min():g})")
-    fig = _Figure("fig02", 2, out_dir)
+    fig = _Figure("fig02", 2)
     ax = fig.axes[0]
     k = ref.spectra["k"]
     t_end = min(PAPER_T_END, ts.max())
@@ -154,10 +197,10 @@ def figure_02(runs, out_dir):
     for i, c in zip(dict.fromkeys(picks), ("k", "tab:blue", "tab:red")):
         e = ref.spectra["e"][i]
         ok = (k > 0) & (e > 0)
-        ax.loglog(k[ok], e[ok], color=c, label=f"t = {ts[i]:g}")
-        fig.record(ref.label, "a", f"t={ts[i]:g}", k[ok], e[ok])
+        fig.line(ax, ref.label, "a", f"t={ts[i]:g}", k[ok], e[ok], color=c, label=f"t = {ts[i]:g}")
     _kolmogorov_line(ax, k, ref.spectra["e"][picks[-1]])
     _spectrum_limits(ax, [ref.spectra["e"][i] for i in picks])
+    ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("k"), ax.set_ylabel("e(k)"), ax.set_title(f"(a) {ref.label}")
     ax = fig.axes[1]
     radii = sorted({r.param("particles", "radius", 0.0) for r in two})
@@ -168,12 +211,13 @@ def figure_02(runs, out_dir):
         ok = (k2 > 0) & (e > 0)
         adhesive = float(run.param("contact", "surface_energy", 0.0) or 0.0) > 0
         colour = ("k", "tab:blue", "tab:red", "tab:green", "C4", "C5")[radii.index(run.param("particles", "radius", 0.0)) % 6]
-        ax.loglog(k2[ok], e[ok], color=colour, ls="-" if adhesive else "--",
-                  label=f"{run.label}, " + (f"r_p={run.param('particles', 'radius')}, " if run.param("particles", "radius") else "") + f"t={t2[i]:g}")
-        fig.record(run.label, "b", f"t={t2[i]:g}", k2[ok], e[ok])
+        radius = run.param("particles", "radius")
+        fig.line(ax, run.label, "b", f"t={t2[i]:g}", k2[ok], e[ok], color=colour, ls="-" if adhesive else "--",
+                 label=f"{run.label}, " + (f"r_p={radius}, " if radius else "") + f"t={t2[i]:g}")
     _spectrum_limits(ax, [run.spectra["e"][-1] for run in two])
+    ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("k"), ax.set_ylabel("e(k)"), ax.set_title("(b)")
-    return fig.save()
+    return fig
 
 
 def _adhesion_parameter(run: RunRecord):
@@ -188,38 +232,52 @@ def _adhesion_parameter(run: RunRecord):
     return 2 * float(gamma) / (float(rho_p) * (2 * q / 3) * 2 * float(r))
 
 
-def figure_03(runs, out_dir):
+def draw_03(runs):
     """Figure 3: (a) mean particles per agglomerate and (b) R̄_gyr/r_p (particle-weighted) at the
-    last snapshot versus Ad_0, one line per coupling mode."""
+    last snapshot versus Ad_0, one line per coupling mode: without the box-spanning agglomerates
+    (series mean_n, rgyr_weighted), and faint with them (mean_n_all, rgyr_weighted_all), each point
+    with box-spanning agglomerates labelled with their number (series n_spanning, y = the number)."""
     pts = {}
     for run in runs:
         ad = _adhesion_parameter(run)
         res = last_result(run)
         if ad is None or res is None:
             continue
-        pts.setdefault(run.coupling_mode, []).append((ad, res["mean_n"], res["rgyr_weighted"], run))
+        pts.setdefault(run.coupling_mode, []).append((ad, res, run))
     if not pts:
         return Skipped("fig03", "no run has both the adhesion parameters (q, surface_energy, density, radius) and agglomerates")
-    fig = _Figure("fig03", 2, out_dir)
+    fig = _Figure("fig03", 2)
     for mode, p in pts.items():
         p.sort(key=lambda a: a[0])
         ad = np.array([a[0] for a in p])
-        proxy = p[0][3]
-        for ax, j, pid, q in ((fig.axes[0], 1, "a", "mean_n"), (fig.axes[1], 2, "b", "rgyr_weighted")):
-            y = np.array([np.nan if a[j] is None else a[j] for a in p], dtype=float)
-            ax.plot(ad, y, label=mode, color=_bar_colour(proxy, 0), **_line_style(proxy, len(ad)))
-            fig.record(mode, pid, q, ad, y)
+        proxy = p[0][2]
+        col = _bar_colour(proxy, 0)
+        n_span = np.array([_num(a[1].get("n_spanning")) for a in p])
+        for ax, pid, q in ((fig.axes[0], "a", "mean_n"), (fig.axes[1], "b", "rgyr_weighted")):
+            y = np.array([_num(a[1].get(q)) for a in p])
+            y_all = np.array([_num(a[1].get(f"{q}_all")) for a in p])
+            st = _line_style(proxy, len(ad))
+            fig.line(ax, mode, pid, q, ad, y, label=f"{mode}, without box-spanning", color=col, **st)
+            fig.line(ax, mode, pid, f"{q}_all", ad, y_all, label=f"{mode}, with box-spanning", color=col,
+                     **{**st, **_FAINT})
+            for k in np.flatnonzero(n_span > 0):
+                fig.note(ax, mode, pid, "n_spanning", ad[k], y_all[k], int(n_span[k]), f"{int(n_span[k])} spanning")
     for ax, lbl, pid in zip(fig.axes, ("mean N per agglomerate", "R̄_gyr / r_p"), "ab"):
         ax.set_xlabel("Ad_0"), ax.set_ylabel(lbl), ax.set_title(f"({pid})")
-    return fig.save()
+    return fig
 
 
-def figure_04(runs, out_dir):
-    """Figure 4: time variation of (a) N_agg, (b) mean N per agglomerate, (c) R̄_gyr/r_p."""
-    return _time_series_figure("fig04", runs, out_dir, [
-        ("a", [("n_agglomerates", "number of agglomerates")], False),
-        ("b", [("mean_n", "mean N per agglomerate")], False),
-        ("c", [("rgyr_weighted", "R̄_gyr / r_p")], False),
+def draw_04(runs):
+    """Figure 4: time variation of (a) N_agg (and, faint, the number of box-spanning agglomerates),
+    (b) mean N per agglomerate, (c) R̄_gyr/r_p, each without the box-spanning agglomerates and,
+    faint, with them."""
+    return _time_series_figure("fig04", runs, [
+        ("a", "number of agglomerates",
+         [("n_agglomerates", "all", {}), ("n_spanning", "box-spanning", _FAINT)], False),
+        ("b", "mean N per agglomerate",
+         [("mean_n", "without box-spanning", {}), ("mean_n_all", "with box-spanning", _FAINT)], False),
+        ("c", "R̄_gyr / r_p",
+         [("rgyr_weighted", "without box-spanning", {}), ("rgyr_weighted_all", "with box-spanning", _FAINT)], False),
     ])
 
 
@@ -232,36 +290,44 @@ def _last_results(runs):
     return out
 
 
-def figure_05(runs, out_dir):
-    """Figure 5: (a) N versus R_gyr/r_p at the last snapshot with the eq. 28 fit (slope d_f);
+def _spanning(tab) -> np.ndarray:
+    span = tab.get("spanning")
+    return np.zeros(len(tab["n"]), dtype=bool) if span is None else np.asarray(span, dtype=bool)
+
+
+def draw_05(runs):
+    """Figure 5: (a) N versus R_gyr/r_p at the last snapshot (series N; box-spanning agglomerates,
+    which have no R_gyr and are not fitted, apart as N_spanning) with the eq. 28 fit (slope d_f);
     (b) d_f(t)."""
     lr = _last_results(runs)
     ts = [(run, series(run, "d_f")) for run in runs]
     ts = [(r, s) for r, s in ts if s is not None and np.isfinite(s[1]).any()]
     if not lr and not ts:
         return Skipped("fig05", "no run has agglomerates")
-    fig = _Figure("fig05", 2, out_dir)
+    fig = _Figure("fig05", 2)
     ax = fig.axes[0]
     for run, res in lr:
         tab = res["agglomerates"]
-        r, n = tab["r_gyr_over_rp"], tab["n"]
+        r, n, span = np.asarray(tab["r_gyr_over_rp"]), np.asarray(tab["n"]), _spanning(tab)
         mk = {"one-way": "x", "two-way": "o"}.get(run.coupling_mode, "s")
-        col = {"one-way": "tab:blue", "two-way": "tab:red"}.get(run.coupling_mode, f"C{runs.index(run)}")
-        ax.loglog(r, n, mk, color=col, ms=4, mfc="none", label=run.label)
-        fig.record(run.label, "a", "N", r, n)
+        col = _point_colour(run, runs)
+        fig.line(ax, run.label, "a", "N", r[~span], n[~span], mk, color=col, ms=4, mfc="none", label=run.label)
+        if span.any():
+            fig.line(ax, run.label, "a", "N_spanning", r[span], n[span], "*", color=col, ms=7,
+                     label=f"{run.label}, box-spanning (not fitted)")
         df, kf = res.get("d_f"), res.get("k_f")
         if df is not None and kf is not None:
-            rr = np.array([r.min(), r.max()])
-            ax.loglog(rr, kf * rr**df, "-", color=col, lw=1, label=f"d_f = {df:.3f}")
-            fig.record(run.label, "a", "fit", rr, kf * rr**df)
+            rr = np.array([r[~span].min(), r[~span].max()])
+            fig.line(ax, run.label, "a", "fit", rr, kf * rr**df, "-", color=col, lw=1, label=f"d_f = {df:.3f}")
+    ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("R_gyr / r_p"), ax.set_ylabel("N"), ax.set_title("(a)")
     ax = fig.axes[1]
     for run, (t, y) in ts:
         ok = np.isfinite(y)
-        ax.plot(t[ok], y[ok], color=f"C{runs.index(run)}", label=run.label, **_line_style(run, ok.sum()))
-        fig.record(run.label, "b", "d_f", t[ok], y[ok])
+        fig.line(ax, run.label, "b", "d_f", t[ok], y[ok], color=f"C{runs.index(run)}", label=run.label,
+                 **_line_style(run, ok.sum()))
     ax.set_xlabel("t"), ax.set_ylabel("d_f"), ax.set_title("(b)")
-    return fig.save()
+    return fig
 
 
 def _grouped_bars(ax, fig, entries, panel, key_x, key_y, logx, quantity):
@@ -278,70 +344,88 @@ def _grouped_bars(ax, fig, entries, panel, key_x, key_y, logx, quantity):
             step = np.min(np.diff(x)) if len(x) > 1 else 1.0
             w = np.full(len(x), 0.8 * step / max(m, 1))
             xs = x + (k - (m - 1) / 2) * w
-        ax.bar(xs[ok], y[ok], width=w[ok], color=_bar_colour(run, k), alpha=0.8, label=run.label)
-        fig.record(run.label, panel, quantity, x[ok], y[ok])
+        fig.bars(ax, run.label, panel, quantity, xs[ok], x[ok], y[ok], w[ok], color=_bar_colour(run, k), alpha=0.8,
+                 label=run.label)
     if logx:
         ax.set_xscale("log")
 
 
-def figure_06(runs, out_dir):
-    """Figure 6: number of agglomerates per (a) log₂ bin of N (at the bin's median N_B),
-    (b) linear bin of R_gyr/r_p, at the last snapshot."""
+def draw_06(runs):
+    """Figure 6: number of agglomerates per (a) log₂ bin of N (at the bin's median N_B; all
+    agglomerates), (b) linear bin of R_gyr/r_p (box-spanning agglomerates left out), at the last
+    snapshot."""
     lr = _last_results(runs)
     if not lr:
         return Skipped("fig06", "no run has agglomerates")
-    fig = _Figure("fig06", 2, out_dir)
+    fig = _Figure("fig06", 2)
     _grouped_bars(fig.axes[0], fig, [(r, s["size_bins"]) for r, s in lr], "a", "n_b", "count", True, "count")
     fig.axes[0].set_yscale("log"), fig.axes[0].set_xlabel("N_B"), fig.axes[0].set_ylabel("number of agglomerates")
     _grouped_bars(fig.axes[1], fig, [(r, s["rgyr_bins"]) for r, s in lr], "b", "centre", "count", False, "count")
     fig.axes[1].set_yscale("log"), fig.axes[1].set_xlabel("R_gyr / r_p"), fig.axes[1].set_ylabel("number of agglomerates")
     fig.axes[0].set_title("(a)"), fig.axes[1].set_title("(b)")
-    return fig.save()
+    return fig
 
 
-def figure_07(runs, out_dir):
-    """Figure 7: (a) mean φ per R_gyr/r_p bin (log-linear bars); (b) φ versus R_gyr/r_p with the
-    eq. 29 fit (slope compared with d_f − 3)."""
+def draw_07(runs):
+    """Figure 7: (a) mean φ per R_gyr/r_p bin (log-linear bars, series mean_phi) with eq. 29 fitted on
+    these bin means (fit_binned, as the figure shows them); (b) φ versus R_gyr/r_p (series phi;
+    box-spanning agglomerates apart as phi_spanning) with the per-agglomerate eq. 29 fit, whose slope
+    is d_f − 3 by construction (φ_i is N_i times a power of R_gyr,i; physics.md §4 [fix])."""
     lr = _last_results(runs)
     if not lr:
         return Skipped("fig07", "no run has agglomerates")
-    fig = _Figure("fig07", 2, out_dir)
-    _grouped_bars(fig.axes[0], fig, [(r, s["phi_bins"]) for r, s in lr], "a", "centre", "mean", False, "mean_phi")
-    fig.axes[0].set_yscale("log"), fig.axes[0].set_xlabel("R_gyr / r_p"), fig.axes[0].set_ylabel("φ (bin mean)")
+    fig = _Figure("fig07", 2)
+    ax = fig.axes[0]
+    _grouped_bars(ax, fig, [(r, s["phi_bins"]) for r, s in lr], "a", "centre", "mean", False, "mean_phi")
+    for run, res in lr:
+        p0b, sb, pb = res.get("phi_0_binned"), res.get("phi_slope_binned"), res.get("phi_bins")
+        if p0b is None or sb is None or pb is None:
+            continue
+        c = np.asarray(pb["centre"], dtype=float)
+        sel = (np.asarray(pb["count"]) > 0) & np.isfinite(pb["mean"]) & (np.asarray(pb["mean"]) > 0)
+        xx = np.linspace(c[sel].min(), c[sel].max(), 50)
+        fig.line(ax, run.label, "a", "fit_binned", xx, p0b * xx**sb, "-", color=_point_colour(run, runs), lw=1,
+                 label=f"bin means: slope = {sb:.3f}")
+    ax.set_yscale("log"), ax.set_xlabel("R_gyr / r_p"), ax.set_ylabel("φ (bin mean)")
     ax = fig.axes[1]
     for run, res in lr:
         tab = res["agglomerates"]
-        r, phi = tab["r_gyr_over_rp"], tab["phi"]
+        r, phi, span = np.asarray(tab["r_gyr_over_rp"]), np.asarray(tab["phi"]), _spanning(tab)
         ok = np.isfinite(phi) & (phi > 0)
-        col = {"one-way": "tab:blue", "two-way": "tab:red"}.get(run.coupling_mode, f"C{runs.index(run)}")
-        ax.loglog(r[ok], phi[ok], {"one-way": "x"}.get(run.coupling_mode, "o"), color=col, ms=4, mfc="none", label=run.label)
-        fig.record(run.label, "b", "phi", r[ok], phi[ok])
+        col = _point_colour(run, runs)
+        mk = {"one-way": "x"}.get(run.coupling_mode, "o")
+        fig.line(ax, run.label, "b", "phi", r[ok & ~span], phi[ok & ~span], mk, color=col, ms=4, mfc="none",
+                 label=run.label)
+        if (ok & span).any():
+            fig.line(ax, run.label, "b", "phi_spanning", r[ok & span], phi[ok & span], "*", color=col, ms=7,
+                     label=f"{run.label}, box-spanning (not fitted)")
         p0, sl = res.get("phi_0"), res.get("phi_slope")
         if p0 is not None and sl is not None:
-            rr = np.array([r.min(), r.max()])
-            ax.loglog(rr, p0 * rr**sl, "-", color=col, lw=1, label=f"slope = {sl:.3f}")
-            fig.record(run.label, "b", "fit", rr, p0 * rr**sl)
+            rr = np.array([r[ok & ~span].min(), r[ok & ~span].max()])
+            fig.line(ax, run.label, "b", "fit", rr, p0 * rr**sl, "-", color=col, lw=1,
+                     label=f"eq. 29: slope = {sl:.3f} (= d_f − 3)")
+    ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("R_gyr / r_p"), ax.set_ylabel("φ")
     fig.axes[0].set_title("(a)"), ax.set_title("(b)")
-    return fig.save()
+    return fig
 
 
-def figure_08(runs, out_dir):
+def draw_08(runs):
     """Figure 8: (a) V_par (upper) and V_rel (lower) versus t; (b) P = V_rel/V_par (eq. 30)."""
-    return _time_series_figure("fig08", runs, out_dir, [
-        ("a", [("v_par", "V_par"), ("v_rel", "V_rel")], False),
-        ("b", [("penetration", "P")], False),
+    return _time_series_figure("fig08", runs, [
+        ("a", "V_par / V_rel", [("v_par", "V_par", {}), ("v_rel", "V_rel", {})], False),
+        ("b", "P", [("penetration", "P", {})], False),
     ])
 
 
-def figure_09(runs, out_dir):
+def draw_09(runs):
     """Figure 9: mean second moment μ (eq. 31) per log₂ bin of N for (a) F = |v − u|, (b) F = S."""
     lr = _last_results(runs)
     slip = [(r, s["moment_slip_bins"]) for r, s in lr if s.get("moment_slip_bins") is not None]
     strain = [(r, s["moment_strain_bins"]) for r, s in lr if s.get("moment_strain_bins") is not None]
     if not slip and not strain:
         return Skipped("fig09", "no run has the fluid velocity or strain rate at the particles")
-    fig = _Figure("fig09", 2, out_dir)
+    fig = _Figure("fig09", 2)
     for ax, entries, pid, q in ((fig.axes[0], slip, "a", "mu_slip"), (fig.axes[1], strain, "b", "mu_strain")):
         if entries:
             _grouped_bars(ax, fig, entries, pid, "n_b", "mean", True, q)
@@ -349,13 +433,14 @@ def figure_09(runs, out_dir):
         else:
             ax.text(0.5, 0.5, "not stored", ha="center", transform=ax.transAxes)
         ax.set_xlabel("N_B"), ax.set_ylabel(f"μ({'|v − u|' if pid == 'a' else 'S'})"), ax.set_title(f"({pid})")
-    return fig.save()
+    return fig
 
 
-def figure_10(runs, out_dir, n_largest: int = 5):
+def draw_10(runs, n_largest: int = 5):
     """Figure 10: the five largest agglomerates of the two-way run (else the last run given), last
     snapshot, unwrapped, each about its centroid and set side by side along x (largest first),
-    coloured by (a) |v − u| and (b) S. The CSV gives, per particle, each coordinate against F."""
+    coloured by (a) |v − u| and (b) S. The CSV gives, per particle, each coordinate against F
+    (series "<field>:x", ":y", ":z"; the scatter's gid names series "<field>")."""
     cands = [r for r in runs if r.snapshots]
     if not cands:
         return Skipped("fig10", "no run has snapshots")
@@ -387,9 +472,10 @@ def figure_10(runs, out_dir, n_largest: int = 5):
         fields.append(("b", "S", "strain_rate", np.asarray(snap["strain_rate"])[sel]))
     if not fields:
         return Skipped("fig10", f"{run.label}: snapshot {name} has u_fluid but no v")
-    fig = _Figure("fig10", len(fields), out_dir, three_d=True)
+    fig = _Figure("fig10", len(fields), three_d=True)
     for ax, (pid, lbl, q, f) in zip(fig.axes, fields):
-        sc = ax.scatter(xs[:, 0], xs[:, 1], xs[:, 2], c=f, cmap="jet", s=12, depthshade=False)
+        sc = ax.scatter(xs[:, 0], xs[:, 1], xs[:, 2], c=f, cmap="jet", s=12, depthshade=False,
+                        gid=artist_gid(run.label, pid, q))
         ax.set_box_aspect((max(np.ptp(xs[:, 0]), 1e-12), max(np.ptp(xs[:, 1]), 1e-12), max(np.ptp(xs[:, 2]), 1e-12)))
         fig.fig.colorbar(sc, ax=ax, shrink=0.7, label=lbl)
         ax.set_title(f"({pid}) {run.label}, t = {snap['t']:g}")
@@ -397,9 +483,65 @@ def figure_10(runs, out_dir, n_largest: int = 5):
         ax.set_yticklabels([]), ax.set_zticklabels([])
         for j, axis in enumerate("xyz"):
             fig.record(run.label, pid, f"{q}:{axis}", xs[:, j], f)
-    return fig.save()
+    return fig
 
 
+def figure_01(runs, out_dir):
+    """Draw Figure 1 (:func:`draw_01`) and write fig01.png / fig01.csv."""
+    return _save(draw_01(runs), out_dir)
+
+
+def figure_02(runs, out_dir):
+    """Draw Figure 2 (:func:`draw_02`) and write fig02.png / fig02.csv."""
+    return _save(draw_02(runs), out_dir)
+
+
+def figure_03(runs, out_dir):
+    """Draw Figure 3 (:func:`draw_03`) and write fig03.png / fig03.csv."""
+    return _save(draw_03(runs), out_dir)
+
+
+def figure_04(runs, out_dir):
+    """Draw Figure 4 (:func:`draw_04`) and write fig04.png / fig04.csv."""
+    return _save(draw_04(runs), out_dir)
+
+
+def figure_05(runs, out_dir):
+    """Draw Figure 5 (:func:`draw_05`) and write fig05.png / fig05.csv."""
+    return _save(draw_05(runs), out_dir)
+
+
+def figure_06(runs, out_dir):
+    """Draw Figure 6 (:func:`draw_06`) and write fig06.png / fig06.csv."""
+    return _save(draw_06(runs), out_dir)
+
+
+def figure_07(runs, out_dir):
+    """Draw Figure 7 (:func:`draw_07`) and write fig07.png / fig07.csv."""
+    return _save(draw_07(runs), out_dir)
+
+
+def figure_08(runs, out_dir):
+    """Draw Figure 8 (:func:`draw_08`) and write fig08.png / fig08.csv."""
+    return _save(draw_08(runs), out_dir)
+
+
+def figure_09(runs, out_dir):
+    """Draw Figure 9 (:func:`draw_09`) and write fig09.png / fig09.csv."""
+    return _save(draw_09(runs), out_dir)
+
+
+def figure_10(runs, out_dir, n_largest: int = 5):
+    """Draw Figure 10 (:func:`draw_10`) and write fig10.png / fig10.csv."""
+    return _save(draw_10(runs, n_largest), out_dir)
+
+
+#: Figure name → function drawing it (returns the open figure, or Skipped).
+DRAW = {
+    "fig01": draw_01, "fig02": draw_02, "fig03": draw_03, "fig04": draw_04, "fig05": draw_05,
+    "fig06": draw_06, "fig07": draw_07, "fig08": draw_08, "fig09": draw_09, "fig10": draw_10,
+}
+#: Figure name → function drawing and writing it (returns the PNG path, or Skipped).
 FIGURES = {
     "fig01": figure_01, "fig02": figure_02, "fig03": figure_03, "fig04": figure_04, "fig05": figure_05,
     "fig06": figure_06, "fig07": figure_07, "fig08": figure_08, "fig09": figure_09, "fig10": figure_10,

@@ -5,6 +5,12 @@ resolved TOML, groups ``timeseries``, ``spectra``, ``snapshots/<index>``) and op
 ``analysis.h5`` (written by ``turbagg analyze``; see :mod:`turbagg.analysis.store`). Agglomerate
 measures come from ``analysis.h5`` when present and are otherwise computed from the snapshots with
 :func:`turbagg.analysis.analyze_snapshot` (default parameters).
+
+mean_n and rgyr_weighted leave box-spanning agglomerates out; files written before that split
+(an analysis.h5 of format version 1, a run.h5 whose timeseries have mean_n but no mean_n_all) hold
+them over all agglomerates. Their values are read under the ``*_all`` names
+(:func:`turbagg.analysis.read_analysis` for analysis.h5, :func:`_split_legacy` for run.h5), and the
+measures without spanning agglomerates are computed from the snapshots.
 """
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from turbagg.analysis import analyze_snapshot, read_analysis
+from turbagg.analysis.snapshot import SPANNING_EXCLUDED
 
 RUN_FILE = "run.h5"
 ANALYSIS_FILE = "analysis.h5"
@@ -63,6 +70,19 @@ def _case_name(config: dict, run_dir: Path) -> str:
     return run_dir.name
 
 
+def _split_legacy(ts: dict) -> dict:
+    """run.h5 timeseries written before mean_n left box-spanning agglomerates out (no mean_n_all):
+    their mean_n and rgyr_weighted are over all agglomerates, so they are returned as the ``*_all``
+    series."""
+    if "mean_n" not in ts or "mean_n_all" in ts:
+        return ts
+    ts = dict(ts)
+    for k in SPANNING_EXCLUDED:
+        if k in ts:
+            ts[f"{k}_all"] = ts.pop(k)
+    return ts
+
+
 def _str(v) -> str:
     return v.decode() if isinstance(v, bytes) else str(v)
 
@@ -78,7 +98,7 @@ def load_run(run_dir) -> RunRecord:
     with h5py.File(path, "r") as f:
         text = _str(f.attrs["config"]) if "config" in f.attrs else ""
         config = tomllib.loads(text) if text else {}
-        ts = {k: np.asarray(d[()]) for k, d in f["timeseries"].items()} if "timeseries" in f else {}
+        ts = _split_legacy({k: np.asarray(d[()]) for k, d in f["timeseries"].items()}) if "timeseries" in f else {}
         spectra = None
         if "spectra" in f and all(k in f["spectra"] for k in ("t", "k", "e")):
             spectra = {k: np.asarray(f["spectra"][k][()]) for k in ("t", "k", "e")}
@@ -134,9 +154,10 @@ def computed_result(record: RunRecord, name: str) -> dict:
 
 def last_result(record: RunRecord) -> dict | None:
     """Agglomerate measures of the last snapshot: from analysis.h5 when it holds the table of its
-    last snapshot, else computed from run.h5's last snapshot; None when neither exists."""
+    last snapshot (and is of the current format: it has mean_n), else computed from run.h5's last
+    snapshot; None when neither exists."""
     a = record.analysis
-    if a is not None and a["last_snapshot"] in a["snapshots"]:
+    if a is not None and "mean_n" in a["timeseries"] and a["last_snapshot"] in a["snapshots"]:
         s = a["snapshots"][a["last_snapshot"]]
         if "agglomerates" in s:
             ts = a["timeseries"]
