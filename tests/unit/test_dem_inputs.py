@@ -138,22 +138,121 @@ def test_reader_needs_radius(tmp_path):
         read_particles(p, box=1.0)
 
 
-def test_lammps_driver_inputs(tmp_path):
-    """The optional LAMMPS comparison writes the very turbagg state and the closest law, and
-    says why it is skipped when LAMMPS is missing (no silent fallback)."""
+def _section(text, name, following):
+    body = text.split(name, 1)[1]
+    if following is not None:
+        body = body.split(following, 1)[0]
+    return np.loadtxt(body.strip().splitlines(), ndmin=2)
+
+
+def test_lammps_data_file_is_the_state(tmp_path):
+    """The data file holds the very turbagg state, row by row and bit for bit (%.17g round
+    trips a float64): ids 1..N, one type, diameter 2 r, density, x; then v and Omega. Radii,
+    densities and spins differ per particle so a shifted or swapped column shows."""
     from turbagg.bench import dem
 
+    rng = np.random.default_rng(4)
     st = lattice(3, 1.0, 0.02, 10.0, 0.3, seed=1)
+    st = ParticleState(st.x, st.v, rng.normal(0.0, 5.0, (st.n, 3)),
+                       rng.uniform(0.01, 0.02, st.n), rng.uniform(5.0, 15.0, st.n), st.box)
     path = tmp_path / "s.data"
     dem.write_lammps_data(path, st)
     text = path.read_text()
-    atoms = np.loadtxt(text.split("Atoms # sphere")[1].split("Velocities")[0].strip().splitlines())
-    vel = np.loadtxt(text.split("Velocities")[1].strip().splitlines())
-    np.testing.assert_array_equal(atoms[:, 4:7], st.x)
+    head = text.split("Atoms # sphere")[0]
+    assert f"\n{st.n} atoms\n1 atom types\n" in head
+    for axis in "xyz":
+        bounds = next(ln for ln in head.splitlines() if ln.endswith(f"{axis}lo {axis}hi"))
+        assert tuple(map(float, bounds.split()[:2])) == (0.0, st.box)
+    atoms = _section(text, "Atoms # sphere", "Velocities")
+    vel = _section(text, "Velocities", None)
+    assert atoms.shape == (st.n, 7) and vel.shape == (st.n, 7)
+    np.testing.assert_array_equal(atoms[:, 0], np.arange(1, st.n + 1))
+    np.testing.assert_array_equal(vel[:, 0], np.arange(1, st.n + 1))
+    np.testing.assert_array_equal(atoms[:, 1], 1)
     np.testing.assert_array_equal(atoms[:, 2], 2 * st.radius)
+    np.testing.assert_array_equal(atoms[:, 3], st.density)
+    np.testing.assert_array_equal(atoms[:, 4:7], st.x)
     np.testing.assert_array_equal(vel[:, 1:4], st.v)
-    inp = dem.lammps_input("s.data", dem.MATERIAL, 0.02, 10.0, dem.DT, 0.002, 5, 10)
-    assert "pair_coeff * * jkr" in inp and "twisting marshall" in inp
-    assert "fix 1 all nve/sphere" in inp and "timestep 1.25" in inp
+    np.testing.assert_array_equal(vel[:, 4:7], st.omega)
+
+
+def test_lammps_input_maps_the_contact_law():
+    """The LAMMPS granular coefficients follow from the material as bench/dem.py states it,
+    recomputed here from physics.md 2.2: E_p and sigma as given (LAMMPS forms 1/E =
+    2(1 - sigma^2)/E_p itself); gamma per surface (F_c = 3 pi gamma R in both codes);
+    viscoelastic eta_n = eta_n0 a m_eff equal to the Tsuji eta_N = alpha(e) (2 m_eff k_N)^(1/2),
+    k_N = (4/3) E a, at a = a0 = (9 pi gamma R^2/E)^(1/3); mindlin with mu_f; rolling sds with
+    k_roll = 4 F_c / R (k_R at a = a0) and mu_roll = 2 theta_crit (torque limit mu_roll 2 F_c R
+    = 4 F_c theta_crit R). A non-default material, radius and density make each term count.
+    Numbers are written with %.17g, so they match the recomputation to round-off (1e-13)."""
+    from turbagg.bench import dem
+
+    mat = Material(young_modulus=3.0e5, poisson=0.25, surface_energy=0.35, friction=0.4,
+                   restitution=0.3, rolling_angle_crit=0.02)
+    r, rho, dt, skin = 0.03, 7.0, 2.5e-6, 0.004
+    inp = dem.lammps_input("s.data", mat, r, rho, dt, skin, 5, 10)
+    lines = inp.splitlines()
+    first = {ln.split()[0]: ln.split()[1:] for ln in lines if ln.strip()}
+    assert first["read_data"] == ["s.data"]
+    assert first["pair_style"] == ["granular"]
+    assert float(first["timestep"][0]) == dt
+    assert first["neighbor"][1] == "bin" and float(first["neighbor"][0]) == skin
+    assert "nve/sphere" in first["fix"]
+    runs = [ln.split()[1] for ln in lines if ln.startswith("run ")]
+    assert runs == ["5", "10"]  # warm-up first; the last "Loop time" is the timed run
+
+    tok = first["pair_coeff"]
+    assert tok[:3] == ["*", "*", "jkr"]
+    words = [t for t in tok[3:] if not _is_number(t)]
+    assert words == ["damping", "viscoelastic", "tangential", "mindlin", "NULL", "rolling",
+                     "sds", "twisting", "marshall"]
+    e_p, eta_n0, sigma, gamma = map(float, tok[3:7])
+    mu = float(tok[tok.index("mindlin") + 3])
+    assert tok[tok.index("mindlin") + 2] == "1.0"  # x_gamma_t: tangential dashpot = normal
+    k_roll, gamma_roll, mu_roll = map(float, tok[tok.index("sds") + 1:tok.index("sds") + 4])
+
+    r_eff = r / 2
+    m_eff = 4 / 3 * math.pi * rho * r ** 3 / 2
+    e_eff = 3.0e5 / (2 * (1 - 0.25 ** 2))
+    f_c = 3 * math.pi * 0.35 * r_eff
+    a0 = (9 * math.pi * 0.35 * r_eff ** 2 / e_eff) ** (1 / 3)
+    e = 0.3
+    alpha = (1.2728 - 4.2783 * e + 11.087 * e ** 2 - 22.348 * e ** 3 + 27.467 * e ** 4
+             - 18.022 * e ** 5 + 4.8218 * e ** 6)
+    eta_tsuji = alpha * math.sqrt(2 * m_eff * 4 / 3 * e_eff * a0)
+    assert (e_p, sigma, gamma, mu) == (3.0e5, 0.25, 0.35, 0.4)
+    assert eta_n0 * a0 * m_eff == pytest.approx(eta_tsuji, rel=1e-13)
+    assert k_roll == pytest.approx(4 * f_c / r_eff, rel=1e-13)
+    assert (gamma_roll, mu_roll) == (0.0, 2 * 0.02)
+
+
+def _is_number(t):
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True
+
+
+def test_lammps_availability_is_reported_not_hidden():
+    """Without LAMMPS the reason names what is missing and reaches the benchmark's JSON
+    unchanged (no silent fallback); with LAMMPS the launcher paths exist."""
+    import shutil
+
+    from turbagg.bench import dem
+
     ok, info = dem.lammps_available()
-    assert isinstance(ok, bool) and (ok or isinstance(info, str))
+    out = dem.bench_dem(threads=(1,), systems=(), scaling=False, lammps=True)
+    if ok:
+        assert shutil.which(info["lmp"]) and shutil.which(info["mpiexec"])
+        assert out["lammps"]["ran"] is True and out["lammps"]["lmp"] == info["lmp"]
+    else:
+        try:
+            import lammps  # noqa: F401
+            assert "not both on PATH" in info
+        except Exception:  # ImportError, or a broken shared library
+            assert info.startswith("lammps module does not import") and "pip install" in info
+        assert out["lammps"] == {"skipped": info}
+    off = dem.bench_dem(threads=(1,), systems=(), scaling=False, lammps=False)
+    assert off["lammps"] == {"skipped": "lammps=False (--no-lammps)"}
+    assert off["systems"] == {}
