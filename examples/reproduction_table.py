@@ -54,7 +54,7 @@ def claims(run: Path) -> dict:
 def main(one: str, two: str) -> None:
     a, b = claims(Path(one)), claims(Path(two))
     f = lambda v: "–" if v is None or v != v else f"{v:.3g}"  # noqa: E731
-    print(f"| quantity | paper one-way / two-way | turbagg one-way | turbagg two-way |")
+    print("| quantity | paper one-way / two-way | turbagg one-way | turbagg two-way |")
     print("|---|---|---|---|")
     print(f"| d_f at the end (t = {a['t_end']:g}) | 2.064 / 2.118 | {f(a['d_f'])} | {f(b['d_f'])} |")
     print(f"| φ slope (eq. 29, per agglomerate: = d_f − 3 by construction) | −0.935 / −0.882 | "

@@ -28,9 +28,44 @@ progress = false
 """
 
 
+TINY_DEM = """
+description = "tiny adhesive gas"
+[fluid]
+dt = 0.01
+[particles]
+layout = "lattice"
+n_per_side = 5
+radius = 0.3
+density = 10.0
+velocity_std = 1.5
+seed = 3
+[contact]
+surface_energy = 0.2
+[coupling]
+mode = "none"
+[time]
+t_end = 0.4
+particle_substeps = 5
+collision_substeps = 10
+[output]
+interval = 0.05
+snapshot_interval = 0.2
+checkpoint_interval = 0.1
+progress = false
+"""
+
+
 @pytest.fixture
 def tiny_case(tmp_path):
     """Path of a 16³ forced-turbulence config (20 steps)."""
     p = tmp_path / "tiny.toml"
     p.write_text(TINY_FORCED)
+    return p
+
+
+@pytest.fixture
+def dem_case(tmp_path):
+    """Path of a 5³-particle adhesive gas without fluid (40 fluid-step equivalents)."""
+    p = tmp_path / "dem.toml"
+    p.write_text(TINY_DEM)
     return p

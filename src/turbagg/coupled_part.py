@@ -10,7 +10,6 @@ samples as an uninterrupted one.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np

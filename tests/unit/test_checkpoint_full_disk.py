@@ -15,31 +15,6 @@ import pytest
 
 from turbagg.cli import main
 
-TINY_DEM = """
-description = "tiny adhesive gas"
-[fluid]
-dt = 0.01
-[particles]
-layout = "lattice"
-n_per_side = 5
-radius = 0.3
-density = 10.0
-velocity_std = 1.5
-seed = 3
-[contact]
-surface_energy = 0.2
-[coupling]
-mode = "none"
-[time]
-t_end = 0.4
-particle_substeps = 5
-collision_substeps = 10
-[output]
-interval = 0.05
-snapshot_interval = 0.2
-checkpoint_interval = 0.1
-progress = false
-"""
 
 #: Fluid runs write fields at t = 0, 0.15 and 0.2 (the end); checkpoints at 0, 0.1, 0.2.
 FLUID_SET = ["--set", "output.field_interval=0.15"]
@@ -111,13 +86,9 @@ CASES = {
 
 
 @pytest.fixture
-def case_file(tiny_case, tmp_path):
+def case_file(tiny_case, dem_case):
     def pick(kind):
-        if kind == "fluid":
-            return tiny_case
-        p = tmp_path / "dem.toml"
-        p.write_text(TINY_DEM)
-        return p
+        return tiny_case if kind == "fluid" else dem_case
     return pick
 
 

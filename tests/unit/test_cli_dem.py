@@ -6,38 +6,6 @@ import pytest
 
 from turbagg.cli import main
 
-TINY_DEM = """
-description = "tiny adhesive gas"
-[fluid]
-dt = 0.01
-[particles]
-layout = "lattice"
-n_per_side = 5
-radius = 0.3
-density = 10.0
-velocity_std = 1.5
-seed = 3
-[contact]
-surface_energy = 0.2
-[coupling]
-mode = "none"
-[time]
-t_end = 0.4
-particle_substeps = 5
-collision_substeps = 10
-[output]
-interval = 0.05
-snapshot_interval = 0.2
-checkpoint_interval = 0.1
-progress = false
-"""
-
-
-@pytest.fixture
-def dem_case(tmp_path):
-    p = tmp_path / "dem.toml"
-    p.write_text(TINY_DEM)
-    return p
 
 
 def _all(path):
@@ -133,7 +101,7 @@ def test_show_prints_both_material_forms(dem_case, tmp_path, capsys):
     assert d["delta_c_over_r"] > 0 and d["a0_over_r"] > 0
     # the same material given in dimensionless form gives the same physical numbers
     dimless = tmp_path / "dimless.toml"
-    dimless.write_text(TINY_DEM.replace("surface_energy = 0.2",
+    dimless.write_text(dem_case.read_text().replace("surface_energy = 0.2",
                                         f"el = {d['el']!r}\nad = {d['ad']!r}\nvelocity_scale = 0.285"))
     js2 = tmp_path / "d2.json"
     assert main(["show", str(dimless), "--json", str(js2)]) == 0
