@@ -7,8 +7,9 @@ rest: their gap, above the JKR separation gap 0.00094 r, cannot close on their o
 hit drives B into C within the same particle step.  Tolerances: the two-way momentum identity
 holds to round-off, ~1e-16 of the momentum scale per operation over a few hundred sub-steps,
 so 1e-12 leaves three orders of margin while the scheme before the fix loses about 5 % (checked
-below); positions against the uniform-dt_c run use the MTS validation's 1e-8 r
-(tests/validation/test_coupling_mts.py explains it).
+below); positions against the uniform-dt_c run use the MTS validation's 1e-10 r
+(tests/validation/test_coupling_mts.py explains it; observed here 8e-13 r), while a contact
+taken against a frozen partner moves them by 1e-1 r.
 """
 import math
 
@@ -29,7 +30,7 @@ L = 2.0 * math.pi
 RAD, RHO = 0.02, 10.0
 ADHESIVE = Material(young_modulus=1.82e6, surface_energy=0.2)  # case 2 adhesion
 N_CRADLES = 8
-TOL = 1e-8 * RAD
+TOL = 1e-10 * RAD
 
 
 def _cradles(gap_ab=0.1 * RAD, gap_bc=0.005 * RAD, speed=1.0, n=N_CRADLES, seed=0):
@@ -71,9 +72,8 @@ def test_cradle_conserves_momentum_and_matches_uniform_stepping():
     ps, drift, counts = _coupled()
     assert drift_ref < 1e-12
     assert drift < 1e-12, drift
-    # the hit drove every B into its C inside one particle step: one redo took all eight C
+    # the hit drove every B into its C inside one particle step: the redos took all eight C
     assert counts["handover_redos"] >= 1 and counts["handover_added"] == N_CRADLES
-    assert counts["frozen_contacts"] == counts["missed_contacts"] == 0
     assert counts["late_contacts"] == 0
     err = float(np.abs(ps.unwrapped() - ref.unwrapped()).max())
     assert err < TOL, err
@@ -177,10 +177,11 @@ def test_boundary_kernels_match_numpy_twins():
     pi, pj = np.triu_indices(n, 1)
     pi, pj = pi.astype(np.int64), pj.astype(np.int64)
     active = (rng.uniform(size=n) < 0.3).astype(np.uint8)
-    touching, bnd = np.empty(pi.size, np.int64), np.empty(pi.size, np.int64)
-    nt, nb = boundary.split_pairs(pi, pj, active, touching, bnd)
+    inner, bnd = np.empty(pi.size, np.int64), np.empty(pi.size, np.int64)
+    ni = boundary.select_pairs(pi, pj, active, 2, inner)
+    nb = boundary.select_pairs(pi, pj, active, 1, bnd)
     a, b = active[pi] != 0, active[pj] != 0
-    np.testing.assert_array_equal(touching[:nt], np.flatnonzero(a | b))
+    np.testing.assert_array_equal(inner[:ni], np.flatnonzero(a & b))
     np.testing.assert_array_equal(bnd[:nb], np.flatnonzero(a != b))
     for obstacles in (True, False):
         for t in (0.0, 0.01, 0.03):

@@ -1,5 +1,6 @@
 """Engine: neighbour list, history merge, kernels vs NumPy reference, conservation laws, thread
 independence, checkpoints, subset advance."""
+import copy
 import math
 
 import numba
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from turbagg.particles import reference as ref
-from turbagg.particles.contacts import evaluate
+from turbagg.particles.contacts import evaluate, get_history, rebuild, set_history
 from turbagg.particles.history import merge_history
 from turbagg.particles.integrator import active_mask, advance, free_flight, kick, kick_drift
 from turbagg.particles.material import Material, contact_scales
@@ -256,7 +257,9 @@ def test_free_flight_is_advance_without_contacts(loads):
 def test_reused_forces_join_calls_as_sub_steps():
     """With reuse_forces=True, k calls of one sub-step give one call of k sub-steps bit for bit
     (the opening re-evaluation is what made them differ); without it, they differ in the
-    dashpot forces; after a list build the forces are re-evaluated whatever the flag."""
+    dashpot forces.  A list rebuild between calls carries the pair results, so it changes
+    nothing: the reuse goes on and gives the same bits as without the rebuild; a history
+    restored from a checkpoint re-evaluates."""
     runs = {}
     for mode in ("one call", "reuse", "re-evaluate"):
         st = cluster(n=5, keep=0.8, seed=9)
@@ -277,12 +280,19 @@ def test_reused_forces_join_calls_as_sub_steps():
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
     assert not np.array_equal(c.v, a.v)
     st, s = runs["reuse"]
-    evals = s.contacts.n_evaluations
-    from turbagg.particles.contacts import rebuild
-    rebuild(s.contacts, st)
-    assert not s.contacts.current
-    advance(st, None, 1, DT, None, None, s.contacts, reuse_forces=True)
-    assert s.contacts.n_evaluations == evals + 2  # the opening evaluation, then the sub-step
+    cs = s.contacts
+    twin, twin_cs = st.copy(), copy.deepcopy(cs)
+    evals, pairs = cs.n_evaluations, cs.nlist.n_pairs
+    cs.skin *= 3.0  # the new list holds more pairs: the carried results must land on their keys
+    rebuild(cs, st)
+    assert cs.current and cs.nlist.n_pairs > pairs
+    advance(st, None, 5, DT, None, None, cs, reuse_forces=True)
+    advance(twin, None, 5, DT, None, None, twin_cs, reuse_forces=True)
+    assert cs.n_evaluations == evals + 5  # no opening evaluation
+    for name in ("x", "v", "omega"):
+        np.testing.assert_array_equal(getattr(st, name), getattr(twin, name))
+    set_history(cs, st, get_history(cs))  # a restored history: the pair results are gone
+    assert not cs.current
 
 
 def test_fused_gather_kick_matches_gather_then_kick():

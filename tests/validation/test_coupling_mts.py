@@ -9,12 +9,15 @@ particle step, a particle without contacts has constant acceleration, which velo
 integrates exactly, x + v dt_p + a dt_p^2 / 2, in one step of dt_p as in n_c steps of dt_c.
 Particles with contacts are advanced identically in both runs (same subset closure, same
 sub-steps, and the exact hand-over of turbagg.particles.handover for contacts the look-ahead
-could not foresee).  So the runs differ only by round-off: the uniform run adds 400 small
-increments per fluid step to each free particle's position (~1e-14 after the first fluid step,
-measured), amplified by the collisions.  A contact that the selection missed would instead start
-with a free particle flying a whole dt_p into its partner: an overlap up to v_rel dt_p ~ 3e-4
-(~15 delta_c, ~1e-2 r), six orders of magnitude above the tolerance 1e-8 r used below
-(observed: 1.2e-9 r after 80 fluid steps).  The last test shows that this is not automatic.
+could not foresee; a neighbour-list rebuild, which only the adaptive run's look-ahead forces,
+carries the pair results and changes nothing).  So the runs differ only by round-off: the
+uniform run adds 400 small increments per fluid step to each free particle's position (~1e-14
+after the first fluid step, measured), amplified by the collisions.  A contact that the
+selection missed would instead start with a free particle flying a whole dt_p into its partner:
+an overlap up to v_rel dt_p ~ 3e-4 (~15 delta_c, ~1e-2 r), eight orders of magnitude above the
+tolerance 1e-10 r used below (observed: 8.3e-12 r one-way and 9.1e-12 r two-way after 80 fluid
+steps; 1.2e-9 r before rebuilds carried the pair results, when each forced rebuild re-evaluated
+the dashpot forces at full-step velocities).  The last test shows that this is not automatic.
 """
 import functools
 import math
@@ -38,7 +41,7 @@ MASS = 4.0 / 3.0 * math.pi * RHO * RAD ** 3
 ADHESIVE = Material(young_modulus=1.82e6, surface_energy=0.2)  # case 2 adhesion, E_eff ~ 1e6
 DELTA_C = contact_scales(ADHESIVE, RAD, RAD, MASS, MASS).delta_c
 BOND = 2 * RAD - 1.2114 * DELTA_C
-TOL = 1e-8 * RAD
+TOL = 1e-10 * RAD
 STEPS = 80
 
 
@@ -124,9 +127,11 @@ def test_without_the_margin_contacts_are_missed():
     exact hand-over (``handover="count"``, the scheme before it) the run departs from the
     uniform reference by orders of magnitude more than TOL, and the stepper reports the
     contacts it took late: the agreement above is not automatic.  With the hand-over, each
-    free particle that reaches a sub-stepped one is caught and its particle step redone, so no
-    contact is late and the run stays in the round-off class of the runs above (observed
-    3 TOL, against 2e5 TOL without), at the price of the redos the margin avoids."""
+    free particle that reaches a sub-stepped one is caught and its particle step redone; in
+    this case no two free particles meet (no late contact), so the run stays within round-off
+    of the reference (observed 8e-12 r), at the price of the redos the margin avoids.  (Two
+    free particles that meet within a step are what a margin below the kinematic bound can
+    still miss: the selection, not the hand-over, has to foresee those.)"""
     ref = _run("all")[0]
     bad, *_, late, _ = _run("adaptive", margin_safety=0.0, handover="count")
     err = _unwrapped_difference(bad, ref)
@@ -134,4 +139,4 @@ def test_without_the_margin_contacts_are_missed():
     assert late > 0
     caught, *_, late, redos = _run("adaptive", margin_safety=0.0)
     assert late == 0 and redos > 0
-    assert _unwrapped_difference(caught, ref) < 1e3 * TOL
+    assert _unwrapped_difference(caught, ref) < TOL

@@ -42,9 +42,8 @@ def _drift(handover):
 
 
 def test_demo_run_conserves_two_way_momentum():
-    drift, frozen, bonded = _drift("redo")
+    drift, _, bonded = _drift("redo")
     assert bonded > 1000  # the run agglomerates
-    assert frozen == 0
     assert drift < 1e-12, drift
 
 

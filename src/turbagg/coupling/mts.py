@@ -32,7 +32,10 @@ dt_p`` (``|v_i - v_j| <= |v_i| + |v_j|``), it cannot meet the criterion if
 
     max_i (d_i + s_i) < (gap + skin - delta_sep) / 2                            (list check)
 
-:func:`lookahead` returns both maxima; the stepper rebuilds the list when the check fails.
+:func:`lookahead` returns both maxima; the stepper rebuilds the list when the check fails.  It
+uses ``max(c_s, 1)`` there: the exact hand-over (``turbagg.particles.handover``) watches the pairs
+between sub-stepped and free particles at the free particles' free-flight positions, so the list
+must cover that flight even when the selection's margin is set below the kinematic bound.
 """
 from __future__ import annotations
 

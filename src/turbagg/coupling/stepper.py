@@ -462,7 +462,11 @@ class CoupledStepper:
         np.divide(force, mass[:, None], out=accel)
         c_s, dt_p = self.margin_safety, self.dt_p
         forced = 0
-        total, reach = mts.lookahead(s.x, cs.nlist.x_ref, s.v, accel, s.box, dt_p, c_s)
+        # the list must cover every particle's free flight over the step, for the selection and
+        # for the hand-over's watch (turbagg.particles.handover): with the kinematic bound itself
+        # (c_s = 1) at least, whatever margin the selection uses
+        total, reach = mts.lookahead(s.x, cs.nlist.x_ref, s.v, accel, s.box, dt_p,
+                                     max(c_s, 1.0))
         if total >= 0.5 * (cs.gap + cs.skin - self.delta_sep):
             need = 2.0 * reach + self.delta_sep - cs.gap
             if cs.skin <= need:  # physics-neutral (a longer pair list), counted

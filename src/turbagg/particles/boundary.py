@@ -13,35 +13,36 @@ some sub-step, either
   (velocity Verlet integrates a constant acceleration exactly; integrator module), so the
   uniform-step run would have evaluated the contact there.
 
-"Within contact range" is the pair loop's own test for an unbonded pair:
+"Within contact range" is the pair loop's own test for an unbonded pair,
 ``|x_j - x_i| <= r_i + r_j`` (minimum image; compose.make_pair_loop rejects the pair only when
-the distance exceeds it).  If neither happens at any sub-step, every boundary pair contributed
-exact zeros, as it would have with the partner advanced, and the held particle moved as it will
-in its free flight: the split advance equals the advance of all particles.
+the distance exceeds it), widened by :data:`WATCH_SLACK`: the pair loop may compute the squared
+distance with contracted (fused) arithmetic and the all-particle run reaches the free-flight
+position through sub-steps, so either can differ from this test by round-off, and a pair found
+in range in error costs only a redo.  If nothing is found at any sub-step, every boundary pair
+contributed exact zeros, as it would have with the partner advanced, and the held particle moved
+as it will in its free flight: the split advance equals the advance of all particles.
 """
 import math
 
 import numba
 import numpy as np
 
+#: Relative widening of the squared contact range r_i + r_j in the watch (module docstring):
+#: far above the round-off of |x_j - x_i|^2 (~1e-15 relative), far below any physical gap.
+WATCH_SLACK = 1e-12
+
 
 @numba.njit(cache=True, error_model="numpy")
-def split_pairs(pi, pj, active, touching, boundary):
-    """Indices of the listed pairs with at least one active endpoint into ``touching`` and of
-    those with exactly one into ``boundary`` (both (P,) int64, filled from the front, ascending).
-    Returns (number touching, number on the boundary).  Serial: one pass over the list."""
-    nt = 0
-    nb = 0
+def select_pairs(pi, pj, active, n_active, out):
+    """Indices of the listed pairs with exactly ``n_active`` (1: the boundary pairs, 2: the
+    interior ones) active endpoints into ``out`` ((P,) int64, filled from the front, ascending);
+    returns their number.  Serial: one pass over the list."""
+    n = 0
     for k in range(pi.shape[0]):
-        a = active[pi[k]] != 0
-        b = active[pj[k]] != 0
-        if a or b:
-            touching[nt] = k
-            nt += 1
-            if a != b:
-                boundary[nb] = k
-                nb += 1
-    return nt, nb
+        if (active[pi[k]] != 0) + (active[pj[k]] != 0) == n_active:
+            out[n] = k
+            n += 1
+    return n
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -52,7 +53,7 @@ def _within(x, p, q0, q1, q2, box, rr):
     d0 -= box * math.floor(d0 / box + 0.5)
     d1 -= box * math.floor(d1 / box + 0.5)
     d2 -= box * math.floor(d2 / box + 0.5)
-    return d0 * d0 + d1 * d1 + d2 * d2 <= rr * rr
+    return d0 * d0 + d1 * d1 + d2 * d2 <= rr * rr * (1.0 + WATCH_SLACK)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -113,7 +114,7 @@ def held_partner_hits_reference(boundary, pi, pj, active, x, v, f_ext, inv_m, ra
     def within(y):
         d = y - x[p]
         d -= box * np.floor(d / box + 0.5)
-        return (d * d).sum(axis=1) <= rr * rr
+        return (d * d).sum(axis=1) <= rr * rr * (1.0 + WATCH_SLACK)
 
     h = within(x[f])
     g = within(x[f] + t * (v[f] + 0.5 * t * a))
@@ -146,9 +147,8 @@ class BoundaryWatch:
         self.flight = 0
 
 
-def boundary_pairs(nlist, active):
-    """(P_b,) int64 indices of the pairs of ``nlist`` with exactly one endpoint active."""
-    p = nlist.n_pairs
-    touching, boundary = np.empty(p, dtype=np.int64), np.empty(p, dtype=np.int64)
-    _, nb = split_pairs(nlist.pi, nlist.pj, active, touching, boundary)
-    return boundary[:nb]
+def pairs_with_active(nlist, active, n_active):
+    """(P_k,) int64 indices of the pairs of ``nlist`` with exactly ``n_active`` (1 or 2) active
+    endpoints (uint8 mask ``active``)."""
+    out = np.empty(nlist.n_pairs, dtype=np.int64)
+    return out[:select_pairs(nlist.pi, nlist.pj, active, n_active, out)]

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .contact.compose import HIST_SIZE, ContactLaw, gather, pair_scales, validate_setup
-from .history import empty_history, merge_history
+from .history import carry_rows, empty_history, match_keys, merge_history
 from .neighbors import NeighborList, build_neighbor_list, needs_rebuild
 
 
@@ -40,7 +40,8 @@ class ContactSet:
                computed from the radii at each build (compose.pair_scales)
     current    f_pair/ti_pair/tj_pair hold the law at the particles' present positions: set by
                ``integrator.advance`` when it returns (its last pair evaluation follows its
-               last drift), cleared by every list build; see ``advance(reuse_forces=...)``
+               last drift), kept by :func:`rebuild` (which carries the pair results), cleared
+               by :func:`set_history`; see ``advance(reuse_forces=...)``
     """
 
     law: ContactLaw
@@ -76,13 +77,24 @@ def make_contact_set(law, state, skin=None, rebuild_every=0):
 
 
 def rebuild(cs, state):
-    """Rebuild the pair list, carrying the history of surviving pairs."""
+    """Rebuild the pair list, carrying the history and the last pair results of the surviving
+    pairs (a pair new to the list was farther than the old list's reach, so out of contact
+    range: zero results).  A rebuild therefore changes no result and keeps ``cs.current``: a
+    rebuild between two ``advance`` calls (the coupled stepper's look-ahead check) leaves the
+    reuse of the pair forces as it was."""
     new = build_neighbor_list(state.x, state.radius, state.box, cs.gap, cs.skin)
     if cs.nlist is None:
         cs.hist = empty_history(new.n_pairs)
+        _install_list(cs, state, new)
     else:
-        cs.hist = merge_history(cs.nlist.keys, cs.hist, new.keys)
-    _install_list(cs, state, new)
+        old, current = cs.nlist.keys, cs.current
+        pos, found = match_keys(old, new.keys)
+        results = [carry_rows(a, pos, found, new.n_pairs)
+                   for a in (cs.f_pair, cs.ti_pair, cs.tj_pair)]
+        cs.hist = merge_history(old, cs.hist, new.keys)
+        _install_list(cs, state, new)
+        cs.f_pair, cs.ti_pair, cs.tj_pair = results
+        cs.current = current
     cs.n_rebuilds += 1
 
 

@@ -15,9 +15,9 @@ catches up with the partner's held position, where the partner no longer is.
 
 Scheme: redo until closed.
 1. Mark what the advance can change (:class:`Mark`): the positions, velocities, spins and
-   image counters of S, the history rows of the listed pairs that touch S, their pair results
-   when the advance reuses them (``reuse_forces``), the pair-list objects (an advance may
-   rebuild the list) and the list's counters.
+   image counters of S, the history rows of the listed pairs with both endpoints in S (the only
+   pairs it evaluates), their pair results when the advance reuses them (``reuse_forces``), the
+   pair-list objects (an advance may rebuild the list) and the list's counters.
 2. Advance S by ``n_c`` sub-steps with the particles outside S held and absent for S: the pair
    law never evaluates a pair with a held partner (``advance(obstacles=False)``).  Watch every
    listed pair with one endpoint in S (:class:`.boundary.BoundaryWatch`): at each sub-step, is
@@ -37,10 +37,18 @@ cannot come into range within the step: the selection margin bounds their approa
 (:mod:`turbagg.coupling.mts`).  Every contact force acts on both partners, so the particles'
 total momentum changes exactly by the external impulse.
 
+The argument needs the neighbour list to hold every pair that can come into range, whether
+the held partner is at its held or its free-flight position.  The coupled stepper's look-ahead
+check keeps the list valid for each particle's free flight over the step (with the kinematic
+bound itself, whatever the selection's safety factor), and ``advance`` rebuilds it when a
+sub-stepped particle has moved half the skin.
+
 Why a redo is the step with the grown S chosen at the start: the mark restores every array the
-advance read and wrote for S.  The pair results of pairs outside S are zero before the step
+advance read and wrote for S.  The pair results of the other pairs are zero before the step
 (when reused they describe the present positions, and a pair in contact there is bonded or
-overlapping, hence selected into S) and the advance zeroes them again, so they need no copy.
+overlapping, hence selected into S) and the advance leaves them zero (it skips them), so they
+need no copy.  The list's statistics (``n_rebuilds``, ``n_evaluations``) count the discarded
+passes too: they count work, not the trajectory.
 """
 from __future__ import annotations
 
@@ -48,7 +56,7 @@ import time
 
 import numpy as np
 
-from .boundary import BoundaryWatch, split_pairs
+from .boundary import BoundaryWatch, pairs_with_active
 from .integrator import advance, free_flight
 
 __all__ = ["Mark", "advance_split", "HANDOVER"]
@@ -70,11 +78,7 @@ class Mark:
         self.idx = np.flatnonzero(sub)
         self.x, self.v = state.x[self.idx], state.v[self.idx]
         self.omega, self.image = state.omega[self.idx], state.image[self.idx]
-        nl = cs.nlist
-        touching = np.empty(nl.n_pairs, dtype=np.int64)
-        n_touch, _ = split_pairs(nl.pi, nl.pj, sub.view(np.uint8), touching,
-                                 np.empty(nl.n_pairs, dtype=np.int64))
-        self.pairs = touching[:n_touch]
+        self.pairs = pairs_with_active(cs.nlist, sub.view(np.uint8), 2)
         self.hist = cs.hist[self.pairs]
         self.results = ((cs.f_pair[self.pairs], cs.ti_pair[self.pairs], cs.tj_pair[self.pairs])
                         if reuse_forces and cs.current else None)

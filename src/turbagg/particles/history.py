@@ -2,7 +2,8 @@
 
 The history array has one row per listed pair (columns compose.HIST_FIELDS) and is keyed by
 key = i N + j (i < j), which is sorted because the pair list is. On a rebuild the rows of pairs
-present in both lists are carried over; new pairs start from zeros. A *bonded* pair missing from
+present in both lists are carried over (:func:`carry_rows` carries other per-pair arrays the same
+way); new pairs start from zeros. A *bonded* pair missing from
 the new list means the search distance did not cover the contact: that raises.
 """
 import numpy as np
@@ -15,19 +16,28 @@ def empty_history(n_pairs):
     return np.zeros((n_pairs, HIST_SIZE), dtype=np.float64)
 
 
+def match_keys(old_keys, new_keys):
+    """(pos, found): for each old key (sorted int64) whether it is among the new keys (sorted)
+    and, where found, its row ``pos`` in the new list."""
+    if old_keys.shape[0] == 0 or new_keys.shape[0] == 0:
+        return np.zeros(old_keys.shape[0], dtype=np.int64), np.zeros(old_keys.shape[0], dtype=bool)
+    pos = np.minimum(np.searchsorted(new_keys, old_keys), new_keys.shape[0] - 1)
+    return pos, new_keys[pos] == old_keys
+
+
+def carry_rows(old, pos, found, n_new):
+    """Rows of ``old`` (P_old, ...) moved to their new positions (:func:`match_keys`) in an
+    array of ``n_new`` rows; rows of pairs new to the list are zero."""
+    new = np.zeros((n_new,) + old.shape[1:], dtype=old.dtype)
+    new[pos[found]] = old[found]
+    return new
+
+
 def merge_history(old_keys, old_hist, new_keys):
     """History rows for ``new_keys`` (sorted int64), copied from (old_keys, old_hist) where the
     key exists. Raises ValueError if a bonded old pair has no new row."""
-    new_hist = empty_history(new_keys.shape[0])
-    if old_keys.shape[0] == 0:
-        return new_hist
-    if new_keys.shape[0] == 0:
-        found = np.zeros(old_keys.shape[0], dtype=bool)
-    else:
-        pos = np.searchsorted(new_keys, old_keys)
-        pos_c = np.minimum(pos, new_keys.shape[0] - 1)
-        found = new_keys[pos_c] == old_keys
-        new_hist[pos_c[found]] = old_hist[found]
+    pos, found = match_keys(old_keys, new_keys)
+    new_hist = carry_rows(old_hist, pos, found, new_keys.shape[0])
     lost = (~found) & (old_hist[:, HIST_SIZE - 1] != 0.0)
     if lost.any():
         k = int(np.argmax(lost))

@@ -29,7 +29,7 @@ import math
 import numba
 import numpy as np
 
-from .boundary import boundary_pairs, held_partner_hits
+from .boundary import held_partner_hits, pairs_with_active
 from .contacts import check_scales, rebuild, update_list
 from .contact.compose import gather_one
 
@@ -367,8 +367,8 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     ``masses``: optional :func:`mass_terms` of ``state`` (m, 1/m, 1/I), computed once by a
     caller that advances the same particles many times (the values computed here otherwise).
     ``reuse_forces``: skip the opening re-evaluation when the pair results of the previous
-    ``advance`` still describe the present positions (``contacts.current``: no list build and
-    no other evaluation since).  The caller vouches that no particle with a nonzero pair
+    ``advance`` still describe the present positions (``contacts.current``: no other evaluation
+    and no history restored since; a list rebuild carries the results).  The caller vouches that no particle with a nonzero pair
     result was moved or given new velocities in between (the multiple-time-step loop moves only
     contact-free particles between its calls).  The opening half kick then uses the forces of
     the last sub-step, with half-step velocities in the dashpots, exactly as between the
@@ -392,7 +392,7 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     active = active_mask(n, subset)
     has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
     mass, inv_m, inv_i = _mass_terms(state, masses)
-    rebuilds = int(update_list(cs, state, active))  # a rebuild clears cs.current
+    rebuilds = int(update_list(cs, state, active))  # a rebuild keeps the pair results
     check_scales(cs)
     if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
         _pair_eval(cs, state, mass, active, 0.0, obstacles)
@@ -444,4 +444,4 @@ def _watched_pairs(cs, active, watch):
         return _NO_PAIRS
     if watch.touched.shape != active.shape:
         raise ValueError(f"watch must be a BoundaryWatch for {active.shape[0]} particles")
-    return boundary_pairs(cs.nlist, active)
+    return pairs_with_active(cs.nlist, active, 1)
