@@ -9,8 +9,9 @@ The run is assembled exactly as ``turbagg run`` assembles it (nothing is written
 Per fluid step the CSV holds t, the total momentum defect |P(t) - P(0)| (fluid
 (2 pi)^3 rho_f u_hat(0) plus particles sum m v, largest component) divided by the momentum
 scale sum_p m_p |v_p| at t = 0, the defect of this step alone, the step statistics of the
-hand-over (frozen_contacts, missed_contacts, handover_redos, handover_added, late_contacts), the
-sub-stepped fraction and the number of bonded pairs.  ``--handover count`` runs the scheme
+hand-over (frozen_contacts, missed_contacts, handover_added, late_contacts), the
+sub-stepped fraction, the number of bonded pairs, and the wall seconds of the step and of its
+collisions phase.  ``--handover count`` runs the scheme
 before the exact hand-over (held particles as obstacles, events counted, nothing redone), which
 is bit for bit the earlier code path; ``--substepping all`` the uniform-dt_c reference.
 Forcing with k = 0 excluded leaves the total momentum constant, so in exact arithmetic every
@@ -29,15 +30,15 @@ import numpy as np
 from turbagg.config import load_config
 from turbagg.simulation import Simulation
 
-COLUMNS = ("t", "drift", "step_defect", "frozen_contacts", "missed_contacts", "handover_redos",
-           "handover_added", "late_contacts", "substepped_fraction", "n_bonded")
+COLUMNS = ("t", "drift", "step_defect", "frozen_contacts", "missed_contacts", "handover_added",
+           "late_contacts", "substepped_fraction", "n_bonded", "step_s", "collisions_s")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("case")
     ap.add_argument("--t-end", type=float, required=True)
-    ap.add_argument("--handover", default="redo")
+    ap.add_argument("--handover", default="join")
     ap.add_argument("--substepping", default="adaptive")
     ap.add_argument("--csv", required=True)
     ap.add_argument("--set", action="append", default=[])
@@ -63,15 +64,18 @@ def main(argv=None):
         out.writerow(COLUMNS)
         for n in range(1, steps + 1):
             before = momentum()
+            t0 = time.perf_counter()
             stats = st.step(fs)
+            step_s = time.perf_counter() - t0
             after = momentum()
             row = [fs.t, np.abs(after - p0).max() / scale, np.abs(after - before).max() / scale]
-            row += [stats[k] for k in COLUMNS[3:9]] + [st.dem.n_bonded()]
+            row += [stats[k] for k in COLUMNS[3:8]] + [st.dem.n_bonded(), step_s,
+                                                       stats["timing"]["collisions"]]
             out.writerow(row)
             if n % 200 == 0 or n == steps:
                 fh.flush()
                 print(f"t = {fs.t:.3f}: drift {row[1]:.3e}, frozen {stats['frozen_contacts']}, "
-                      f"redos {stats['handover_redos']}, bonded {row[-1]}, "
+                      f"joined {stats['handover_added']}, bonded {row[8]}, "
                       f"{time.perf_counter() - wall:.0f} s", file=sys.stderr, flush=True)
 
 

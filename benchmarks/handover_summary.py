@@ -1,7 +1,7 @@
 """Window summary of per-fluid-step CSVs of ``benchmarks/handover_drift.py`` (one per scheme).
 
     python benchmarks/handover_summary.py --window 0.5 --out docs/validation/coupling_case2.csv \
-        count=case2_nc12_count.csv redo=case2_nc12_redo.csv
+        count=case2_nc12_count.csv join=case2_nc12_join.csv
 
 Per window of simulated time and scheme: the total momentum drift at the window's end, the
 largest single-step defect, the sums of the hand-over events, the fluid steps whose defect
@@ -15,7 +15,7 @@ import argparse
 import csv
 import math
 
-EVENTS = ("frozen_contacts", "missed_contacts", "late_contacts", "handover_redos", "handover_added")
+EVENTS = ("frozen_contacts", "missed_contacts", "late_contacts", "handover_added")
 DEFECT = 1e-13
 COLUMNS = ("scheme", "t_end", "drift", "max_step_defect") + EVENTS + (
     "steps_with_defect", "defect_steps_without_event", "n_bonded")

@@ -20,10 +20,10 @@ from turbagg.coupling.stepper import TIMING_KEYS  # wall-time split of a fluid s
 __all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "TIMING_KEYS"]
 
 #: Step statistics averaged over each sampling interval (timeseries names): the hand-over counts
-#: (particle steps redone, particles they added, contacts the look-ahead took late) are means per
+#: (free particles that joined the sub-steps, contacts the look-ahead took late) are means per
 #: fluid step (turbagg.coupling.stepper, turbagg.particles.handover).
-STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "handover_redos",
-              "handover_added", "late_contacts")
+STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "handover_added",
+              "late_contacts")
 #: Timeseries a coupled run adds to the fluid and particle ones. mean_n and rgyr_weighted leave
 #: box-spanning agglomerates out (turbagg.analysis.analyze_snapshot); mean_n_all and
 #: rgyr_weighted_all keep them; n_spanning counts them.

@@ -51,7 +51,7 @@ def _momentum(fs, ps):
             + (ps.mass[:, None] * ps.v).sum(axis=0))
 
 
-def _coupled(substepping="adaptive", handover="redo", steps=20):
+def _coupled(substepping="adaptive", handover="join", steps=20):
     solver = FluidSolver(16, 0.01, 0.005, threads=1)
     fs = solver.make_state(initial.random_field(solver.grid, 3, 0.02, 3.0))
     ps = _cradles()
@@ -72,21 +72,21 @@ def test_cradle_conserves_momentum_and_matches_uniform_stepping():
     ps, drift, counts = _coupled()
     assert drift_ref < 1e-12
     assert drift < 1e-12, drift
-    # the hit drove every B into its C inside one particle step: the redos took all eight C
-    assert counts["handover_redos"] >= 1 and counts["handover_added"] == N_CRADLES
+    # the hit drove every B into its C inside one particle step: all eight C joined
+    assert counts["handover_added"] == N_CRADLES
     assert counts["late_contacts"] == 0
     err = float(np.abs(ps.unwrapped() - ref.unwrapped()).max())
     assert err < TOL, err
 
 
-def test_cradle_breaks_momentum_without_the_redo():
-    """The scheme before the fix (held particles as obstacles, nothing redone) on the same case:
-    B is pushed into a frozen C, C never feels it.  This is what the redo repairs."""
+def test_cradle_breaks_momentum_without_the_exact_hand_over():
+    """The scheme before the fix (held particles as obstacles) on the same case: B is pushed
+    into a frozen C, C never feels it.  This is what the joining repairs."""
     ref, _, _ = _coupled("all")
     ps, drift, counts = _coupled(handover="count")
     assert drift > 1e-3, drift
     assert counts["frozen_contacts"] > 0 and counts["missed_contacts"] > 0
-    assert counts["handover_redos"] == 0
+    assert counts["handover_added"] == 0
     assert float(np.abs(ps.unwrapped() - ref.unwrapped()).max()) > 1e4 * TOL
 
 
@@ -105,66 +105,47 @@ def _first_two(n):
 
 
 @pytest.mark.parametrize("skin", [0.5 * RAD, 0.002 * RAD], ids=["no-rebuild", "rebuilds"])
-def test_redo_is_the_step_with_the_grown_set_chosen_at_the_start(skin):
-    """A redone particle step equals bit for bit the step whose sub-stepped set held the added
-    particles from the start: the mark restores positions, velocities, spins, image counters,
-    contact history, reused pair results and the pair list (rebuilt inside the advance when the
-    skin is small)."""
+def test_split_step_equals_the_step_of_all_particles(skin):
+    """Two particle steps of the cradles: A and B sub-stepped, C outside (what the look-ahead
+    selects), against the same two steps with every particle sub-stepped.  In the second step
+    the hit pushes every B into its C, which joins the sub-steps in its free-flight state; the
+    steps agree to round-off (1e-12 r; observed ~1e-16 r), with pair forces reused between the
+    steps, a fixed load (so the free flight is not a straight line), and, with the small skin,
+    neighbour-list rebuilds inside the sub-steps (the pairs B-C enter the list only then)."""
     dt_p, n_c = 5e-4, 40
-    runs = []
-    for grown_at_start in (False, True):
+    runs = {}
+    for how in ("split", "all"):
         ps, dem = _dem_cradles(skin)
-        cs = dem.contacts
         f_ext = np.zeros((ps.n, 3))
-        f_ext[:, 2] = 1e-3 * ps.mass  # a fixed load: the free flight is not a straight line
-        sub0 = _first_two(ps.n)
-        advance(ps, sub0, n_c, dt_p / n_c, f_ext, None, cs)  # a first step: forces to reuse
-        sub = sub0.copy()
-        if grown_at_start:
-            sub[2::3] = True
-        rebuilds0 = cs.n_rebuilds
-        res = advance_split(ps, sub, n_c, dt_p, f_ext, None, cs, reuse_forces=True)
-        runs.append((ps, cs, res, sub, cs.n_rebuilds - rebuilds0))
-    (a, ca, ra, sa, na), (b, cb, rb, sb, nb) = runs
-    assert ra["redos"] == 1 and ra["added"] == N_CRADLES and rb["redos"] == 0
-    np.testing.assert_array_equal(sa, sb)
+        f_ext[:, 2] = 1e-3 * ps.mass
+        added, rebuilds = [], 0
+        for step in range(2):
+            if how == "split":
+                sub = _first_two(ps.n)
+                res = advance_split(ps, sub, n_c, dt_p, f_ext, None, dem.contacts,
+                                    reuse_forces=step > 0)
+                added.append(res["added"])
+                rebuilds += res["rebuilds"]
+            else:
+                advance(ps, None, n_c, dt_p / n_c, f_ext, None, dem.contacts,
+                        reuse_forces=step > 0)
+        runs[how] = (ps, dem, added, rebuilds)
+    (a, da, added, rebuilds), (b, db, _, _) = runs["split"], runs["all"]
+    assert added == [0, N_CRADLES]
     if skin < 0.01 * RAD:
-        assert na > 0 and nb > 0  # the advance rebuilt its list
-    for name in ("x", "v", "omega", "image"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    np.testing.assert_array_equal(ca.nlist.keys, cb.nlist.keys)
-    for name in ("hist", "f_pair", "ti_pair", "tj_pair", "force", "torque"):
-        np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name), err_msg=name)
-    assert ca.current and cb.current
+        assert rebuilds > 0
+    np.testing.assert_allclose(a.unwrapped(), b.unwrapped(), rtol=0, atol=TOL * 1e-2)
+    np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(da.bonded_pairs(), db.bonded_pairs())
+    assert len(da.bonded_pairs()) == 2 * N_CRADLES  # A-B and B-C of every cradle
 
 
-def test_absent_held_particles_are_not_evaluated():
-    """advance(obstacles=False) gives the subset the forces of obstacles=True with the pairs to
-    held particles removed: a held particle overlapping an advanced one pushes it only as an
-    obstacle, and its pair keeps its history."""
-    ps = ParticleState(np.array([[1.0, 1.0, 1.0], [1.0 + 1.99 * RAD, 1.0, 1.0],
-                                 [1.0 - 2.1 * RAD, 1.0, 1.0]]),
-                       np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.3, 0.0, 0.0]]),
-                       np.zeros((3, 3)), RAD, RHO, L)
-    sub = np.array([True, False, True])
-    out = {}
-    for obstacles in (True, False):
-        s = ps.copy()
-        dem = DEMSystem(s, ADHESIVE, overlap_tol=None)
-        hist0 = dem.contacts.hist.copy()
-        advance(s, sub, 20, 1e-6, None, None, dem.contacts, obstacles=obstacles)
-        out[obstacles] = (s, dem.contacts, hist0)
-    (s_ob, c_ob, _), (s_ab, c_ab, h0) = out[True], out[False]
-    k01 = int(np.flatnonzero((c_ab.nlist.pi == 0) & (c_ab.nlist.pj == 1))[0])
-    assert c_ob.hist[k01, 8] != 0.0  # as obstacle, the overlapping held particle bonded
-    np.testing.assert_array_equal(c_ab.hist[k01], h0[k01])  # absent: the pair is untouched
-    np.testing.assert_array_equal(c_ab.f_pair[k01], 0.0)
-    # the advanced particles 0 and 2 collide with each other the same way in both runs only
-    # when particle 1 is absent: with it as obstacle particle 0 is pushed back
-    assert s_ob.v[0, 0] < s_ab.v[0, 0]
-    # without particle 1, the 0-2 collision conserves their momentum exactly
-    p = (s_ab.mass[[0, 2], None] * s_ab.v[[0, 2]]).sum(axis=0)
-    np.testing.assert_allclose(p, ps.mass[2] * ps.v[2], rtol=0, atol=1e-15 * ps.mass[2] * 0.3)
+def test_held_particles_in_flight_need_a_watch():
+    ps, dem = _dem_cradles(0.5 * RAD)
+    with pytest.raises(ValueError, match="watch"):
+        advance(ps, _first_two(ps.n), 4, 1e-5, None, None, dem.contacts, held="flight")
+    with pytest.raises(ValueError, match="held"):
+        advance(ps, _first_two(ps.n), 4, 1e-5, None, None, dem.contacts, held="frozen")
 
 
 def test_boundary_kernels_match_numpy_twins():
@@ -190,7 +171,8 @@ def test_boundary_kernels_match_numpy_twins():
                                              radius, 1.0, t, obstacles, touched)
             ref_touched, held, flight = boundary.held_partner_hits_reference(
                 bnd[:nb], pi, pj, active, x, v, f_ext, inv_m, radius, 1.0, t, obstacles)
-            assert got == (held, flight) and held > 0
+            assert got == (held, flight) and flight > 0
+            assert (held > 0) == obstacles
             np.testing.assert_array_equal(touched, ref_touched)
-            if t > 0.0:
+            if t > 0.0 and obstacles:
                 assert flight != held  # the free flight moved the partners

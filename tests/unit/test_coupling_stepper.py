@@ -339,8 +339,8 @@ def test_step_statistics_against_their_definitions():
     Stokes drag 3 pi mu d (u - v) (lift and crowding off, so the force is that alone):
     drag_dissipation = sum F.(u - v)/V = 3 pi mu d sum |u|^2 / V, power_to_particles = 0
     (v = 0), impulse = dt_p sum F; the three bonded cubes of 8 and nothing else sub-stepped;
-    no hand-over event; and the wall-time split has every phase, each counted once (their sum
-    cannot exceed the call's wall time)."""
+    no particle joins them; and the wall-time split has every phase, each counted once (their
+    sum cannot exceed the call's wall time)."""
     solver = _solver()
     fs = _fluid(solver)
     ps = _particles()
@@ -357,12 +357,10 @@ def test_step_statistics_against_their_definitions():
     np.testing.assert_allclose(out["impulse"], st.dt_p * drag.sum(axis=0), rtol=1e-12,
                                atol=1e-15 * np.abs(drag).sum() * st.dt_p)
     assert out["substepped_fraction"] == 24 / ps.n
-    for key in ("late_contacts", "handover_redos", "handover_added", "frozen_contacts",
-                "missed_contacts"):
-        assert out[key] == 0, key
+    assert out["late_contacts"] == out["handover_added"] == 0
     assert tuple(out["timing"]) == TIMING_KEYS
-    assert all(t > 0 for k, t in out["timing"].items() if k != "handover")
-    assert 0 <= out["timing"]["handover"] and sum(out["timing"].values()) <= wall
+    assert all(t > 0 for t in out["timing"].values())
+    assert sum(out["timing"].values()) <= wall
 
 
 def test_check_particle_size_warns_naming_the_key():

@@ -75,7 +75,7 @@ def _clusters(seed=0):
 
 
 @functools.lru_cache(maxsize=None)  # the one-way reference serves two tests
-def _run(substepping, margin_safety=2.0, mode="one-way", handover="redo"):
+def _run(substepping, margin_safety=2.0, mode="one-way", handover="join"):
     solver = FluidSolver(16, 0.01, 0.005, threads=1)
     fs = solver.make_state(initial.random_field(solver.grid, 7, 0.02, 2.0))
     ps = _clusters()
@@ -91,8 +91,8 @@ def _run(substepping, margin_safety=2.0, mode="one-way", handover="redo"):
     wall = time.perf_counter() - t0
     frac = float(np.mean([s["substepped_fraction"] for s in stats]))
     late = sum(s["late_contacts"] for s in stats)
-    redos = sum(s["handover_redos"] for s in stats)
-    return ps, dem, contacts0, frac, wall, fs, late, redos
+    joined = sum(s["handover_added"] for s in stats)
+    return ps, dem, contacts0, frac, wall, fs, late, joined
 
 
 def _unwrapped_difference(a, b):
@@ -127,9 +127,9 @@ def test_without_the_margin_contacts_are_missed():
     exact hand-over (``handover="count"``, the scheme before it) the run departs from the
     uniform reference by orders of magnitude more than TOL, and the stepper reports the
     contacts it took late: the agreement above is not automatic.  With the hand-over, each
-    free particle that reaches a sub-stepped one is caught and its particle step redone; in
-    this case no two free particles meet (no late contact), so the run stays within round-off
-    of the reference (observed 8e-12 r), at the price of the redos the margin avoids.  (Two
+    free particle that a sub-stepped one reaches joins the sub-steps there; in this case no two
+    free particles meet (no late contact), so the run stays within round-off of the reference
+    (observed 8e-12 r).  (Two
     free particles that meet within a step are what a margin below the kinematic bound can
     still miss: the selection, not the hand-over, has to foresee those.)"""
     ref = _run("all")[0]
@@ -137,6 +137,6 @@ def test_without_the_margin_contacts_are_missed():
     err = _unwrapped_difference(bad, ref)
     assert err > 1e4 * TOL, err
     assert late > 0
-    caught, *_, late, redos = _run("adaptive", margin_safety=0.0)
-    assert late == 0 and redos > 0
+    caught, *_, late, joined = _run("adaptive", margin_safety=0.0)
+    assert late == 0 and joined > 0
     assert _unwrapped_difference(caught, ref) < TOL

@@ -42,7 +42,7 @@ def _drift(handover):
 
 
 def test_demo_run_conserves_two_way_momentum():
-    drift, _, bonded = _drift("redo")
+    drift, _, bonded = _drift("join")
     assert bonded > 1000  # the run agglomerates
     assert drift < 1e-12, drift
 

@@ -23,7 +23,7 @@ particle of a contact cluster together with anything about to hit it on the moti
 of the step.  The others have no contact and none can start among them within the step: they
 take one step of ``dt_p``.  What the look-ahead cannot foresee, a contact force inside the
 sub-steps driving a member of the set into a free particle, is left to the exact hand-over of
-``turbagg.particles.handover``, which grows the set and redoes the particle step.
+``turbagg.particles.handover``, in which a free particle reached by a member joins the sub-steps.
 
 Only listed pairs are examined, so the list must hold every pair that could meet the criterion.
 A pair missing from the list had a gap of at least ``gap + skin`` when the list was built; after

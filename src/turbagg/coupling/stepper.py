@@ -26,13 +26,13 @@ One call of :meth:`CoupledStepper.step` advances fluid and particles by ``dt_f``
    force alone.  The criterion, its margin
    ``c_s (|v_i - v_j| + |a_i - a_j| dt_p / 2) dt_p + delta_sep`` and why the set is closed
    under contacts are in :mod:`.mts`.  The hand-over between the two sets is exact
-   (``turbagg.particles.handover.advance_split``, physics.md section 3 [fix]): no pair is
-   evaluated with one partner held, and when a contact force inside the sub-steps drives a
-   sub-stepped particle into range of a free one's true (free-flight) position, the particle
-   step is restored and redone with that particle sub-stepped too, until the set is closed.
-   So each particle step equals the step with every particle sub-stepped (``"all"``) up to
-   round-off, and the contact forces, acting on both partners of every pair, leave the total
-   momentum to the fluid impulse.  A contact between two free particles that the criterion
+   (``turbagg.particles.handover.advance_split``, physics.md section 3 [fix]): the free
+   particles are in free flight during the sub-steps and the pair law does not see them, and
+   when a contact force inside the sub-steps drives a sub-stepped particle into range of a free
+   one's free-flight position, that particle joins the sub-steps there, in its free-flight
+   state.  So each particle step equals the step with every particle sub-stepped (``"all"``)
+   up to round-off, and the contact forces, acting on both partners of every pair, leave the
+   total momentum to the fluid impulse.  A contact between two free particles that the criterion
    missed (only possible with ``margin_safety < 1``) is counted in ``late_contacts`` and taken
    at the next particle step.  From the second particle step of a fluid step on, the DEM reuses
    the contact forces its previous call ended with (``advance(reuse_forces=True)``: the
@@ -76,20 +76,19 @@ forces and velocities at the start of each particle step; box volume ``V = (2 pi
                          criterion holds; a count > 0 says to raise ``margin_safety``.
                          (The overlapping pairs of a fresh DEM system, whose contacts were
                          never evaluated, are not counted.)
-    handover_redos       particle steps restored and redone because a sub-stepped particle
-                         reached a free one (``turbagg.particles.handover``).
-    handover_added       particles those redos added to the sub-stepped set.
-    frozen_contacts      pair evaluations (pairs times sub-steps) in which the law acted
-                         against a held partner: 0 with the exact hand-over (``"redo"``), the
-                         events of the scheme before it with ``handover="count"``.
-    missed_contacts      contacts with a free particle's free-flight position that the kept
-                         particle steps did not take: 0 with ``"redo"``.
+    handover_added       free particles that joined the sub-steps inside a particle step
+                         because a sub-stepped particle reached them
+                         (``turbagg.particles.handover``).
+    frozen_contacts      with ``handover="count"`` (the scheme before the exact hand-over):
+                         pair evaluations (pairs times sub-steps) in which the law acted
+                         against a held partner; 0 with ``"join"``.
+    missed_contacts      with ``"count"``: contacts at a held particle's free-flight position
+                         that the step did not take; 0 with ``"join"``.
     timing               wall seconds: ``fluid`` (solver.step), ``interpolation`` (the 6
                          inverse FFTs and the gathers), ``fluid_forces`` (phi, forces,
                          impulse, statistics), ``collisions`` (selection, DEM advance with the
-                         watch of the boundary pairs, free flight), ``handover`` (marking each
-                         particle step's start, restoring it and the discarded passes of the
-                         redos), ``spreading`` (spreading and the 3 forward FFTs); their sum
+                         watch of the pairs between sub-stepped and free particles, free
+                         flight), ``spreading`` (spreading and the 3 forward FFTs); their sum
                          is the step.
 
 State: the stepper keeps no state from one step to the next (fields, forces and the selection
@@ -145,7 +144,7 @@ SUBSTEPPING = {
     "adaptive": "contacts, pairs whose gap could close within dt_p, and their clusters (MTS)",
     "all": "every particle, every particle step (uniform dt_c; the reference for MTS)",
 }
-TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "handover", "spreading")
+TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "spreading")
 #: d / dx above which :func:`check_particle_size` warns.
 PARTICLE_SIZE_LIMIT = 2.0
 #: Default safety factor c_s on the kinematic closing distance (see .mts).
@@ -159,8 +158,8 @@ SKIN_GROWTH = 4.0
 _BONDED = HIST_FIELDS.index("bonded")
 #: Step statistics of the hand-over (stats key -> key of ``advance_split``'s counts), summed
 #: over the particle steps of a fluid step (module docstring).
-HANDOVER_STATS = {"handover_redos": "redos", "handover_added": "added",
-                  "frozen_contacts": "frozen_contacts", "missed_contacts": "missed_contacts"}
+HANDOVER_STATS = {"handover_added": "added", "frozen_contacts": "frozen_contacts",
+                  "missed_contacts": "missed_contacts"}
 
 
 def check_particle_size(radius, n: int, limit: float = PARTICLE_SIZE_LIMIT) -> float:
@@ -217,7 +216,7 @@ class CoupledStepper:
     substepping : key of ``SUBSTEPPING``; ``"all"`` is the uniform-dt_c reference.
     margin_safety : the factor c_s of the closing criterion (.mts); below 1 contacts between
         free particles can be missed (kept for tests that show the criterion matters).
-    handover : key of ``turbagg.particles.handover.HANDOVER``: ``"redo"`` (exact, the
+    handover : key of ``turbagg.particles.handover.HANDOVER``: ``"join"`` (exact, the
         default) or ``"count"`` (the scheme before the exact hand-over, which only counts the
         pairs it evaluates against a frozen partner; for measurements and tests).
     """
@@ -227,7 +226,7 @@ class CoupledStepper:
                  kernel: str = "roma", lift: bool = True, drag_crowding: bool = True,
                  phi_radius_factor: float = 4.0, rho_f: float = 1.0,
                  substepping: str = "adaptive", margin_safety: float = MARGIN_SAFETY,
-                 phi_update: str = "particle_step", handover: str = "redo"):
+                 phi_update: str = "particle_step", handover: str = "join"):
         if mode not in MODES:
             raise ValueError(f"coupling mode must be one of {MODES}, got {mode!r}")
         if phi_update not in PHI_UPDATE:
@@ -425,8 +424,6 @@ class CoupledStepper:
                                     reuse_forces=k > 0, handover=self.handover)
                 for key, name in HANDOVER_STATS.items():
                     counts[key] += res[name]
-                timing["handover"] += res["redo_s"]
-                timing["collisions"] -= res["redo_s"]
                 n_sub = int(np.count_nonzero(sub))
             frac += n_sub / m if m else 0.0
             t3 = clock()

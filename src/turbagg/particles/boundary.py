@@ -1,10 +1,9 @@
 """Pairs across the boundary of an advanced subset, and whether a held partner came into reach.
 
 When :func:`turbagg.particles.integrator.advance` moves a subset of the particles through its
-sub-steps, the others are held at their start positions.  The multiple-time-step loop of the
-coupling (:mod:`turbagg.particles.handover`) needs to know whether that holding ever mattered:
-whether a *boundary pair* (one endpoint advanced, the other held) came within contact range at
-some sub-step, either
+sub-steps, the others are held (not moved).  The multiple-time-step loop of the coupling
+(:mod:`turbagg.particles.handover`) needs to know, at every sub-step, whether a *boundary pair*
+(one endpoint advanced, the other held) is within contact range, either
 
 * at the held partner's stored position, where the pair law sees it (``held``): the law then
   acts on the advanced particle alone, against a frozen obstacle; or
@@ -18,9 +17,8 @@ some sub-step, either
 the distance exceeds it), widened by :data:`WATCH_SLACK`: the pair loop may compute the squared
 distance with contracted (fused) arithmetic and the all-particle run reaches the free-flight
 position through sub-steps, so either can differ from this test by round-off, and a pair found
-in range in error costs only a redo.  If nothing is found at any sub-step, every boundary pair
-contributed exact zeros, as it would have with the partner advanced, and the held particle moved
-as it will in its free flight: the split advance equals the advance of all particles.
+in range in error only makes a free particle join the sub-steps (with no contact force, its
+sub-steps are its free flight).
 """
 import math
 
@@ -64,7 +62,8 @@ def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, rad
     at its free-flight position (module docstring)?  Returns the numbers of pairs found
     (held, flight).  Sets ``touched[partner] = 1`` (uint8 (N,); concurrent writes store the same
     value) for each partner found at its free-flight position, and, when the pair law sees the
-    held partners (``obstacles``, as in the pair loop), also for each found at its held one.
+    held partners (``obstacles``, as in the pair loop), also for each found at its held one;
+    without obstacles the held position is not tested (held = 0: the law does not see it).
     ``has_ext`` False: f_ext is not read (zero acceleration)."""
     n_held = 0
     n_flight = 0
@@ -80,7 +79,7 @@ def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, rad
             f = i
         rr = radius[i] + radius[j]
         h = 0
-        if _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
+        if obstacles and _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
             h = 1
         a0 = a1 = a2 = 0.0
         if has_ext:
@@ -116,10 +115,10 @@ def held_partner_hits_reference(boundary, pi, pj, active, x, v, f_ext, inv_m, ra
         d -= box * np.floor(d / box + 0.5)
         return (d * d).sum(axis=1) <= rr * rr * (1.0 + WATCH_SLACK)
 
-    h = within(x[f])
+    h = within(x[f]) & obstacles
     g = within(x[f] + t * (v[f] + 0.5 * t * a))
     touched = np.zeros(x.shape[0], dtype=np.uint8)
-    touched[f[(h & obstacles) | g]] = 1
+    touched[f[h | g]] = 1
     return touched, int(h.sum()), int(g.sum())
 
 
@@ -127,8 +126,9 @@ class BoundaryWatch:
     """What :func:`turbagg.particles.integrator.advance` found on the boundary of its subset
     (its ``watch=`` argument, updated in place).
 
-    touched  uint8 (N,): 1 for each held particle that came within contact range of an advanced
-             one at some sub-step (module docstring); the caller clears it between advances
+    touched  uint8 (N,): 1 for each held particle found within contact range of an advanced
+             one at some sub-step (module docstring; with held particles in free flight, those
+             that joined the advanced set)
     held     boundary pairs, summed over the sub-steps, found in range at the held position:
              with the frozen particles as obstacles, pair evaluations in which the law acted
              against a frozen partner
@@ -138,11 +138,6 @@ class BoundaryWatch:
 
     def __init__(self, n):
         self.touched = np.zeros(n, dtype=np.uint8)
-        self.held = 0
-        self.flight = 0
-
-    def clear(self):
-        self.touched.fill(0)
         self.held = 0
         self.flight = 0
 

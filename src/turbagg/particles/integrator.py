@@ -247,14 +247,44 @@ def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
                        inv_m, inv_i, active, dt, state.box)
 
 
+#: Why the compiled sub-step loop returned to Python (:func:`make_substep_loop`).
+DONE, REBUILD, JOIN = 0, 1, 2
+
+
+@numba.njit(cache=True, error_model="numpy")
+def join_in_flight(idx, x, v, omega, image, f_ext, m_ext, has_ext, inv_m, inv_i, t, dt, box):
+    """Bring the held particles ``idx`` to the state the sub-steps would have given them, at
+    time t since the start of the call, in free flight under the fixed loads: positions
+    x + t (v + t a / 2), and the half-step velocity and spin the loop holds after a drift,
+    v + (t - dt / 2) a and Omega + (t - dt / 2) alpha (a = F_ext / m, alpha = M_ext / I;
+    velocity Verlet integrates a constant acceleration exactly, so this is the sub-steps' own
+    result up to round-off).  Positions are wrapped, crossings counted in ``image``."""
+    h = t - 0.5 * dt
+    for q in range(idx.shape[0]):
+        p = idx[q]
+        for c in range(3):
+            a = 0.0
+            b = 0.0
+            if has_ext:
+                a = f_ext[p, c] * inv_m[p]
+                b = m_ext[p, c] * inv_i[p]
+            xc, sft = wrap_coordinate(x[p, c] + t * (v[p, c] + 0.5 * t * a), box)
+            image[p, c] += sft
+            x[p, c] = xc
+            v[p, c] += h * a
+            omega[p, c] += h * b
+
+
 def make_substep_loop(pair_loop_cached):
     """Compiled loop of velocity-Verlet sub-steps around one law's pair loop.
 
     ``run(s, k, ...)`` continues from sub-step ``s`` (its pair forces in f_pair) to ``k``: per
     sub-step gather_kick_drift then the pair loop with the spring increments on. It stops early,
     after a drift, when a particle moved more than skin / 2 since the list was built or the
-    rebuild schedule is due; it returns (s, since, rebuild_needed, held, flight) and the caller
-    rebuilds and evaluates sub-step s. At s == k it closes with the last half kick. Before each
+    rebuild schedule is due (stop = REBUILD), or, with held particles in free flight
+    (``obstacles`` False), when one of them came into contact range (stop = JOIN); it returns
+    (s, since, stop, held, flight) and the caller rebuilds or joins the particles, then
+    evaluates sub-step s. At s == k it closes with the last half kick (stop = DONE). Before each
     pair evaluation the ``boundary`` pairs (empty: none) are checked against their held
     partners (:func:`.boundary.held_partner_hits`, flags in ``touched``); held and flight are
     the numbers found."""
@@ -271,12 +301,14 @@ def make_substep_loop(pair_loop_cached):
                                    force, torque, x, v, omega, image, x_ref, f_ext, m_ext,
                                    has_ext, inv_m, inv_i, dt, box, s > 0, True)
             if d2 > half_skin2 or (rebuild_every > 0 and since >= rebuild_every):
-                return s, since, True, held, flight
+                return s, since, REBUILD, held, flight
             if boundary.shape[0] > 0:
                 h, g = held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext,
                                          radius, box, (s + 1) * dt, obstacles, touched)
                 held += h
                 flight += g
+                if g > 0 and not obstacles:
+                    return s, since, JOIN, held, flight
             pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
                              f_pair, ti_pair, tj_pair, scales, obstacles)
             since += 1
@@ -284,7 +316,7 @@ def make_substep_loop(pair_loop_cached):
         gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
                           torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
                           dt, box, k > 0, False)
-        return s, since, False, held, flight
+        return s, since, DONE, held, flight
 
     return run
 
@@ -348,22 +380,33 @@ def _external_loads(f_ext, m_ext, n):
 
 
 def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
-            obstacles=True, watch=None):
+            held="obstacles", watch=None):
     """Advance the particles in ``subset`` by ``k`` velocity-Verlet sub-steps of ``dt`` under
     fixed external forces ``f_ext`` and torques ``m_ext`` ((N, 3) or None for zero), with the
     contact law and history in ``contacts`` (a ContactSet). ``subset``: None (all), an index
     array, or a boolean mask (N,).
 
-    Particles outside the subset do not move and keep their velocities. Contacts between two
-    subset particles act on both; a contact between a subset particle and a frozen one acts on
-    the subset particle only: the frozen particle is an obstacle held at its position, whose
-    stored v and Omega still enter the relative velocity, and its reaction is dropped (momentum
-    is exchanged with the frozen set, so choose subsets closed under contact, as the multiple
-    time step loop does with whole contact clusters). Pairs of two frozen particles are not
-    evaluated and keep their history. ``obstacles=False``: pairs with a frozen particle are not
-    evaluated either (the frozen particles are absent for the subset; for a caller that checks,
-    with ``watch``, that no such pair came into range). Positions stay wrapped; ``state.image``
-    counts crossings.
+    Particles outside the subset are *held*: they do not move and keep their velocities.
+    Contacts between two subset particles act on both; pairs of two held particles are not
+    evaluated and keep their history. ``held`` (a key of :data:`HELD`) says what a held
+    particle is for the subset:
+
+    * ``"obstacles"``: a contact between a subset particle and a held one acts on the subset
+      particle only; the held particle is an obstacle at its position, whose stored v and Omega
+      still enter the relative velocity, and its reaction is dropped (momentum is exchanged with
+      the held set, so choose subsets closed under contact);
+    * ``"flight"``: the held particles are in free flight under ``f_ext`` and ``m_ext`` over
+      the call, which the caller applies afterwards (:func:`free_flight` over k dt); pairs with
+      a held particle are not evaluated, and at every sub-step each such pair is checked at the
+      held particle's free-flight position (:mod:`.boundary`).  A held particle found in
+      contact range *joins* the subset at that sub-step, in the state its free flight has then
+      (:func:`join_in_flight`), before the sub-step's pair evaluation, and is flagged in
+      ``watch.touched`` (``watch`` is required).  So the call, followed by the free flight of
+      the particles never flagged, equals the call that advances every particle, up to
+      round-off: until it joins, a held particle has no contact, and free flight is what the
+      sub-steps would have given it.
+
+    Positions stay wrapped; ``state.image`` counts crossings.
     ``masses``: optional :func:`mass_terms` of ``state`` (m, 1/m, 1/I), computed once by a
     caller that advances the same particles many times (the values computed here otherwise).
     ``reuse_forces``: skip the opening re-evaluation when the pair results of the previous
@@ -373,14 +416,12 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     contact-free particles between its calls).  The opening half kick then uses the forces of
     the last sub-step, with half-step velocities in the dashpots, exactly as between the
     sub-steps of one call: k calls of one sub-step give one call of k sub-steps bit for bit.
-    ``watch``: a :class:`.boundary.BoundaryWatch` (N particles) to learn whether holding the
-    frozen particles mattered: before every pair evaluation of a sub-step (time t since the
-    call), each listed pair with one frozen endpoint is checked for contact range at the frozen
-    particle's position and at its free-flight position under ``f_ext`` (:mod:`.boundary`);
-    the partners that matter (in range at the free-flight position, or at the held one when
-    they are ``obstacles``) are flagged in ``watch.touched``, and both kinds are counted.  When
-    nothing is flagged the call advanced the subset as the call with every particle would, the
-    frozen ones in free flight (which the caller still has to apply: ``free_flight``).
+    ``watch``: a :class:`.boundary.BoundaryWatch` (N particles): before every pair evaluation
+    of a sub-step (time t since the call), each listed pair with one held endpoint is checked
+    for contact range at the held particle's position and at its free-flight position under
+    ``f_ext`` (:mod:`.boundary`), and both kinds of finding are counted; with obstacles the
+    watch only counts (the pair law still sees the obstacles), with ``"flight"`` the particles
+    found at their free-flight position join the subset.
     Returns the number of neighbour-list rebuilds done.
     """
     n = state.n
@@ -388,6 +429,12 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
         raise ValueError(f"k must be a non-negative integer, got {k}")
     _check_dt(dt)
     k = int(k)
+    if held not in HELD:
+        raise ValueError(f"held must be one of {sorted(HELD)}, got {held!r}")
+    obstacles = held == "obstacles"
+    if not obstacles and watch is None:
+        raise ValueError('held="flight" needs a watch (BoundaryWatch) to report the particles '
+                         'that joined')
     cs = contacts
     active = active_mask(n, subset)
     has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
@@ -400,12 +447,13 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     run = _substep_loop(cs.law)
     touched = _NO_WATCH if watch is None else watch.touched
     boundary = _watched_pairs(cs, active, watch)
+    loads = (f_ext, m_ext, has_ext, inv_m, inv_i)
     s = 0
     while True:
         nl = cs.nlist
         half_skin2 = (0.5 * nl.skin) ** 2  # the skin the list was built with (neighbors.py)
         since0 = cs._since_rebuild
-        s, since, need, held, flight = run(
+        s, since, stop, n_held, n_flight = run(
             s, k, state.x, state.v, state.omega, state.image, state.radius, mass, state.box,
             nl.pi, nl.pj, nl.row_ptr, nl.col_ptr, nl.col_pair, nl.x_ref, active, cs.law.params,
             cs.hist, cs.scales, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.force, cs.torque, f_ext,
@@ -414,28 +462,59 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
         cs.n_evaluations += since - since0
         cs._since_rebuild = since
         if watch is not None:
-            watch.held += held
-            watch.flight += flight
-        if not need:
+            watch.held += n_held
+            watch.flight += n_flight
+        if stop == DONE:
             break
-        rebuild(cs, state)
-        rebuilds += 1
-        boundary = _watched_pairs(cs, active, watch)
-        if boundary.shape[0]:  # the new list's boundary pairs at this sub-step's positions
-            nl = cs.nlist
-            held, flight = held_partner_hits(boundary, nl.pi, nl.pj, active, state.x, state.v,
-                                             f_ext, inv_m, has_ext, state.radius, state.box,
-                                             (s + 1) * dt, obstacles, touched)
-            watch.held += held
-            watch.flight += flight
+        t = (s + 1) * dt  # the drift of sub-step s is done; its pair evaluation is not
+        if stop == REBUILD:
+            rebuild(cs, state)
+            rebuilds += 1
+            boundary = _watched_pairs(cs, active, watch)
+            _watch(cs, state, active, watch, boundary, t, obstacles, loads)
+        if not obstacles:
+            boundary = _join_flagged(cs, state, active, watch, boundary, t, dt, loads)
         _pair_eval(cs, state, mass, active, dt, obstacles)
         s += 1
     cs.current = True
     return rebuilds
 
 
+#: What :func:`advance` makes of the particles outside its subset (key = its ``held``).
+HELD = {
+    "obstacles": "held at their positions; the law acts on the subset against them",
+    "flight": "in free flight, absent for the law until one comes into range: it then joins",
+}
 _NO_WATCH = np.zeros(0, dtype=np.uint8)
 _NO_PAIRS = np.zeros(0, dtype=np.int64)
+
+
+def _watch(cs, state, active, watch, boundary, t, obstacles, loads):
+    """Check the boundary pairs at time t (:func:`.boundary.held_partner_hits`), counted."""
+    if boundary.shape[0] == 0:
+        return
+    f_ext, _, has_ext, inv_m, _ = loads
+    nl = cs.nlist
+    h, g = held_partner_hits(boundary, nl.pi, nl.pj, active, state.x, state.v, f_ext, inv_m,
+                             has_ext, state.radius, state.box, t, obstacles, watch.touched)
+    watch.held += h
+    watch.flight += g
+
+
+def _join_flagged(cs, state, active, watch, boundary, t, dt, loads):
+    """Join the flagged held particles at time t (:func:`join_in_flight`), then watch the
+    pairs the joined ones bring to the boundary, until none is flagged; returns the boundary
+    pairs of the grown subset."""
+    f_ext, m_ext, has_ext, inv_m, inv_i = loads
+    while True:
+        new = np.flatnonzero((watch.touched != 0) & (active == 0))
+        if new.size == 0:
+            return boundary
+        join_in_flight(new, state.x, state.v, state.omega, state.image, f_ext, m_ext, has_ext,
+                       inv_m, inv_i, t, dt, state.box)
+        active[new] = 1
+        boundary = pairs_with_active(cs.nlist, active, 1)
+        _watch(cs, state, active, watch, boundary, t, False, loads)
 
 
 def _watched_pairs(cs, active, watch):
