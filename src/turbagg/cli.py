@@ -223,6 +223,14 @@ def cmd_bench(args) -> int:
             if not 0.0 <= args.substepped_fraction <= 1.0:
                 raise ConfigError(f"--substepped-fraction must lie in [0, 1], got {args.substepped_fraction}")
             profile = {"substepped_fraction": args.substepped_fraction, "source": "--substepped-fraction"}
+        if args.bonded_per_substepped is not None:
+            if args.fraction_from is not None or args.substepped_fraction is None:
+                raise ConfigError("--bonded-per-substepped goes with --substepped-fraction (--fraction-from "
+                                  "measures both)")
+            if not args.bonded_per_substepped > 0.0:
+                raise ConfigError(f"--bonded-per-substepped must be > 0, got {args.bonded_per_substepped}")
+            profile["bonded_per_substepped"] = args.bonded_per_substepped
+            profile["source"] = "--substepped-fraction, --bonded-per-substepped"
         res = bench_coupled(load_config(args.case, args.set), steps=args.repeats or 3, profile=profile)
         print(f"coupled {args.case}: N = {res['n']}^3, {res['n_particles']} particles, "
               f"{res['fluid_steps_to_t_end']} fluid steps to t = {res['t_end']:g}")
@@ -308,6 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fraction-from", metavar="RUN_DIR", default=None,
                    help="coupled: take that fraction and the bonded contacts per sub-stepped particle "
                         "from a finished coupled run's timeseries")
+    s.add_argument("--bonded-per-substepped", type=float, default=None, metavar="C",
+                   help="coupled, with --substepped-fraction: bonded contacts per sub-stepped particle, "
+                        "which places the agglomerated state between the tree and the cube states "
+                        "(default: the cubes)")
     s.add_argument("--n", type=int, default=128, help="fluid: grid size N")
     s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")

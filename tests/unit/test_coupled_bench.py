@@ -118,6 +118,14 @@ def test_fraction_from_a_finished_run(tiny, tmp_path, capsys):
         for term, v in split.items():
             assert v == pytest.approx(0.5 * s["dispersed"]["split_s"][term] + 0.5 * s["agglomerated_tree"]["split_s"][term])
     assert r["split"] == r["projected_split_two_way"]
+    # the same profile given by hand
+    js2 = tmp_path / "b2.json"
+    assert main(["bench", "coupled", "--case", str(tiny), "--repeats", "1", "--substepped-fraction", "0.5",
+                 "--bonded-per-substepped", "0.5", "--json", str(js2)]) == 0
+    pr2 = json.loads(js2.read_text())["projection"]
+    assert (pr2["substepped_fraction"], pr2["bonded_per_substepped"], pr2["cube_weight"]) == (0.5, 0.5, 0.0)
+    assert main(["bench", "coupled", "--case", str(tiny), "--bonded-per-substepped", "0.5"]) == 2
+    assert "--bonded-per-substepped" in capsys.readouterr().err
     assert main(["bench", "coupled", "--case", str(tiny), "--substepped-fraction", "2"]) == 2
     assert "--substepped-fraction" in capsys.readouterr().err
     assert main(["bench", "coupled", "--case", str(tiny), "--substepped-fraction", "0.5",
