@@ -133,7 +133,8 @@ class BoundaryWatch:
              with the frozen particles as obstacles, pair evaluations in which the law acted
              against a frozen partner
     flight   the same at the partner's free-flight position: contacts the all-particle advance
-             has and the split advance did not see
+             has; with obstacles the split advance does not see them, with held particles in
+             flight each makes its partner join
     """
 
     def __init__(self, n):
