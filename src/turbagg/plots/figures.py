@@ -486,63 +486,22 @@ def draw_10(runs, n_largest: int = 5):
     return fig
 
 
-def figure_01(runs, out_dir):
-    """Draw Figure 1 (:func:`draw_01`) and write fig01.png / fig01.csv."""
-    return _save(draw_01(runs), out_dir)
-
-
-def figure_02(runs, out_dir):
-    """Draw Figure 2 (:func:`draw_02`) and write fig02.png / fig02.csv."""
-    return _save(draw_02(runs), out_dir)
-
-
-def figure_03(runs, out_dir):
-    """Draw Figure 3 (:func:`draw_03`) and write fig03.png / fig03.csv."""
-    return _save(draw_03(runs), out_dir)
-
-
-def figure_04(runs, out_dir):
-    """Draw Figure 4 (:func:`draw_04`) and write fig04.png / fig04.csv."""
-    return _save(draw_04(runs), out_dir)
-
-
-def figure_05(runs, out_dir):
-    """Draw Figure 5 (:func:`draw_05`) and write fig05.png / fig05.csv."""
-    return _save(draw_05(runs), out_dir)
-
-
-def figure_06(runs, out_dir):
-    """Draw Figure 6 (:func:`draw_06`) and write fig06.png / fig06.csv."""
-    return _save(draw_06(runs), out_dir)
-
-
-def figure_07(runs, out_dir):
-    """Draw Figure 7 (:func:`draw_07`) and write fig07.png / fig07.csv."""
-    return _save(draw_07(runs), out_dir)
-
-
-def figure_08(runs, out_dir):
-    """Draw Figure 8 (:func:`draw_08`) and write fig08.png / fig08.csv."""
-    return _save(draw_08(runs), out_dir)
-
-
-def figure_09(runs, out_dir):
-    """Draw Figure 9 (:func:`draw_09`) and write fig09.png / fig09.csv."""
-    return _save(draw_09(runs), out_dir)
-
-
-def figure_10(runs, out_dir, n_largest: int = 5):
-    """Draw Figure 10 (:func:`draw_10`) and write fig10.png / fig10.csv."""
-    return _save(draw_10(runs, n_largest), out_dir)
-
-
 #: Figure name → function drawing it (returns the open figure, or Skipped).
 DRAW = {
     "fig01": draw_01, "fig02": draw_02, "fig03": draw_03, "fig04": draw_04, "fig05": draw_05,
     "fig06": draw_06, "fig07": draw_07, "fig08": draw_08, "fig09": draw_09, "fig10": draw_10,
 }
+
+
+def _writer(name, draw):
+    """``figure(runs, out_dir, **kw)``: draw ``name`` with ``draw`` and write its PNG and CSV."""
+    def figure(runs, out_dir, **kw):
+        return _save(draw(runs, **kw), out_dir)
+
+    figure.__name__ = f"figure_{name[3:]}"
+    figure.__doc__ = f"Draw {name} (:func:`{draw.__name__}`) and write {name}.png / {name}.csv."
+    return figure
+
+
 #: Figure name → function drawing and writing it (returns the PNG path, or Skipped).
-FIGURES = {
-    "fig01": figure_01, "fig02": figure_02, "fig03": figure_03, "fig04": figure_04, "fig05": figure_05,
-    "fig06": figure_06, "fig07": figure_07, "fig08": figure_08, "fig09": figure_09, "fig10": figure_10,
-}
+FIGURES = {name: _writer(name, draw) for name, draw in DRAW.items()}
