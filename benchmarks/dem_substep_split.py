@@ -18,7 +18,8 @@ import numpy as np
 
 from turbagg.bench.coupled import tree_agglomerates_state
 from turbagg.config import load_config
-from turbagg.dem_part import BOX_LENGTH, contact_models, material_from_config
+from turbagg.fluid.grid import BOX_LENGTH
+from turbagg.run.particles import contact_models, material_from_config
 from turbagg.particles.integrator import advance, gather_kick_drift
 from turbagg.particles.material import stiffest_pair_scales
 from turbagg.particles.system import DEMSystem

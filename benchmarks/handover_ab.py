@@ -21,17 +21,16 @@ import numpy as np
 from turbagg.bench.coupled import agglomerated_state, tree_agglomerates_state
 from turbagg.config import load_config
 from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper
-from turbagg.dem_part import BOX_LENGTH, DEMPart, contact_models, material_from_config
+from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.particles.material import stiffest_pair_scales
-from turbagg.particles.system import DEMSystem
-from turbagg.simulation import FluidPart
+from turbagg.run.fluid import FluidPart
+from turbagg.run.particles import DEMPart, dem_system, material_from_config
 
 SCHEMES = ("count", "join")
 
 
 def _stepper(cfg, solver, state, handover):
-    dem = DEMSystem(state.copy(), material_from_config(cfg), models=contact_models(cfg),
-                    jkr_break=cfg.contact.jkr_break, lever_arm=cfg.contact.lever_arm, overlap_tol=None)
+    dem = dem_system(cfg, state.copy())
     c = cfg.coupling
     return CoupledStepper(solver, dem, mode="two-way", particle_substeps=cfg.time.particle_substeps,
                           collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
@@ -48,9 +47,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cfg = load_config(args.case, args.set)
     fluid = FluidPart(cfg)
-    fs0 = fluid.initial_state()
+    fluid.start(progress=False)
+    fs0 = fluid.state
     p = cfg.particles
-    dispersed = DEMPart(cfg).system.state
+    particles = DEMPart(cfg)
+    particles.start(progress=False)
+    dispersed = particles.system.state
     sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
     states = {"dispersed": dispersed,
               "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),

@@ -21,14 +21,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 import time
 
 import numpy as np
 
 from turbagg.config import load_config
-from turbagg.simulation import Simulation
+from turbagg.coupling.momentum import fluid_momentum
+from turbagg.run.simulation import Simulation
 
 COLUMNS = ("t", "drift", "step_defect", "frozen_contacts", "missed_contacts", "handover_added",
            "late_contacts", "substepped_fraction", "n_bonded", "step_s", "collisions_s")
@@ -46,14 +46,12 @@ def main(argv=None):
 
     cfg = load_config(args.case, args.set)
     sim = Simulation(cfg, "unused", progress=False)
-    st = sim.coupled.stepper
+    st = sim.part("coupling").stepper
     st.handover, st.substepping = args.handover, args.substepping
-    fs, ps = sim.state, st.dem.state
-    rho_f, box = st.rho_f, 2.0 * math.pi
+    fs, ps = sim.part("fluid").state, st.dem.state
 
     def momentum():
-        return (box ** 3 * rho_f * fs.u_hat[:, 0, 0, 0].real.astype(np.float64)
-                + (ps.mass[:, None] * ps.v).sum(axis=0))
+        return fluid_momentum(fs.u_hat, st.rho_f) + (ps.mass[:, None] * ps.v).sum(axis=0)
 
     scale = float((ps.mass * np.linalg.norm(ps.v, axis=1)).sum())
     p0 = momentum()

@@ -16,10 +16,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-#: Dizaji & Marshall, Table 1, and the two Re_lambda definitions computed from its values
-#: (physics.md §1: u0 λ/ν = 81, q^½ λ/ν = 99, the value the paper quotes).
-TABLE1 = {"q": 0.122, "epsilon": 0.015, "u0": 0.285, "l0": 0.771, "lambda": 0.285, "eta": 0.016, "t_l": 2.71,
-          "re_lambda": 0.285 * 0.285 / 0.001, "re_lambda_q": 0.122 ** 0.5 * 0.285 / 0.001}
+from turbagg.paper import TABLE1 as TABLE1_PUBLISHED
+from turbagg.paper import table1_re_lambda
+
+#: Dizaji & Marshall, Table 1, and the two Re_lambda definitions computed from its values.
+TABLE1 = {**TABLE1_PUBLISHED, **table1_re_lambda()}
 TOLERANCE = 0.15
 
 

@@ -51,7 +51,7 @@ def cmd_cases(args) -> int:
 
 def cmd_show(args) -> int:
     from turbagg.config import load_config, to_toml
-    from turbagg.derived import fluid_derived
+    from turbagg.run.derived import coupled_derived, dem_derived, fluid_derived
 
     cfg = load_config(args.case, args.set)
     print(to_toml(cfg), end="")
@@ -59,12 +59,8 @@ def cmd_show(args) -> int:
     if cfg.kind != "dem":
         derived["fluid"] = fluid_derived(cfg)
     if cfg.particles is not None:
-        from turbagg.dem_part import dem_derived
-
         derived["particles"] = dem_derived(cfg)
     if cfg.kind == "coupled":
-        from turbagg.derived import coupled_derived
-
         derived["case"] = coupled_derived(cfg)
     print("\n# derived")
     for section, values in derived.items():
@@ -82,7 +78,7 @@ def _fmt(v) -> str:
 
 def cmd_run(args) -> int:
     from turbagg.config import load_config, parse_overrides
-    from turbagg.simulation import Simulation
+    from turbagg.run.simulation import Simulation
 
     if args.resume:
         if args.case:
@@ -103,7 +99,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from turbagg.postprocess import analyze_file, analyze_run, summary_json
+    from turbagg.run.postprocess import analyze_file, analyze_run, summary_json
 
     target = Path(args.target)
     tol = {}
@@ -168,7 +164,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from turbagg.study import FIGURES, STUDIES, run_study
+    from turbagg.run.study import FIGURES, STUDIES, run_study
 
     if args.name not in STUDIES:
         raise ConfigError(f"unknown study {args.name!r}; studies: {', '.join(STUDIES)}")
@@ -335,7 +331,7 @@ EXIT_OUTPUT = 74
 
 
 def main(argv: list[str] | None = None) -> int:
-    from turbagg.simulation import OutputError, RunError
+    from turbagg.run.simulation import OutputError, RunError
 
     args = build_parser().parse_args(argv)
     try:

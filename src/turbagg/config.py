@@ -40,7 +40,19 @@ __all__ = [
     "validate_config",
     "to_toml",
     "config_reference_markdown",
+    "DEFAULT_YOUNG_MODULUS",
+    "DEFAULT_SURFACE_ENERGY",
+    "SPINUP_FROM_RANDOM",
 ]
+
+#: Particle Young's modulus when neither it nor el/ad is given: an effective modulus
+#: E = E_p/(2(1−σ²)) ≈ 1e6 at σ = 0.3 (physics.md §2.2 [choice]: El ≈ 1.2e6 for the paper's cases).
+DEFAULT_YOUNG_MODULUS = 1.82e6
+#: Surface energy γ when neither it nor el/ad is given: that of case 2 (physics.md §0).
+DEFAULT_SURFACE_ENERGY = 0.2
+#: Spin-up of a coupled run whose ``fluid.init`` checkpoint is missing: a random field is spun
+#: up for at least this long (about 15 integral times T_ℓ of Table 1) before the particles go in.
+SPINUP_FROM_RANDOM = 40.0
 
 
 class ConfigError(ValueError):
@@ -76,7 +88,7 @@ class FluidConfig(_Section):
     spinup: float = Field(
         0.0, ge=0, description="Coupled runs: particle-free spin-up time before the particles are inserted at "
         "t = 0. When fluid.init names a checkpoint that does not exist, the run spins up a random field for "
-        "max(spinup, 40) and says so."
+        f"max(spinup, {SPINUP_FROM_RANDOM:g}) and says so."
     )
 
     @field_validator("n")
@@ -131,12 +143,12 @@ class ContactConfig(_Section):
         "(default; conserves angular momentum exactly) or r_i as physics.md writes it (differs by O(δ/r))."
     )
     young_modulus: float | None = Field(
-        None, gt=0, description="Particle Young's modulus E_p; default 1.82e6, i.e. effective modulus "
+        None, gt=0, description=f"Particle Young's modulus E_p; default {DEFAULT_YOUNG_MODULUS:g}, i.e. effective modulus "
         "E = E_p/(2(1−σ²)) ≈ 1e6 (physics.md §2.2). Give either this and surface_energy, or el and ad."
     )
     poisson: float = Field(0.3, gt=-1, lt=0.5, description="Particle Poisson ratio σ.")
     surface_energy: float | None = Field(
-        None, ge=0, description="Surface energy γ per surface (pull-off force 3πγR); default 0.2."
+        None, ge=0, description=f"Surface energy γ per surface (pull-off force 3πγR); default {DEFAULT_SURFACE_ENERGY:g}."
     )
     el: float | None = Field(None, gt=0, description="Elasticity number El = E/(ρ_p U²) (eq. 24), E effective.")
     ad: float | None = Field(None, ge=0, description="Adhesion number Ad = 2γ/(ρ_p U² d) (eq. 22).")

@@ -112,7 +112,7 @@ def test_store_keeps_both_forms_and_describes_them(tmp_path):
 
 
 def test_summary_json_keeps_old_keys_and_adds_the_spanning_ones():
-    from turbagg.postprocess import summary_json
+    from turbagg.run.postprocess import summary_json
 
     x, c = snapshot()
     res = analyze_snapshot(x, R_P, c, L)
@@ -128,7 +128,8 @@ def test_summary_json_keeps_old_keys_and_adds_the_spanning_ones():
 def test_coupled_sample_writes_both_forms(tmp_path):
     """CoupledPart.sample on a stand-in system (no solver): the row holds every COUPLED_SERIES
     name, with the agglomerate measures of analyze_snapshot."""
-    from turbagg.coupled_part import COUPLED_SERIES, STEP_STATS, TIMING_KEYS, CoupledPart
+    from turbagg.coupling.stepper import TIMING_KEYS
+    from turbagg.run.coupled import COUPLED_SERIES, STEP_STATS, CoupledPart
 
     x, c = snapshot()
     n = len(x)
@@ -138,10 +139,10 @@ def test_coupled_sample_writes_both_forms(tmp_path):
     part = CoupledPart.__new__(CoupledPart)
     part.stepper = SimpleNamespace(particle_fields=lambda fs: {"u_fluid": u})
     part.particles = SimpleNamespace(system=SimpleNamespace(state=state, bonded_pairs=lambda: c))
+    part.fluid = SimpleNamespace(state=SimpleNamespace(u_hat=np.zeros((3, 2, 2, 2), complex)))
     part._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
     part._count = 0
-    fluid_state = SimpleNamespace(u_hat=np.zeros((3, 2, 2, 2), complex))
-    row = part.sample(fluid_state)
+    row = part.sample()
     assert set(row) == set(COUPLED_SERIES)
     res = analyze_snapshot(x, R_P, c, L, v=v, u=u)
     for k in ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted", "rgyr_weighted_all"):

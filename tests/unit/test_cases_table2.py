@@ -7,7 +7,7 @@ import pytest
 
 from turbagg.cli import main
 from turbagg.config import ConfigError, cases_dir, list_cases, load_config
-from turbagg.dem_part import contact_models, material_from_config
+from turbagg.run.particles import contact_models, material_from_config
 from turbagg.particles.contact.compose import PARAM_FIELDS, build_contact_law
 
 # Dizaji & Marshall, Table 2: r_p/l0, phi_bar, Z, St_K, St_0, Ad_K, Ad_0

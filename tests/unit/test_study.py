@@ -2,7 +2,7 @@
 call keeps what is finished."""
 import json
 
-from turbagg.study import StudyRun, run_study
+from turbagg.run.study import StudyRun, run_study
 
 
 def test_study_runs_analyses_plots_and_resumes(tmp_path, tiny_case, capsys):

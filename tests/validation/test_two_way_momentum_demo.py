@@ -9,13 +9,13 @@ fix, in which a sub-stepped particle catches up with the held position of a free
 moving ahead of it in the same flow and the pair law pushes it off that frozen obstacle,
 drifts by 3e-5 within these steps (the control below: it shows the case exercises the path).
 """
-import math
 
 import numpy as np
 import pytest
 
 from turbagg.config import load_config
-from turbagg.simulation import Simulation
+from turbagg.coupling.momentum import fluid_momentum
+from turbagg.run.simulation import Simulation
 
 pytestmark = pytest.mark.slow
 
@@ -25,13 +25,12 @@ SETTINGS = ["fluid.spinup=2"]
 
 def _drift(handover):
     sim = Simulation(load_config("demo", SETTINGS), "unused", progress=False)
-    st = sim.coupled.stepper
+    st = sim.part("coupling").stepper
     st.handover = handover
-    fs, ps = sim.state, st.dem.state
+    fs, ps = sim.part("fluid").state, st.dem.state
 
     def momentum():
-        return (st.rho_f * (2 * math.pi) ** 3 * fs.u_hat[:, 0, 0, 0].real.astype(np.float64)
-                + (ps.mass[:, None] * ps.v).sum(axis=0))
+        return fluid_momentum(fs.u_hat, st.rho_f) + (ps.mass[:, None] * ps.v).sum(axis=0)
 
     scale = float((ps.mass * np.linalg.norm(ps.v, axis=1)).sum())
     p0 = momentum()

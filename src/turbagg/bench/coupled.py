@@ -51,7 +51,7 @@ import time
 
 import numpy as np
 
-from turbagg.coupled_part import TIMING_KEYS
+from turbagg.coupling.stepper import TIMING_KEYS
 
 __all__ = ["bench_coupled", "agglomerated_state", "tree_agglomerates_state", "substep_profile"]
 
@@ -164,12 +164,9 @@ def tree_agglomerates_state(n_particles: int, radius: float, density: float, del
 
 def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substepping="adaptive"):
     from turbagg.coupling.stepper import CoupledStepper
-    from turbagg.dem_part import contact_models, material_from_config
-    from turbagg.particles.system import DEMSystem
+    from turbagg.run.particles import dem_system
 
-    dem = DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=cfg.contact.jkr_break,
-                    lever_arm=cfg.contact.lever_arm,
-                    overlap_tol=None)
+    dem = dem_system(cfg, state)
     c = cfg.coupling
     stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
                              collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
@@ -198,18 +195,22 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     coupling; see the module docstring.  ``profile``: ``{"substepped_fraction": f,
     "bonded_per_substepped": c or None}`` for the projection (:func:`substep_profile`), None for
     f = 1/2 on the compact state.  Returns the JSON record of ``turbagg bench coupled``."""
-    from turbagg.dem_part import BOX_LENGTH, DEMPart, material_from_config
+    from turbagg.fluid.grid import BOX_LENGTH
     from turbagg.particles.material import stiffest_pair_scales
-    from turbagg.simulation import FluidPart
+    from turbagg.run.fluid import FluidPart
+    from turbagg.run.particles import DEMPart, material_from_config
 
     profile = dict(profile or {})
     f = float(profile.get("substepped_fraction", 0.5))
     if not 0.0 <= f <= 1.0:
         raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
     fluid = FluidPart(cfg)
-    fluid_state = fluid.initial_state()
+    fluid.start(progress=False)
+    fluid_state = fluid.state
     p = cfg.particles
-    dispersed = DEMPart(cfg).system.state
+    particles = DEMPart(cfg)
+    particles.start(progress=False)
+    dispersed = particles.system.state
     sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
     states = {"dispersed": dispersed,
               "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),

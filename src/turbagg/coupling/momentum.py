@@ -15,75 +15,75 @@ and the forward transform maps the mean to k = 0 (``f_hat = FFT(f)/N^3``)::
     rho_f dt_f f_P_hat[:, 0, 0, 0] (2 pi)^3 = -sum_p J_p          (to round-off)
 
 which :func:`fluid_impulse` evaluates.  The positions ``X_p`` at which the averaged force is
-spread are the caller's choice (e.g. those at the end of the fluid step); the identity holds for
-any.  To spread each particle step's force at its own position instead, accumulate
-``spreading.spread_add(grid, x_k, F_k, kernel, scale=-dt_k / dt_f)`` into one grid and pass
-it to :func:`density_to_hat` - the same identity holds.
+spread are the caller's choice (the coupled stepper takes the mid-step positions); the identity
+holds for any.  The impulse must be summed with the same ``dt_k`` (and force) with which the
+particle integrator applies the fluid force, otherwise the exchange is not exact.
 
-``accumulate_impulse`` must be called with the same ``dt_k`` (and force) with which the particle
-integrator applies the fluid force, otherwise the exchange is not exact.
-
-The forward transform is passed in as ``forward(x) -> x_hat`` mapping one (N, N, N) real field
-to its (N, N, N//2+1) spectrum ``FFT(x)/N^3`` (e.g. the fluid backend's normalised transform).
+The total momentum of the fluid is ``rho_f L^3 Re u_hat[:, 0, 0, 0]`` (:func:`fluid_momentum`).
 """
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
-from .spreading import spread_forces
+from turbagg.fluid.executor import ComponentExecutor, split
+from turbagg.fluid.grid import BOX_LENGTH
 
-BOX = 2.0 * np.pi
+from . import kernels as grid_kernels
+from .spreading import spread_add
 
-Forward = Callable[[np.ndarray], np.ndarray]
-
-
-def accumulate_impulse(impulse: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
-    """``impulse += dt * force`` in place ((M, 3) float64 each); returns ``impulse``."""
-    if impulse.shape != force.shape:
-        raise ValueError(f"impulse {impulse.shape} and force {force.shape} must match")
-    impulse += dt * force
-    return impulse
+__all__ = ["Reaction", "fluid_impulse", "fluid_momentum"]
 
 
-def reaction_density(x: np.ndarray, impulse: np.ndarray, dt_fluid: float, n: int,
-                     kernel: str = "roma", out: np.ndarray | None = None) -> np.ndarray:
-    """Body-force density (3, N, N, N) of the reaction ``-impulse / dt_fluid`` spread at x
-    (force per unit volume)."""
-    if not dt_fluid > 0.0:
-        raise ValueError(f"dt_fluid must be > 0, got {dt_fluid}")
-    return spread_forces(x, -np.asarray(impulse, dtype=np.float64) / dt_fluid, n, kernel,
-                         out=out)
+class Reaction:
+    """``f_P_hat`` of the reaction to the particles' impulse over a fluid step, with the
+    solver's FFT backend, its dtype and its 2/3-rule pruning (valid on the retained modes, the
+    only ones the solver reads; the pruned forward transform leaves partial sums elsewhere).
 
-
-def density_to_hat(density: np.ndarray, forward: Forward, rho_f: float = 1.0) -> np.ndarray:
-    """f_P_hat (3, N, N, N//2+1) complex, force per unit mass, from a force density
-    (3, N, N, N): ``forward(density[c]) / rho_f`` (3 forward FFTs)."""
-    n = density.shape[1]
-    first = forward(density[0])
-    out = np.empty((3, n, n, n // 2 + 1), dtype=first.dtype)
-    out[0] = first
-    out[1] = forward(density[1])
-    out[2] = forward(density[2])
-    if rho_f != 1.0:
-        out /= rho_f
-    return out
-
-
-def reaction_force_hat(x: np.ndarray, impulse: np.ndarray, dt_fluid: float, n: int,
-                       forward: Forward, kernel: str = "roma", rho_f: float = 1.0,
-                       work: np.ndarray | None = None) -> np.ndarray:
-    """``f_p_hat`` for ``FluidSolver.step`` from the particles' impulse over the fluid step.
-
-    x (M, 3) spreading positions;  impulse (M, 3) = sum_k dt_k F_F^k;  work : optional
-    (3, N, N, N) float64 buffer for the density.
+    solver : the :class:`turbagg.fluid.solver.FluidSolver` that will apply it;  kernel : the
+    spreading kernel (:data:`turbagg.coupling.spreading.SPREADING_KERNELS`);  workers : threads
+    running the three component transforms concurrently.
     """
-    return density_to_hat(reaction_density(x, impulse, dt_fluid, n, kernel, out=work),
-                          forward, rho_f)
+
+    def __init__(self, solver, kernel: str, dt_fluid: float, rho_f: float = 1.0, workers: int = 1):
+        if not dt_fluid > 0.0:
+            raise ValueError(f"dt_fluid must be > 0, got {dt_fluid}")
+        fft, grid = solver.fft, solver.grid
+        n = solver.n
+        self.kernel, self.dt_fluid, self.rho_f = kernel, float(dt_fluid), float(rho_f)
+        self._executor = ComponentExecutor(workers)
+        self._fp_hat = fft.empty_spectral(3)
+        if fft.real_dtype == np.float64:
+            self._density = fft.empty_real(3)
+            self._fft_in = self._density
+        else:  # spreading accumulates in float64; the transform runs in the solver's dtype
+            self._density = np.empty((3, n, n, n), dtype=np.float64)
+            self._fft_in = fft.empty_real(3)
+        k_max = grid.k_keep_max
+        plan = ((lambda a, b: fft.plan_forward_truncated(a, b, k_max)) if solver.dealias == "2/3"
+                else fft.plan_forward)
+        self._fwd_groups = split([plan(self._fft_in[c], self._fp_hat[c]) for c in range(3)], workers)
+        self._fp_scale = fft.real_dtype.type(fft.scale / self.rho_f)
+
+    def force_hat(self, x: np.ndarray, impulse: np.ndarray) -> np.ndarray:
+        """f_P_hat (3, N, N, N//2+1), force per unit mass, of the reaction ``-impulse / dt_f``
+        spread at ``x`` ((M, 3) each; impulse = sum_k dt_k F_F^k).  Returns the object's buffer,
+        valid until the next call."""
+        grid_kernels.fill_zero(self._density)
+        if len(x):
+            spread_add(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
+        if self._fft_in is not self._density:
+            np.copyto(self._fft_in, self._density, casting="same_kind")
+        self._executor.run(self._fwd_groups)
+        self._fp_hat *= self._fp_scale
+        return self._fp_hat
 
 
 def fluid_impulse(f_p_hat: np.ndarray, dt_fluid: float, rho_f: float = 1.0) -> np.ndarray:
     """Momentum (3,) the fluid receives from ``f_p_hat`` over one step:
-    ``rho_f dt_f Re f_p_hat[:, 0, 0, 0] (2 pi)^3`` (mean force per unit mass x mass x time)."""
-    return rho_f * dt_fluid * f_p_hat[:, 0, 0, 0].real * BOX**3
+    ``rho_f dt_f Re f_p_hat[:, 0, 0, 0] L^3`` (mean force per unit mass x mass x time)."""
+    return rho_f * dt_fluid * f_p_hat[:, 0, 0, 0].real * BOX_LENGTH**3
+
+
+def fluid_momentum(u_hat: np.ndarray, rho_f: float = 1.0) -> np.ndarray:
+    """Total momentum (3,) of the fluid, ``rho_f L^3 Re u_hat[:, 0, 0, 0]`` (float64)."""
+    return rho_f * BOX_LENGTH**3 * u_hat[:, 0, 0, 0].real.astype(np.float64)

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-BOX = 2.0 * np.pi
+from turbagg.fluid.grid import BOX_LENGTH
+
 
 
 # --- stencils (twins of stencil.locate_* and their 1-D weights) -------------------------------
@@ -50,7 +51,7 @@ STENCILS = {
 def locate(x, n, name):
     """(base (M, 3) int64, w (M, 3, P)) as stencil.locate for the stencil ``name``."""
     shift, half, weights = STENCILS[name]
-    s = x * (n / BOX)
+    s = x * (n / BOX_LENGTH)
     i_c = np.floor(s + shift)
     t = s - i_c
     base = np.mod(i_c.astype(np.int64) - half, n)
@@ -135,7 +136,7 @@ def fluid_forces(u, vorticity, v, omega, diameter, phi, mu, rho_f,
 
 
 # --- local volume fraction (twin of volume_fraction.local_volume_fraction) ---------------------
-def local_volume_fraction(x, radius, r_phi_factor=4.0, box=BOX):
+def local_volume_fraction(x, radius, r_phi_factor=4.0, box=BOX_LENGTH):
     """Same result with scipy's periodic k-d tree and NumPy: one query_pairs with the largest
     ball, then each side of each pair kept by the exact minimum-image distance."""
     from scipy.spatial import cKDTree

@@ -41,7 +41,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels
-from .stencil import BOX, Stencil, check_positions, locate, locate_roma3, locate_uniform3
+from turbagg.fluid.grid import BOX_LENGTH
+
+from .stencil import Stencil, check_positions, locate, locate_roma3, locate_uniform3
 
 SPREADING_KERNELS: dict[str, Stencil] = {
     "roma": Stencil("roma", 3, 0.5, order=None, moments=1,
@@ -91,7 +93,7 @@ def spread_add(grid: np.ndarray, x: np.ndarray, force: np.ndarray, kernel: str =
     if force.shape != x.shape:
         raise ValueError(f"force {force.shape} and positions {x.shape} must both be (M, 3)")
     base, w = locate(x, n, st)
-    dx = BOX / n
+    dx = BOX_LENGTH / n
     s = float(scale) / dx**3
     if parallel:
         n_slabs, slab_width = _slabs(n, st.width)

@@ -30,7 +30,8 @@ from typing import Callable
 import numpy as np
 from numba import njit, prange
 
-BOX = 2.0 * math.pi
+from turbagg.fluid.grid import BOX_LENGTH
+
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ def _w_uniform3(t, w, p, d):
 # --- locate kernels, one per stencil (numba freezes the weight function at compile time) ---------
 @njit(cache=True, parallel=True)
 def locate_linear(x, n, base, w):
-    inv_dx = n / (2.0 * math.pi)
+    inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
             b, t = _axis(x[p, d], inv_dx, n, 0.0, 0)
@@ -159,7 +160,7 @@ def locate_linear(x, n, base, w):
 
 @njit(cache=True, parallel=True)
 def locate_lagrange4(x, n, base, w):
-    inv_dx = n / (2.0 * math.pi)
+    inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
             b, t = _axis(x[p, d], inv_dx, n, 0.0, 1)
@@ -169,7 +170,7 @@ def locate_lagrange4(x, n, base, w):
 
 @njit(cache=True, parallel=True)
 def locate_roma3(x, n, base, w):
-    inv_dx = n / (2.0 * math.pi)
+    inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
             b, t = _axis(x[p, d], inv_dx, n, 0.5, 1)
@@ -179,7 +180,7 @@ def locate_roma3(x, n, base, w):
 
 @njit(cache=True, parallel=True)
 def locate_uniform3(x, n, base, w):
-    inv_dx = n / (2.0 * math.pi)
+    inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
             b, t = _axis(x[p, d], inv_dx, n, 0.5, 1)

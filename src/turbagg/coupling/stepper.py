@@ -114,24 +114,24 @@ import warnings
 
 import numpy as np
 
-from turbagg.fluid.executor import ComponentExecutor, split
+from turbagg.fluid.grid import BOX_LENGTH
+
 from turbagg.particles.contact.compose import HIST_FIELDS
 from turbagg.particles.contacts import rebuild as rebuild_neighbor_list
 from turbagg.particles.handover import HANDOVER, advance_split
 from turbagg.particles.integrator import advance, mass_terms
 
-from . import kernels as grid_kernels
 from . import mts
 from .forces import FluidForceParams, fluid_forces
 from .interpolation import get_scheme, interpolate, sample_flow, velocity_gradient_fields
-from .spreading import get_kernel, spread_add
+from .momentum import Reaction
+from .spreading import get_kernel
 from .volume_fraction import local_volume_fraction
 
 __all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "PHI_UPDATE",
            "TIMING_KEYS", "HANDOVER_STATS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
 
-BOX = 2.0 * math.pi
-BOX_VOLUME = BOX ** 3
+BOX_VOLUME = BOX_LENGTH ** 3
 MODES = ("one-way", "two-way")
 #: When the local volume fraction phi of the crowding factor is recomputed (key =
 #: ``coupling.phi_update``; module docstring, step 2).
@@ -180,7 +180,7 @@ def check_particle_size(radius, n: int, limit: float = PARTICLE_SIZE_LIMIT) -> f
     r = float(np.max(radius))
     if not (r > 0.0 and math.isfinite(r)):
         raise ValueError(f"particles.radius must be finite and > 0, got {r}")
-    dx = BOX / int(n)
+    dx = BOX_LENGTH / int(n)
     ratio = 2.0 * r / dx
     if ratio > limit:
         warnings.warn(
@@ -247,10 +247,10 @@ class CoupledStepper:
         if not (margin_safety >= 0.0 and math.isfinite(margin_safety)):
             raise ValueError(f"margin_safety must be finite and >= 0, got {margin_safety}")
         state = dem.state
-        if abs(state.box - BOX) > 1e-12 * BOX:
+        if abs(state.box - BOX_LENGTH) > 1e-12 * BOX_LENGTH:
             raise ValueError(f"the particle box side {state.box} must be the fluid box 2 pi")
         if state.n and not (phi_radius_factor > 0.0
-                            and phi_radius_factor * float(state.radius.max()) < 0.5 * BOX):
+                            and phi_radius_factor * float(state.radius.max()) < 0.5 * BOX_LENGTH):
             raise ValueError(f"phi_radius_factor = {phi_radius_factor} must be > 0 and give a "
                              f"ball smaller than half the box")
         self.solver, self.dem = solver, dem
@@ -278,7 +278,6 @@ class CoupledStepper:
         n = self.n = solver.n
         self._keep = grid.dealias_mask()
         workers = min(int(solver.fft_workers), 2)
-        self._executor = ComponentExecutor(workers)
         pruned = solver.dealias == "2/3"
         k_max = grid.k_keep_max
         self._spec1, self._phys1 = fft.empty_spectral(), fft.empty_real()
@@ -287,18 +286,7 @@ class CoupledStepper:
         self._fields_nm = np.empty((n, n, n, 6), dtype=fft.real_dtype)
         self._fields = np.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
         if self.two_way:
-            self._fp_hat = fft.empty_spectral(3)
-            if fft.real_dtype == np.float64:
-                self._density = fft.empty_real(3)
-                self._fft_in = self._density
-            else:  # spreading accumulates in float64; the transform runs in the solver's dtype
-                self._density = np.empty((3, n, n, n), dtype=np.float64)
-                self._fft_in = fft.empty_real(3)
-            plan = ((lambda a, b: fft.plan_forward_truncated(a, b, k_max)) if pruned
-                    else fft.plan_forward)
-            self._fwd_groups = split([plan(self._fft_in[c], self._fp_hat[c]) for c in range(3)],
-                                     workers)
-            self._fp_scale = fft.real_dtype.type(fft.scale / self.rho_f)
+            self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers)
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
         self._alloc_particles(state.n)
 
@@ -434,7 +422,7 @@ class CoupledStepper:
         f_p_hat = None
         if self.two_way:
             t0 = clock()
-            f_p_hat = self._reaction(impulse)
+            f_p_hat = self._reaction.force_hat(self._x_spread, impulse)
             timing["spreading"] += clock() - t0
         t0 = clock()
         self.solver.step(fluid_state, f_p_hat, fields_ready=True)
@@ -478,16 +466,3 @@ class CoupledStepper:
             late = 0
         return int(np.count_nonzero(self._mask)), forced, int(late)
 
-    def _reaction(self, impulse):
-        """f_p_hat of the reaction -impulse/dt_f spread at the mid-step positions (valid on the
-        retained modes, the only ones the solver reads; with the 2/3 rule the pruned forward
-        transform leaves partial sums elsewhere)."""
-        grid_kernels.fill_zero(self._density)
-        if self._m:
-            spread_add(self._density, self._x_spread, impulse, self.kernel,
-                       scale=-1.0 / self.dt_f)
-        if self._fft_in is not self._density:
-            np.copyto(self._fft_in, self._density, casting="same_kind")
-        self._executor.run(self._fwd_groups)
-        self._fp_hat *= self._fp_scale
-        return self._fp_hat

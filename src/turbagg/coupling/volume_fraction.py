@@ -28,13 +28,14 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from turbagg.fluid.grid import BOX_LENGTH
+
 from turbagg.particles.neighbors import wrap_cell
 
-BOX = 2.0 * np.pi
 R_PHI_FACTOR = 4.0  # default R_phi / r_p
 
 
-def wrap_positions(x: np.ndarray, box: float = BOX) -> np.ndarray:
+def wrap_positions(x: np.ndarray, box: float = BOX_LENGTH) -> np.ndarray:
     """Positions wrapped into [0, box) (a copy).  ``np.mod`` alone can return ``box`` for tiny
     negative inputs (np.mod(-1e-17, L) == L), which cKDTree(boxsize=L) rejects: such values
     are the periodic image of 0 and are set to 0."""
@@ -44,7 +45,7 @@ def wrap_positions(x: np.ndarray, box: float = BOX) -> np.ndarray:
 
 
 def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FACTOR,
-                          box: float = BOX) -> np.ndarray:
+                          box: float = BOX_LENGTH) -> np.ndarray:
     """phi (M,) at each particle (module docstring).
 
     x : (M, 3) centres (wrapped here).   radius : (M,) or scalar particle radii.
@@ -156,7 +157,7 @@ def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
         phi[i] = acc / (r2 * r_phi[i])
 
 
-def minimum_image_distance2(a: np.ndarray, b: np.ndarray, box: float = BOX) -> np.ndarray:
+def minimum_image_distance2(a: np.ndarray, b: np.ndarray, box: float = BOX_LENGTH) -> np.ndarray:
     """Squared periodic minimum-image distance between rows of a and b (..., 3)."""
     d = b - a
     d -= box * np.floor(d / box + 0.5)

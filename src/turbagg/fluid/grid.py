@@ -35,6 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: Side L of the periodic box of every run (paper §2.2): the one definition.
+BOX_LENGTH = 2.0 * np.pi
+
 DEALIAS_RULES = ("2/3", "none")
 DTYPES = {"float64": (np.float64, np.complex128), "float32": (np.float32, np.complex64)}
 
@@ -90,13 +93,13 @@ class Grid:
     # --- shapes and spacing -------------------------------------------------------------
     @property
     def length(self) -> float:
-        """Box side L = 2*pi."""
-        return 2.0 * np.pi
+        """Box side L = 2*pi (:data:`BOX_LENGTH`)."""
+        return BOX_LENGTH
 
     @property
     def dx(self) -> float:
         """Grid spacing 2*pi/N."""
-        return 2.0 * np.pi / self.n
+        return BOX_LENGTH / self.n
 
     @property
     def real_shape(self) -> tuple[int, int, int]:

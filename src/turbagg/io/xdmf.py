@@ -20,6 +20,7 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
+from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.io.checkpoint import write_text_atomic
 
 __all__ = ["write_xdmf"]
@@ -70,7 +71,7 @@ def _fluid_grids(fields_h5: Path) -> list[str]:
         for name, g in f["fields"].items():
             u = g["u"]
             n = u.shape[0]
-            dx = 2 * np.pi / n
+            dx = BOX_LENGTH / n
             out.append("\n".join([
                 f'<Grid Name="fluid {name}" GridType="Uniform">',
                 f'<Time Value="{float(g.attrs["t"])!r}"/>',

@@ -22,11 +22,10 @@ import numpy as np
 
 from turbagg.analysis import analyze_snapshot, read_analysis
 from turbagg.analysis.snapshot import SPANNING_EXCLUDED
+from turbagg.fluid.grid import BOX_LENGTH
 
 RUN_FILE = "run.h5"
 ANALYSIS_FILE = "analysis.h5"
-#: Box side when the config does not give one (the paper's domain is [0, 2π)³).
-DEFAULT_BOX_LENGTH = 2 * np.pi
 
 
 @dataclass
@@ -112,7 +111,7 @@ def load_run(run_dir) -> RunRecord:
     if "particles" not in config:
         mode = "fluid only"
     fluid = config.get("fluid", {}) if isinstance(config.get("fluid"), dict) else {}
-    box = float(fluid.get("box_length", fluid.get("length", DEFAULT_BOX_LENGTH)))
+    box = float(fluid.get("box_length", fluid.get("length", BOX_LENGTH)))
     analysis = read_analysis(run_dir / ANALYSIS_FILE) if (run_dir / ANALYSIS_FILE).is_file() else None
     return RunRecord(run_dir, config, str(mode), _case_name(config, run_dir), box, ts, spectra, snaps, analysis)
 

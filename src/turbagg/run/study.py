@@ -81,8 +81,8 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
     figures."""
     from turbagg.config import load_config
     from turbagg.plots import plot_all
-    from turbagg.postprocess import analyze_run
-    from turbagg.simulation import Simulation
+    from turbagg.run.postprocess import analyze_run
+    from turbagg.run.simulation import Simulation
 
     out = Path(out)
     dirs = []

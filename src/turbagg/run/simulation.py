@@ -1,4 +1,5 @@
-"""Assemble a run from a config and own its main loop.
+"""Own the main loop of a run: a composition of parts (:mod:`turbagg.run.compose`) advanced
+and written on their schedules.
 
 A run directory holds ``config.toml`` (the resolved config), ``run.h5`` (timeseries, spectra,
 snapshots; :mod:`turbagg.io.h5`), ``checkpoint.h5`` and ``checkpoint.prev.h5``
@@ -31,13 +32,13 @@ from typing import Any
 import numpy as np
 
 from turbagg.config import ConfigError, RunConfig, config_from_toml_text, to_toml
-from turbagg.io.checkpoint import (CheckpointError, bad_path, is_checksummed, load_sound_checkpoint, read_checkpoint,
+from turbagg.io.checkpoint import (CheckpointError, bad_path, load_sound_checkpoint,
                                    remove_checkpoints, write_checkpoint, write_text_atomic)
 from turbagg.io.h5 import FieldWriter, RunWriter, read_timeseries
 from turbagg.io.xdmf import write_xdmf
 from turbagg.io.provenance import provenance_attrs
 from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
-from turbagg.dem_part import DEM_SERIES, DEMPart
+from turbagg.run.compose import compose
 
 __all__ = ["Simulation", "RunError", "OutputError", "RESUMABLE_KEYS", "SPACE_MARGIN"]
 
@@ -77,109 +78,6 @@ class _Clock:
         return time.perf_counter() - self.wall_start
 
 
-class FluidPart:
-    """The fluid solver and its state inside a run (no particles)."""
-
-    def __init__(self, cfg: RunConfig, wisdom=None):
-        from turbagg.fluid.solver import FluidSolver
-
-        fc = cfg.fluid
-        self.cfg = cfg
-        self.solver = FluidSolver(
-            fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
-            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=wisdom,
-        )
-
-    def spinup_time(self) -> float:
-        """Particle-free spin-up of a coupled run (``fluid.spinup``; at least 40 when the
-        checkpoint named by ``fluid.init`` is missing)."""
-        fc = self.cfg.fluid
-        if self._missing_checkpoint():
-            return max(fc.spinup, 40.0)
-        return fc.spinup
-
-    def _missing_checkpoint(self) -> bool:
-        init = self.cfg.fluid.init
-        return init.endswith((".h5", ".hdf5")) and not Path(init).is_file() and self.cfg.kind == "coupled"
-
-    def spin_up(self, state, duration: float, progress: bool | None):
-        """Advance ``state`` without particles for ``duration``; returns it reset to t = 0."""
-        steps = int(round(duration / self.cfg.fluid.dt))
-        if steps <= 0:
-            return state
-        print(f"spinning up the fluid without particles for t = {duration:g} ({steps} steps) before inserting "
-              "the particles", file=sys.stderr)
-        bar = None
-        if progress is not False and self.cfg.output.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=steps, unit="step", desc="spin-up", mininterval=1.0, file=sys.stderr)
-        for _ in range(steps):
-            self.solver.step(state)
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
-        self.solver.check_finite(state)
-        state.t, state.step = 0.0, 0
-        return state
-
-    def initial_state(self):
-        from turbagg.fluid import initial
-
-        fc = self.cfg.fluid
-        grid = self.solver.grid
-        if self._missing_checkpoint():
-            print(f"fluid.init: {fc.init} not found; starting from a random field (seed {fc.seed}, energy "
-                  f"{fc.init_energy:g}) and spinning it up first", file=sys.stderr)
-            u_hat = initial.random_field(grid, seed=fc.seed, energy=fc.init_energy, k_peak=fc.init_k_peak)
-        elif fc.init == "random":
-            u_hat = initial.random_field(grid, seed=fc.seed, energy=fc.init_energy, k_peak=fc.init_k_peak)
-        elif fc.init == "taylor-green":
-            u_hat = initial.taylor_green(grid, amplitude=fc.amplitude)
-        elif fc.init == "taylor-green-2d":
-            u_hat = initial.taylor_green_2d(grid, amplitude=fc.amplitude)
-        elif fc.init == "abc":
-            u_hat = initial.abc(grid, A=fc.amplitude, B=fc.amplitude, C=fc.amplitude)
-        else:
-            path = Path(fc.init)
-            if not path.is_file():
-                raise ConfigError(f"fluid.init: {fc.init!r} is neither a known initial field nor an existing file")
-            _check_initial_file(path)
-            u_hat = initial.from_hdf5(path, grid)
-        return self.solver.make_state(u_hat)
-
-    def sample(self, state) -> dict[str, float]:
-        d = self.solver.diagnostics(state)
-        d["cfl"] = self.solver.cfl(state)
-        return d
-
-    def checkpoint_arrays(self, state) -> dict[str, np.ndarray]:
-        out = {"fluid/u_hat": state.u_hat}
-        if state.rhs_prev is not None:
-            out["fluid/rhs_prev"] = state.rhs_prev
-        return out
-
-    def restore(self, arrays: dict[str, np.ndarray], step: int, t: float):
-        from turbagg.fluid.solver import FluidState
-
-        return FluidState(u_hat=arrays["fluid/u_hat"], rhs_prev=arrays.get("fluid/rhs_prev"), t=t, step=step)
-
-
-def _check_initial_file(path: Path) -> None:
-    """Refuse a ``fluid.init`` file HDF5 cannot open, or a checkpoint failing its checksums."""
-    try:
-        if is_checksummed(path):
-            read_checkpoint(path)
-    except CheckpointError as err:
-        raise ConfigError(f"fluid.init: {err}") from None
-
-
-#: The timeseries quantities of a fluid run, in file order after ``t``.
-FLUID_SERIES = ("q", "epsilon", "u0", "l0", "lambda", "eta", "re_lambda", "re_lambda_q", "t_l", "tau_eta",
-                "u_eta", "power_in", "cfl")
-
-
 class Simulation:
     """One run: config → solver state → outputs in ``out_dir``.
 
@@ -187,32 +85,33 @@ class Simulation:
     """
 
     def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
-                 step: int = 0, wisdom=None, append: bool = False, wall_before: float = 0.0,
-                 progress: bool | None = None, resumed_from: _GoodCheckpoint | None = None):
+                 step: int = 0, append: bool = False, wall_before: float = 0.0, progress: bool | None = None,
+                 resumed_from: _GoodCheckpoint | None = None):
         self.cfg = cfg
         self.out = Path(out_dir)
         self._last_good = resumed_from
         self.dt = cfg.fluid.dt
         self.n_end = steps_for(cfg.time.t_end, self.dt)
-        self.fluid = FluidPart(cfg, wisdom=wisdom) if cfg.kind in ("fluid", "coupled") else None
-        self.particles = DEMPart(cfg, checkpoint) if cfg.particles is not None else None
-        if self.fluid is not None:
-            if checkpoint is not None:
-                self.state = self.fluid.restore(checkpoint, step, step * self.dt)
-            else:
-                self.state = self.fluid.initial_state()
-                if cfg.kind == "coupled":
-                    self.state = self.fluid.spin_up(self.state, self.fluid.spinup_time(), progress)
-        self.coupled = None
-        if cfg.kind == "coupled":
-            from turbagg.coupled_part import CoupledPart
-
-            self.coupled = CoupledPart(cfg, self.fluid, self.particles, self.state, checkpoint)
         self.step = step
         self.append = append
         self.wall_before = wall_before
         self.progress = cfg.output.progress if progress is None else progress
         self._stop_requested = False
+        run = compose(cfg, checkpoint)
+        self.parts, self._driver = run.parts, run.driver
+        for part in self.parts:
+            if checkpoint is None:
+                part.start(progress)
+            else:
+                part.restore(checkpoint, step)
+        self._at_step()
+
+    def part(self, name: str):
+        """The part called ``name`` ("fluid", "particles", "coupling") of this run."""
+        for part in self.parts:
+            if part.name == name:
+                return part
+        raise KeyError(f"this run has no {name!r} part (it has {', '.join(p.name for p in self.parts)})")
 
     @property
     def t(self) -> float:
@@ -254,9 +153,8 @@ class Simulation:
         step = int(attrs["step"])
         if float(attrs["dt"]) != cfg.fluid.dt:
             raise ConfigError(f"{loaded.path}: checkpoint dt differs from config fluid.dt")
-        wisdom = tuple(bytes(arrays[f"fft/wisdom{i}"].tobytes()) for i in range(3)) if "fft/wisdom0" in arrays else None
         good = _GoodCheckpoint(loaded.path, step * cfg.fluid.dt, loaded.verified)
-        return cls(cfg, out, checkpoint=arrays, step=step, wisdom=wisdom, append=True,
+        return cls(cfg, out, checkpoint=arrays, step=step, append=True,
                    wall_before=float(attrs.get("wall_s", 0.0)), resumed_from=good, **kw)
 
     # -- main loop --------------------------------------------------------------------------
@@ -275,7 +173,7 @@ class Simulation:
         with self._writing(self.out / "run.h5"):
             writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
         self._fields = None
-        if self.fluid is not None:
+        if any(p.writes_fields for p in self.parts):
             with self._writing(self.out / "fields.h5"):
                 self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append)
         if self.append:
@@ -354,16 +252,14 @@ class Simulation:
 
     # -- outputs ----------------------------------------------------------------------------
     def _advance(self) -> None:
-        """One outer step Δt_f of every part."""
-        if self.coupled is not None:
-            self.coupled.step(self.state)
-        elif self.fluid is not None:
-            self.fluid.solver.step(self.state)
-        else:
-            self.particles.advance_without_fluid()
+        """One outer step Δt_f of the run (the driver advances every part it couples)."""
+        self._driver.step(self.step + 1)
         self.step += 1
-        if self.fluid is not None:
-            self.state.t = self.t
+        self._at_step()
+
+    def _at_step(self) -> None:
+        for part in self.parts:
+            part.set_time(self.step, self.t)
 
     def _where(self) -> str:
         """Which checkpoint a stopped run can continue from (one written or verified by this run)."""
@@ -398,54 +294,40 @@ class Simulation:
         return (f"kept: {good.path} (t = {good.t:.6g}) and every output written before; make space and continue "
                 f"with 'turbagg run --resume {self.out}'")
 
-    def _guard(self, sample: dict[str, float]) -> None:
-        if self.fluid is not None:
-            for name in ("q", "epsilon"):
-                if not np.isfinite(sample[name]):
-                    raise RunError(f"non-finite {name} at step {self.step}, t = {self.t:.6g}; {self._where()}")
-            if not np.isfinite(sample["cfl"]) or sample["cfl"] > self.cfg.fluid.cfl_max:
-                raise RunError(f"CFL = {sample['cfl']:.4g} exceeds fluid.cfl_max = {self.cfg.fluid.cfl_max:g} at "
-                               f"step {self.step}, t = {self.t:.6g}; reduce fluid.dt. {self._where()}")
-        if self.particles is not None:
-            msg = self.particles.check_finite(self.step, self.t)
-            if msg:
-                raise RunError(f"{msg}; {self._where()}")
-
     def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule,
                 every_snap: StepSchedule, force=False) -> None:
         last = self.step == self.n_end
         if force or last or every_ts.due(self.step):
             row: dict[str, Any] = {"t": self.t}
-            sample: dict[str, Any] = {}
-            if self.fluid is not None:
-                sample.update(self.fluid.sample(self.state))
-                row.update({k: sample[k] for k in FLUID_SERIES})
-            if self.particles is not None:
-                psample = self.particles.sample()
-                sample.update(psample)
-                row.update({k: psample[k] for k in DEM_SERIES})
-            if self.coupled is not None:
-                row.update(self.coupled.sample(self.state))
-            self._guard(sample)
+            for part in self.parts:
+                sample = part.sample()
+                msg = part.check_sample(sample, self.step, self.t)
+                if msg:
+                    raise RunError(f"{msg}; {self._where()}")
+                row.update({k: sample[k] for k in part.series})
             with self._writing(writer.path, 8 * sum(np.size(v) for v in row.values())):
                 writer.append_timeseries(row)
-        if self.fluid is not None and (force or last or every_spec.due(self.step)):
-            k, e = self.fluid.solver.spectrum(self.state)
-            with self._writing(writer.path, 8 * np.size(e)):
-                writer.append_spectrum(self.t, k, e)
-        if self.particles is not None and (force or last or every_snap.due(self.step)):
-            snap = self.particles.snapshot()
-            if self.coupled is not None:
-                snap.update(self.coupled.snapshot(self.state))
-            with self._writing(writer.path, sum(np.asarray(v).nbytes for v in snap.values())):
-                writer.write_snapshot(self.t, snap)
-            sidecar = True
-        else:
-            sidecar = False
+        sidecar = False
+        if force or last or every_spec.due(self.step):
+            for part in self.parts:
+                spectrum = part.spectrum()
+                if spectrum is not None:
+                    with self._writing(writer.path, 8 * np.size(spectrum[1])):
+                        writer.append_spectrum(self.t, *spectrum)
+        if force or last or every_snap.due(self.step):
+            snap: dict[str, np.ndarray] = {}
+            for part in self.parts:
+                snap.update(part.snapshot())
+            if snap:
+                with self._writing(writer.path, sum(np.asarray(v).nbytes for v in snap.values())):
+                    writer.write_snapshot(self.t, snap)
+                sidecar = True
         if self._fields is not None and (force or last or self._every_field.due(self.step)):
-            u = self.fluid.solver.velocity(self.state)
-            with self._writing(self._fields.path, np.size(u) * 4):
-                self._fields.write(self.t, u)
+            for part in self.parts:
+                if part.writes_fields:
+                    u = part.velocity_field()
+                    with self._writing(self._fields.path, np.size(u) * 4):
+                        self._fields.write(self.t, u)
             sidecar = True
         if sidecar:
             with self._writing(self.out / "run.xdmf"):
@@ -453,23 +335,11 @@ class Simulation:
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
         arrays: dict[str, np.ndarray] = {}
-        if self.fluid is not None:
-            from turbagg.fluid.solver import FluidInstabilityError
-
-            try:
-                self.fluid.solver.check_finite(self.state)
-            except FluidInstabilityError as err:
-                raise RunError(f"{err}; checkpoint not overwritten: {self._where()}") from None
-            arrays.update(self.fluid.checkpoint_arrays(self.state))
-            for i, w in enumerate(self.fluid.solver.export_wisdom() or ()):
-                arrays[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
-        if self.particles is not None:
-            msg = self.particles.check_finite(self.step, self.t)
+        for part in self.parts:
+            msg = part.check_state(self.step, self.t)
             if msg:
                 raise RunError(f"{msg}; checkpoint not overwritten: {self._where()}")
-            arrays.update(self.particles.checkpoint_arrays())
-        if self.coupled is not None:
-            arrays.update(self.coupled.checkpoint_arrays())
+            arrays.update(part.checkpoint())
         ck_attrs = dict(attrs)
         ck_attrs.update(step=self.step, t=self.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
         target = self.out / "checkpoint.h5"

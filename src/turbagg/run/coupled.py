@@ -9,15 +9,16 @@ samples as an uninterrupted one.
 """
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from turbagg.config import ConfigError, RunConfig
-from turbagg.coupling.stepper import TIMING_KEYS  # wall-time split of a fluid step (bench coupled)
+from turbagg.coupling.momentum import fluid_momentum
+from turbagg.coupling.stepper import TIMING_KEYS
+from turbagg.run.part import Part
 
-__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "TIMING_KEYS"]
+__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS"]
 
 #: Step statistics averaged over each sampling interval (timeseries names): the hand-over counts
 #: (free particles that joined the sub-steps, contacts the look-ahead took late) are means per
@@ -30,43 +31,54 @@ STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "
 COUPLED_SERIES = STEP_STATS + ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted",
                                "rgyr_weighted_all", "v_par", "v_rel", "penetration", "momentum_fluid")
 
-BOX_VOLUME = (2 * math.pi) ** 3
 
+class CoupledPart(Part):
+    """Couples a :class:`turbagg.run.fluid.FluidPart` and a :class:`turbagg.run.particles.DEMPart`
+    and drives both: a new run first spins the fluid up without particles, then inserts them."""
 
-class CoupledPart:
-    """Couples a :class:`turbagg.simulation.FluidPart` and a :class:`turbagg.dem_part.DEMPart`."""
+    name = "coupling"
+    series = COUPLED_SERIES
 
-    def __init__(self, cfg: RunConfig, fluid, particles, fluid_state, checkpoint: dict | None = None):
-        from turbagg.coupling.stepper import CoupledStepper, check_particle_size
+    def __init__(self, cfg: RunConfig, fluid, particles):
+        from turbagg.coupling.stepper import check_particle_size
 
-        c = cfg.coupling
-        self.cfg = cfg
         check_particle_size(cfg.particles.radius, cfg.fluid.n)
-        self.stepper = CoupledStepper(
-            fluid.solver, particles.system, mode=c.mode, particle_substeps=cfg.time.particle_substeps,
-            collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation, kernel=c.kernel,
-            lift=c.lift, drag_crowding=c.drag_crowding, phi_radius_factor=c.phi_radius,
-            phi_update=c.phi_update,
-        )
-        self.particles = particles
+        self.cfg = cfg
         self.fluid = fluid
-        n_acc = len(STEP_STATS) + len(TIMING_KEYS)
-        if checkpoint is None:
-            self.stepper.init_particles_from_fluid(fluid_state)
-            self._acc = np.zeros(n_acc)
-            self._count = 0
-        else:
-            self._acc = np.asarray(checkpoint["coupling/accumulated"], dtype=np.float64).copy()
-            self._count = int(checkpoint["coupling/accumulated_steps"][()])
-            if self._acc.shape != (n_acc,):
-                raise ConfigError(f"the checkpoint holds {self._acc.size} accumulated step statistics, this "
-                                  f"version keeps {n_acc} ({', '.join(STEP_STATS + TIMING_KEYS)}): it was "
-                                  f"written by another version of turbagg and cannot be resumed by this one")
+        self.particles = particles
+        self.stepper = None
+        self._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
+        self._count = 0
         self.timing_total = dict.fromkeys(TIMING_KEYS, 0.0)
 
-    def step(self, fluid_state) -> None:
+    def _build(self) -> None:
+        from turbagg.coupling.stepper import CoupledStepper
+
+        c, t = self.cfg.coupling, self.cfg.time
+        self.stepper = CoupledStepper(
+            self.fluid.solver, self.particles.system, mode=c.mode, particle_substeps=t.particle_substeps,
+            collision_substeps=t.collision_substeps, interpolation=c.interpolation, kernel=c.kernel,
+            lift=c.lift, drag_crowding=c.drag_crowding, phi_radius_factor=c.phi_radius, phi_update=c.phi_update,
+        )
+
+    def start(self, progress: bool | None) -> None:
+        self.fluid.spin_up(self.fluid.spinup_time(), progress)
+        self._build()
+        self.stepper.init_particles_from_fluid(self.fluid.state)
+
+    def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
+        self._build()
+        acc = np.asarray(arrays["coupling/accumulated"], dtype=np.float64).copy()
+        if acc.shape != self._acc.shape:
+            raise ConfigError(f"the checkpoint holds {acc.size} accumulated step statistics, this version keeps "
+                              f"{self._acc.size} ({', '.join(STEP_STATS + TIMING_KEYS)}): it was written by "
+                              f"another version of turbagg and cannot be resumed by this one")
+        self._acc = acc
+        self._count = int(arrays["coupling/accumulated_steps"][()])
+
+    def step(self, step: int) -> None:
         """One fluid step of the coupled system (particle steps, then the fluid)."""
-        stats = self.stepper.step(fluid_state)
+        stats = self.stepper.step(self.fluid.state)
         split = stats.get("timing", {})
         row = [float(stats[k]) for k in STEP_STATS] + [float(split.get(k, 0.0)) for k in TIMING_KEYS]
         self._acc += row
@@ -74,7 +86,7 @@ class CoupledPart:
         for k in TIMING_KEYS:
             self.timing_total[k] += float(split.get(k, 0.0))
 
-    def sample(self, fluid_state) -> dict[str, Any]:
+    def sample(self) -> dict[str, Any]:
         """Coupled timeseries row: interval means of the step statistics, agglomerate measures
         (turbagg.analysis; mean_n and rgyr_weighted without, the ``*_all`` forms with the box-spanning
         agglomerates, n_spanning of them), and the fluid's total momentum (2π)³ ρ_f û(k=0)."""
@@ -84,7 +96,7 @@ class CoupledPart:
         row: dict[str, Any] = {k: means[i] for i, k in enumerate(STEP_STATS)}
         self._acc[:] = 0.0
         self._count = 0
-        fields = self.stepper.particle_fields(fluid_state)
+        fields = self.stepper.particle_fields(self.fluid.state)
         s = self.particles.system.state
         res = analyze_snapshot(s.x, s.radius, self.particles.system.bonded_pairs(), s.box, v=s.v,
                                u=fields["u_fluid"])
@@ -92,18 +104,18 @@ class CoupledPart:
                   "v_par", "v_rel", "penetration"):
             v = res.get(k)
             row[k] = np.nan if v is None else float(v)
-        row["momentum_fluid"] = BOX_VOLUME * fluid_state.u_hat[:, 0, 0, 0].real.astype(np.float64)
+        row["momentum_fluid"] = fluid_momentum(self.fluid.state.u_hat)
         return row
 
-    def snapshot(self, fluid_state) -> dict[str, np.ndarray]:
+    def snapshot(self) -> dict[str, np.ndarray]:
         """Per-particle fluid quantities and agglomerate ids for a snapshot."""
         from turbagg.analysis import agglomerate_labels
 
-        out = dict(self.stepper.particle_fields(fluid_state))
+        out = dict(self.stepper.particle_fields(self.fluid.state))
         sys = self.particles.system
         out["agglomerate_id"] = agglomerate_labels(sys.state.n, sys.bonded_pairs()).astype(np.int64)
         return out
 
-    def checkpoint_arrays(self) -> dict[str, np.ndarray]:
+    def checkpoint(self) -> dict[str, np.ndarray]:
         return {"coupling/accumulated": self._acc.copy(),
                 "coupling/accumulated_steps": np.array(self._count, dtype=np.int64)}

@@ -5,7 +5,6 @@ Kept apart from :mod:`turbagg.analysis` (pure functions) because it does file I/
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import h5py
@@ -15,12 +14,9 @@ from turbagg.analysis import analyze_snapshot, write_analysis
 from turbagg.analysis.external import TOUCH_RTOL, infer_contacts, read_particles_csv, read_particles_hdf5
 from turbagg.analysis.snapshot import NOTES
 from turbagg.config import ConfigError
+from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["analyze_run", "analyze_file", "summary_json", "BOX_LENGTH"]
-
-#: Side of the periodic box of every turbagg run (paper §2.2).
-BOX_LENGTH = 2 * math.pi
-
+__all__ = ["analyze_run", "analyze_file", "summary_json"]
 
 def analyze_run(run_dir: str | Path) -> tuple[list[dict], Path]:
     """Analyse every snapshot of ``run_dir/run.h5``; write ``run_dir/analysis.h5``."""

@@ -1,0 +1,67 @@
+"""A run as a composition of parts (:mod:`turbagg.run.part`): which parts a config needs, in
+which order, and which of them drives the loop.
+
+=========  ===============================  ==========
+run kind   parts, in order                  driver
+=========  ===============================  ==========
+fluid      fluid                            fluid
+dem        particles                        particles
+coupled    fluid, particles, coupling       coupling
+=========  ===============================  ==========
+
+The order is that of start, restore, timeseries columns and checkpoint entries; a part may
+use the parts before it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from turbagg.config import RunConfig
+from turbagg.run.part import Part
+
+__all__ = ["Composition", "compose"]
+
+
+@dataclass(frozen=True)
+class Composition:
+    """The parts of one run and the one that advances it."""
+
+    parts: tuple[Part, ...]
+    driver: Part
+
+
+def _fluid(cfg, checkpoint):
+    from turbagg.run.fluid import FluidPart
+
+    fluid = FluidPart(cfg, checkpoint)
+    return Composition((fluid,), fluid)
+
+
+def _dem(cfg, checkpoint):
+    from turbagg.run.particles import DEMPart
+
+    dem = DEMPart(cfg)
+    return Composition((dem,), dem)
+
+
+def _coupled(cfg, checkpoint):
+    from turbagg.run.coupled import CoupledPart
+    from turbagg.run.fluid import FluidPart
+    from turbagg.run.particles import DEMPart
+
+    fluid = FluidPart(cfg, checkpoint)
+    dem = DEMPart(cfg, box=fluid.box)
+    coupled = CoupledPart(cfg, fluid, dem)
+    return Composition((fluid, dem, coupled), coupled)
+
+
+#: Run kind (:attr:`turbagg.config.RunConfig.kind`) → its composition.
+COMPOSITIONS = {"fluid": _fluid, "dem": _dem, "coupled": _coupled}
+
+
+def compose(cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None) -> Composition:
+    """The parts of the run ``cfg`` describes, built but neither started nor restored
+    (``checkpoint`` only lends the fluid its FFT plans)."""
+    return COMPOSITIONS[cfg.kind](cfg, checkpoint)

@@ -1,0 +1,144 @@
+"""The particle part of a run: config → material, initial particles, contact law, and the
+per-run observables, snapshots and checkpoint arrays of the DEM (paper §2.1; physics.md §2.2).
+
+In a run without fluid (``coupling.mode = "none"``) it drives the loop: every outer step Δt_f
+advances all particles by ``particle_substeps · collision_substeps`` collision steps Δt_c (there
+are no fluid forces, so there is nothing for the particle step level to hold fixed). In a
+coupled run the coupling part advances it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from turbagg.config import DEFAULT_SURFACE_ENERGY, DEFAULT_YOUNG_MODULUS, ConfigError, RunConfig
+from turbagg.fluid.grid import BOX_LENGTH
+from turbagg.run.part import Part
+
+__all__ = ["DEMPart", "DEM_SERIES", "material_from_config", "contact_models", "collision_dt", "dem_system"]
+
+#: Timeseries of the particles (after ``t``); momentum_particles is T×3.
+DEM_SERIES = ("kinetic_energy", "kinetic_energy_rot", "n_contacts", "n_bonded", "momentum_particles")
+
+
+def collision_dt(cfg: RunConfig) -> float:
+    """Δt_c = Δt_f / (n_p · n_c)."""
+    return cfg.fluid.dt / (cfg.time.particle_substeps * cfg.time.collision_substeps)
+
+
+def material_from_config(cfg: RunConfig):
+    """:class:`turbagg.particles.material.Material` from ``[contact]`` (physical or
+    dimensionless form) and ``[particles]``."""
+    from turbagg.particles.material import Material
+
+    c, p = cfg.contact, cfg.particles
+    common = dict(poisson=c.poisson, friction=c.friction, restitution=c.restitution,
+                  rolling_angle_crit=c.rolling_angle_crit)
+    if c.el is not None:
+        return Material.from_dimensionless(c.el, c.ad, c.velocity_scale, p.density, p.radius, **common)
+    return Material.from_physical(
+        c.young_modulus if c.young_modulus is not None else DEFAULT_YOUNG_MODULUS,
+        surface_energy=c.surface_energy if c.surface_energy is not None else DEFAULT_SURFACE_ENERGY,
+        **common,
+    )
+
+
+def contact_models(cfg: RunConfig) -> dict[str, str]:
+    """The sub-model name per contact axis (design rule 2: the config keyword is the table key)."""
+    c = cfg.contact
+    return {"normal": c.normal, "damping": c.damping, "sliding": c.sliding, "rolling": c.rolling,
+            "twisting": c.twisting}
+
+
+def dem_system(cfg: RunConfig, state, overlap_tol: float | None = None):
+    """The :class:`turbagg.particles.system.DEMSystem` of ``cfg`` on particle ``state``; the
+    contact-resolution check of Δt_c (``contact.impact_velocity``) failing is a ConfigError."""
+    from turbagg.particles.system import DEMSystem
+
+    c = cfg.contact
+    try:
+        return DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=c.jkr_break,
+                         lever_arm=c.lever_arm, dt=collision_dt(cfg), v_impact=c.impact_velocity,
+                         overlap_tol=overlap_tol)
+    except ValueError as err:
+        raise ConfigError(f"time.collision_substeps / contact: {err}") from None
+
+
+class DEMPart(Part):
+    """Particles, contact law and history inside a run."""
+
+    name = "particles"
+    series = DEM_SERIES
+
+    def __init__(self, cfg: RunConfig, box: float = BOX_LENGTH):
+        self.cfg = cfg
+        self.box = box
+        self.dt_c = collision_dt(cfg)
+        self.system = None
+
+    # -- set-up -----------------------------------------------------------------------------
+    def start(self, progress: bool | None) -> None:
+        self.system = dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3)
+
+    def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
+        from turbagg.particles.state import ParticleState
+
+        state = ParticleState(arrays["particles/x"], arrays["particles/v"], arrays["particles/omega"],
+                              arrays["particles/radius"], arrays["particles/density"], self.box,
+                              arrays["particles/image"])
+        self.system = dem_system(self.cfg, state)
+        self.system.set_history({"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]})
+
+    def _initial_state(self):
+        from turbagg.particles.initial import lattice, read_particles
+
+        p = self.cfg.particles
+        try:
+            if p.layout == "lattice":
+                return lattice(p.n_per_side, self.box, p.radius, p.density, velocity_std=p.velocity_std, seed=p.seed)
+            path = Path(p.init)
+            if not path.is_file():
+                raise ConfigError(f"particles.init: no such file {p.init!r}")
+            return read_particles(path, self.box, radius=p.radius, density=p.density)
+        except ValueError as err:
+            field = "particles.n_per_side" if p.layout == "lattice" else "particles.init"
+            raise ConfigError(f"{field}: {err}") from None
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, step: int) -> None:
+        """One outer step of a run without fluid: n_p · n_c collision steps."""
+        t = self.cfg.time
+        self.system.step(self.dt_c, n=t.particle_substeps * t.collision_substeps)
+
+    # -- outputs ----------------------------------------------------------------------------
+    def sample(self) -> dict[str, float | np.ndarray]:
+        et, er = self.system.kinetic_energy()
+        return {
+            "kinetic_energy": et + er,
+            "kinetic_energy_rot": er,
+            "n_contacts": float(self.system.n_contacts()),
+            "n_bonded": float(self.system.n_bonded()),
+            "momentum_particles": self.system.linear_momentum(),
+        }
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        s = self.system.state
+        return {"x": s.x, "v": s.v, "omega": s.omega, "radius": s.radius,
+                "contacts": self.system.bonded_pairs().astype(np.int64).reshape(-1, 2)}
+
+    def check_state(self, step: int, t: float) -> str | None:
+        """A message naming the first particle with a non-finite value, or None."""
+        s = self.system.state
+        for name in ("x", "v", "omega"):
+            bad = ~np.isfinite(getattr(s, name)).all(axis=1)
+            if bad.any():
+                return f"non-finite particle {name} (particle {int(np.argmax(bad))}) at step {step}, t = {t:.6g}"
+        return None
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        s = self.system.state
+        h = self.system.get_history()
+        return {"particles/x": s.x, "particles/v": s.v, "particles/omega": s.omega, "particles/radius": s.radius,
+                "particles/density": s.density, "particles/image": s.image,
+                "particles/history_keys": h["keys"], "particles/history": h["hist"]}
