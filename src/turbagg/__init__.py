@@ -9,8 +9,7 @@ import os as _os
 from importlib.metadata import PackageNotFoundError, version as _version
 
 # pyFFTW's OpenMP threads and numba's default (OpenMP/TBB) threading layer oversubscribe the
-# cores when both run in one process (measured 24 ms instead of 9 ms per 64^3 step). The
-# workqueue layer does not clash. Only a default: a user's NUMBA_THREADING_LAYER wins.
+# cores when both run in one process (docs/performance.md). The workqueue layer does not clash. Only a default: a user's NUMBA_THREADING_LAYER wins.
 _os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
 try:

@@ -24,6 +24,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from turbagg.particles.contact.compose import FAMILIES, LEVER_ARMS, combination_problems
+from turbagg.particles.contact.normal import BREAK_RATIOS
+
 __all__ = [
     "ConfigError",
     "RunConfig",
@@ -53,6 +56,11 @@ DEFAULT_SURFACE_ENERGY = 0.2
 #: Spin-up of a coupled run whose ``fluid.init`` checkpoint is missing: a random field is spun
 #: up for at least this long (about 15 integral times T_ℓ of Table 1) before the particles go in.
 SPINUP_FROM_RANDOM = 40.0
+
+
+def _choice(axis: str):
+    """The config choices of a contact axis: the keys of its model table (design rule 2)."""
+    return Literal[tuple(FAMILIES[axis])]
 
 
 class ConfigError(ValueError):
@@ -130,15 +138,15 @@ class ParticlesConfig(_Section):
 class ContactConfig(_Section):
     """Adhesive contact law (paper eqs. 9–14; physics.md §2.2), composed from named sub-models."""
 
-    normal: Literal["hertz", "jkr"] = Field("jkr", description="Normal elastic(-adhesive) model.")
-    damping: Literal["none", "tsuji"] = Field("tsuji", description="Normal dissipation model.")
-    sliding: Literal["none", "marshall"] = Field("marshall", description="Sliding resistance model.")
-    rolling: Literal["none", "marshall"] = Field("marshall", description="Rolling resistance model.")
-    twisting: Literal["none", "marshall", "marshall_mindlin"] = Field(
+    normal: _choice("normal") = Field("jkr", description="Normal elastic(-adhesive) model.")
+    damping: _choice("damping") = Field("tsuji", description="Normal dissipation model.")
+    sliding: _choice("sliding") = Field("marshall", description="Sliding resistance model.")
+    rolling: _choice("rolling") = Field("marshall", description="Rolling resistance model.")
+    twisting: _choice("twisting") = Field(
         "marshall", description="Twisting resistance model; marshall_mindlin uses the 13 % lower Mindlin-traction "
         "limit 3πa F_s,crit/16 instead of (2/3)a F_s,crit (physics.md §2.2, unconfirmed)."
     )
-    lever_arm: Literal["contact_point", "radius"] = Field(
+    lever_arm: Literal[LEVER_ARMS] = Field(
         "contact_point", description="Lever arm of the tangential force: d·r_i/(r_i+r_j) to the contact point "
         "(default; conserves angular momentum exactly) or r_i as physics.md writes it (differs by O(δ/r))."
     )
@@ -160,7 +168,7 @@ class ContactConfig(_Section):
     friction: float = Field(0.3, ge=0, description="Sliding friction coefficient μ_f.")
     restitution: float = Field(0.0, ge=0, le=1, description="Restitution coefficient e of the Tsuji damping.")
     rolling_angle_crit: float = Field(0.01, gt=0, description="Critical rolling angle θ_crit (rad).")
-    jkr_break: Literal["delta_c", "max_tension"] = Field(
+    jkr_break: Literal[tuple(BREAK_RATIOS)] = Field(
         "delta_c", description="JKR separation: at δ = −δ_c (default) or at maximum tension δ = −0.4807δ_c."
     )
 
@@ -173,19 +181,15 @@ class ContactConfig(_Section):
             raise ValueError("el, ad and velocity_scale go together")
         if dimless and physical:
             raise ValueError(f"give either {' and '.join(physical)} or el/ad/velocity_scale, not both")
-        gamma = self.surface_energy if self.surface_energy is not None else self.ad
-        if gamma is not None:
-            adhesive = gamma > 0
-            what = "surface_energy" if self.surface_energy is not None else "ad"
-            if self.normal == "jkr" and not adhesive:
-                raise ValueError(f"normal = 'jkr' needs {what} > 0; without adhesion set "
-                                 "normal = 'hertz' and rolling = 'none'")
-            if self.normal == "hertz" and adhesive:
-                raise ValueError(f"normal = 'hertz' has no adhesion but {what} = {gamma:g} > 0; "
-                                 "use normal = 'jkr'")
-        if self.rolling != "none" and self.normal != "jkr":
-            raise ValueError("rolling = 'marshall' (k_R = 4 F_c (a/a0)^(3/2)) needs adhesion "
-                             "(normal = 'jkr'); set rolling = 'none'")
+        if self.surface_energy is not None or self.ad is not None:
+            gamma, what = ((self.surface_energy, "surface_energy") if self.surface_energy is not None
+                           else (self.ad, "ad"))
+        else:
+            gamma, what = DEFAULT_SURFACE_ENERGY, "surface_energy (default)"
+        names = {axis: getattr(self, axis) for axis in FAMILIES}
+        problems = combination_problems(names, gamma, what)
+        if problems:
+            raise ValueError("; ".join(problems))
         return self
 
 

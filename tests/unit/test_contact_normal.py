@@ -96,7 +96,7 @@ def test_normal_numba_matches_reference(name):
         bonded = float(rng.integers(0, 2))
         a_prev = rng.uniform(0, 2) * A0 * bonded
         args = (d, R, E, F_C, A0, D_C, a_prev, bonded, 1.0)
-        got = nm.NORMAL[name](*args)
+        got = nm.NORMAL[name].fn(*args)
         exp = ref.NORMAL[name](*args)
         np.testing.assert_allclose(got, exp, rtol=1e-13, atol=1e-300)
 

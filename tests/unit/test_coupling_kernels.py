@@ -1,7 +1,9 @@
 """Every numba kernel of turbagg.coupling agrees with its NumPy twin (coupling/reference.py)."""
+import numba
 import numpy as np
 import pytest
 
+from turbagg.backends.cpu import set_threads
 from turbagg.coupling import forces, kernels, reference
 from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES, interpolate
 from turbagg.coupling.spreading import SPREADING_KERNELS, _slabs
@@ -108,13 +110,14 @@ def test_scatter_slabs_independent_of_thread_count():
     n_slabs, width = _slabs(n, 3)
     order, start = kernels.column_order(base, n, n_slabs, width)
     grids = []
-    for threads in (1, kernels.numba.config.NUMBA_NUM_THREADS):
-        prev = kernels.set_threads(threads)
+    prev = numba.get_num_threads()
+    for threads in (1, numba.config.NUMBA_NUM_THREADS):
+        set_threads(threads)
         try:
             g = np.zeros((3, n, n, n))
             kernels.scatter_slabs(g, base, w, force, 1.0, order, start)
         finally:
-            kernels.numba.set_num_threads(prev)
+            numba.set_num_threads(prev)
         grids.append(g)
     np.testing.assert_array_equal(grids[0], grids[1])
 

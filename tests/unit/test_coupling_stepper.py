@@ -14,6 +14,7 @@ from turbagg.coupling.interpolation import interpolate, velocity_vorticity_field
 from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper, check_particle_size
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver, FluidState
+from turbagg.particles import neighbors
 from turbagg.particles.material import Material, contact_scales
 from turbagg.particles.state import ParticleState
 from turbagg.particles.system import DEMSystem
@@ -210,8 +211,8 @@ def test_selection_kernels_match_numpy_twins():
     assert (n, late) == (n_ref, late_ref) and 0 < n < p and late > 0
     np.testing.assert_array_equal(mask, mask_ref)
     x_ref = (x + rng.normal(0, 1e-3, x.shape)) % L
-    got = mts.lookahead(x, x_ref, v, a, L, 1e-3, 2.0)
-    np.testing.assert_allclose(got, mts.lookahead_reference(x, x_ref, v, a, L, 1e-3, 2.0),
+    got = neighbors.lookahead(x, x_ref, v, a, L, 1e-3, 2.0)
+    np.testing.assert_allclose(got, neighbors.lookahead_reference(x, x_ref, v, a, L, 1e-3, 2.0),
                                rtol=1e-14)
 
 
@@ -393,17 +394,30 @@ def test_box_must_be_the_fluid_box():
 
 
 # --- local volume fraction held over a fluid step ----------------------------------------------
-def _run_phi(phi_update, n_p, monkeypatch, steps=3):
-    from turbagg.coupling import stepper as stepper_mod
-    from turbagg.coupling.volume_fraction import local_volume_fraction as real
+def _counting_backend(calls):
+    """The CPU backend with a local volume fraction that records the positions it is called
+    at (a backend entry of its own: the stepper takes its kernels from the backend)."""
+    from dataclasses import replace
+    from types import SimpleNamespace
 
+    from turbagg.backends import Backend
+    from turbagg.backends import cpu
+
+    real = cpu.coupling().local_volume_fraction
+    entry = SimpleNamespace(
+        set_threads=cpu.set_threads, xp=cpu.xp, fluid=cpu.fluid, make_fft=cpu.make_fft, particles=cpu.particles,
+        coupling=lambda: replace(cpu.coupling(), local_volume_fraction=lambda x, *a: calls.append(x.copy())
+                                 or real(x, *a)))
+    return Backend("cpu-counting", entry)
+
+
+def _run_phi(phi_update, n_p, steps=3):
     calls = []
-    monkeypatch.setattr(stepper_mod, "local_volume_fraction",
-                        lambda x, *a: calls.append(x.copy()) or real(x, *a))
-    solver = _solver()
+    backend = _counting_backend(calls)
+    solver = FluidSolver(N, 0.01, 0.005, k_f=3.0, threads=1, backend=backend)
     fluid = _fluid(solver)
     ps = _particles(n_side=4, clusters=3, vstd=0.05)
-    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=n_p,
+    st = CoupledStepper(solver, _dem(ps, backend=backend), mode="two-way", particle_substeps=n_p,
                         collision_substeps=4, phi_update=phi_update)
     st.init_particles_from_fluid(fluid)
     for _ in range(steps):
@@ -411,17 +425,17 @@ def _run_phi(phi_update, n_p, monkeypatch, steps=3):
     return ps, fluid, calls
 
 
-def test_phi_held_over_the_fluid_step(monkeypatch):
+def test_phi_held_over_the_fluid_step():
     """phi_update = "fluid_step" computes phi once per fluid step, at its start positions; with
     one particle step per fluid step that is the same computation as every particle step, so the
     runs agree bit for bit; with n_p = 4 they differ only where phi changes within a step."""
-    ps_a, fl_a, calls_a = _run_phi("particle_step", 1, monkeypatch)
-    ps_b, fl_b, calls_b = _run_phi("fluid_step", 1, monkeypatch)
+    ps_a, fl_a, calls_a = _run_phi("particle_step", 1)
+    ps_b, fl_b, calls_b = _run_phi("fluid_step", 1)
     assert len(calls_a) == len(calls_b) == 3
     np.testing.assert_array_equal(ps_a.x, ps_b.x)
     np.testing.assert_array_equal(fl_a.u_hat, fl_b.u_hat)
-    ps_c, _, calls_c = _run_phi("particle_step", 4, monkeypatch)
-    ps_d, _, calls_d = _run_phi("fluid_step", 4, monkeypatch)
+    ps_c, _, calls_c = _run_phi("particle_step", 4)
+    ps_d, _, calls_d = _run_phi("fluid_step", 4)
     assert (len(calls_c), len(calls_d)) == (12, 3)
     np.testing.assert_array_equal(calls_d[0], calls_c[0])  # held: the fluid step's start
     # the 2x2x2 clusters feel phi = 7 (r/R_phi)^3 = 0.11 (crowding factor ~1.4), and no centre

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from turbagg.particles import reference as ref
-from turbagg.particles.contacts import evaluate, get_history, rebuild, set_history
+from turbagg.particles.contacts import (cover_flight, evaluate, evaluated, get_history, listed_pairs, rebuild,
+                                       set_history)
 from turbagg.particles.history import merge_history
 from turbagg.particles.integrator import active_mask, advance, free_flight, kick, kick_drift
 from turbagg.particles.material import Material, contact_scales
@@ -423,3 +424,29 @@ def test_pair_scales_cached_match_reference_and_uncached_loop():
         res.append((h, f, ti, tj))
     for p, q in zip(*res):
         np.testing.assert_array_equal(p, q)
+
+
+def test_cover_flight_lists_every_pair_the_flight_can_bring_into_range():
+    """Two particles far outside the list close at speed 2 over dt: cover_flight rebuilds (and
+    widens the skin, which the flight outgrows) so the pair is listed; a short flight changes
+    nothing."""
+    r, gap0 = 0.02, 0.05
+    x = np.array([[1.0, 1.0, 1.0], [1.0 + 2 * r + gap0, 1.0, 1.0]])
+    v = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    st = ParticleState(x, v, np.zeros((2, 3)), np.full(2, r), np.full(2, 10.0), 2 * math.pi)
+    s = DEMSystem(st, ADHESIVE, models=FULL)
+    cs = s.contacts
+    assert cs.nlist.n_pairs == 0
+    accel = np.zeros((2, 3))
+    delta_sep = cs.law.separation_gap(st.radius)
+    assert cover_flight(cs, st, st.v, accel, 1e-4, 1.0, delta_sep) == (False, False)
+    assert cs.nlist.n_pairs == 0
+    dt = 0.75 * gap0 / 2.0  # closes three quarters of the gap
+    skin = cs.skin
+    assert cover_flight(cs, st, st.v, accel, dt, 1.0, delta_sep) == (True, True)
+    assert cs.skin > skin and cs.nlist.n_pairs == 1
+    pi, pj, bonded = listed_pairs(cs)
+    assert (int(pi[0]), int(pj[0]), float(bonded[0])) == (0, 1, 0.0)
+    assert not evaluated(cs)
+    s.step(1e-6)
+    assert evaluated(cs)

@@ -195,6 +195,7 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     coupling; see the module docstring.  ``profile``: ``{"substepped_fraction": f,
     "bonded_per_substepped": c or None}`` for the projection (:func:`substep_profile`), None for
     f = 1/2 on the compact state.  Returns the JSON record of ``turbagg bench coupled``."""
+    from turbagg.backends import get_backend
     from turbagg.fluid.grid import BOX_LENGTH
     from turbagg.particles.material import stiffest_pair_scales
     from turbagg.run.fluid import FluidPart
@@ -204,6 +205,7 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     f = float(profile.get("substepped_fraction", 0.5))
     if not 0.0 <= f <= 1.0:
         raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
+    get_backend("cpu").set_threads(cfg.fluid.threads)  # the kernels' threads, as a run sets them
     fluid = FluidPart(cfg)
     fluid.start(progress=False)
     fluid_state = fluid.state

@@ -44,12 +44,14 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     (solver construction including FFTW planning), and ``n``, ``dtype``, ``threads``,
     ``backend``, ``repeats``.
     """
+    from turbagg.backends import get_backend
     from turbagg.fluid import initial
     from turbagg.fluid.executor import split
     from turbagg.fluid.solver import FluidSolver, FluidState
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
+    get_backend("cpu").set_threads(threads or 0)  # the kernels' threads, as a run sets them
     t0 = time.perf_counter()
     solver = FluidSolver(n, 0.001, 0.005, dtype=dtype, forcing_power=0.015, k_f=5.0, fft=fft,
                          threads=threads)

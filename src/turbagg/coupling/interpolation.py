@@ -22,10 +22,8 @@ periodically); grid fields ``(c, N, N, N)`` on ``x_i = i * 2*pi/N``; results (M,
 the units of the field.  Spectral inputs follow :mod:`turbagg.fluid.grid`: ``(3, N, N, N//2+1)``
 complex, ``u_hat = FFT(u)/N^3``.
 
-Cost (N = 128, 46,656 particles, 6 node-major fields, 1 numba thread on the shared 2-core
-development machine, median of 7): trilinear 6 ms (lattice-ordered particles) to 19 ms
-(random), lagrange4 34-62 ms; 12 fields 9-30 ms and 50-94 ms.  Particles are visited in
-grid-column order (a counting sort) for cache locality.
+Particles are visited in grid-column order (a counting sort) for cache locality; the measured
+cost per scheme is in docs/performance.md ("Measurements behind design choices").
 
 The inverse FFT is passed in as ``backward(x_hat) -> x`` mapping one ``(N, N, N//2+1)``
 spectrum (this normalisation) to its ``(N, N, N)`` real field, e.g. a pre-planned transform of
@@ -84,7 +82,7 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
         raise ValueError(f"out must be C-contiguous float64 of shape {(m, nc)}")
     order, _ = kernels.column_order(base, n, n, 1)
     nm = np.moveaxis(fields, 0, -1)
-    if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]: same bits, ~2x faster
+    if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]: same bits, sums in registers
         kernels.gather6_node_major(nm, base, w, order, out)
     else:
         kernels.gather(fields, base, w, order, out)
@@ -102,8 +100,8 @@ def to_node_major(fields: np.ndarray) -> np.ndarray:
     """The same (c, N, N, N) fields with node-major memory (a view of an (N, N, N, c) array).
 
     Interpolation reads all c components of each stencil node; with node-major memory they
-    share cache lines and pages (measured 2-5x faster for 6-12 fields at 128^3).  One copy,
-    worth it when the fields are sampled at several particle steps.
+    share cache lines and pages (docs/performance.md).  One copy, worth it when the fields are
+    sampled at several particle steps.
     """
     _check_fields(fields)
     return np.moveaxis(np.ascontiguousarray(np.moveaxis(fields, 0, -1)), -1, 0)

@@ -16,7 +16,6 @@ fields whose memory is node-major (``(N, N, N, c)`` viewed as ``(c, N, N, N)``).
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -91,7 +90,7 @@ def gather6_node_major(fields_nm, base, w, order, out):
     """:func:`gather` for exactly 6 fields stored node-major, ``fields_nm`` (N, N, N, 6)
     C-contiguous (the stepper's ``[u; omega]``): the same terms in the same order, so the same
     bits, with the six sums held in registers and the node's components read as one contiguous
-    run (measured about 2x faster than :func:`gather` on the strided view at N = 128)."""
+    run (docs/performance.md has the measured gain over :func:`gather` on the strided view)."""
     n0, n1, n2 = fields_nm.shape[0], fields_nm.shape[1], fields_nm.shape[2]
     m = base.shape[0]
     width = w.shape[2]
@@ -192,9 +191,3 @@ def scatter_slabs(grid, base, w, force, scale, order, slab_start):
             for q in range(slab_start[k], slab_start[k + 1]):
                 _scatter_one(grid, base, w, force, scale, order[q], nc, n0, n1, n2, width)
 
-
-def set_threads(n: int) -> int:
-    """Set numba's thread count (capped at NUMBA_NUM_THREADS), return the previous one."""
-    prev = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
-    return prev

@@ -28,9 +28,6 @@ import numpy as np
 from turbagg.fluid.executor import ComponentExecutor, split
 from turbagg.fluid.grid import BOX_LENGTH
 
-from . import kernels as grid_kernels
-from .spreading import spread_add
-
 __all__ = ["Reaction", "fluid_impulse", "fluid_momentum"]
 
 
@@ -50,6 +47,7 @@ class Reaction:
         fft, grid = solver.fft, solver.grid
         n = solver.n
         self.kernel, self.dt_fluid, self.rho_f = kernel, float(dt_fluid), float(rho_f)
+        self._ck = solver.backend.coupling  # spreading on the fluid's backend
         self._executor = ComponentExecutor(workers)
         self._fp_hat = fft.empty_spectral(3)
         if fft.real_dtype == np.float64:
@@ -68,9 +66,9 @@ class Reaction:
         """f_P_hat (3, N, N, N//2+1), force per unit mass, of the reaction ``-impulse / dt_f``
         spread at ``x`` ((M, 3) each; impulse = sum_k dt_k F_F^k).  Returns the object's buffer,
         valid until the next call."""
-        grid_kernels.fill_zero(self._density)
+        self._ck.fill_zero(self._density)
         if len(x):
-            spread_add(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
+            self._ck.spread_add(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
         if self._fft_in is not self._density:
             np.copyto(self._fft_in, self._density, casting="same_kind")
         self._executor.run(self._fwd_groups)

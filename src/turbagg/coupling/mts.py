@@ -32,8 +32,9 @@ dt_p`` (``|v_i - v_j| <= |v_i| + |v_j|``), it cannot meet the criterion if
 
     max_i (d_i + s_i) < (gap + skin - delta_sep) / 2                            (list check)
 
-:func:`lookahead` returns both maxima; the stepper rebuilds the list when the check fails.  It
-uses ``max(c_s, 1)`` there: the exact hand-over (``turbagg.particles.handover``) watches the pairs
+The DEM checks this and rebuilds the list when it fails
+(:func:`turbagg.particles.contacts.cover_flight`, with :func:`turbagg.particles.neighbors.lookahead`
+for both maxima).  The stepper asks it with ``max(c_s, 1)``: the exact hand-over (``turbagg.particles.handover``) watches the pairs
 between sub-stepped and free particles at the free particles' free-flight positions, so the list
 must cover that flight even when the selection's margin is set below the kinematic bound.
 """
@@ -105,39 +106,6 @@ def substep_mask_reference(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta
     mask[pi[active]] = 1
     mask[pj[active]] = 1
     return mask, int(active.sum()), int(((bonded == 0.0) & (gap < 0.0)).sum())
-
-
-@njit(cache=True, parallel=True)
-def lookahead(x, x_ref, v, accel, box, dt_p, safety):
-    """(max_i (d_i + s_i), max_i s_i): displacement since the list build plus look-ahead reach
-    ``s_i = safety (|v_i| + |a_i| dt_p / 2) dt_p`` (module docstring, list check)."""
-    tot = 0.0
-    reach = 0.0
-    for p in prange(x.shape[0]):
-        d0 = x[p, 0] - x_ref[p, 0]
-        d1 = x[p, 1] - x_ref[p, 1]
-        d2 = x[p, 2] - x_ref[p, 2]
-        d0 -= box * math.floor(d0 / box + 0.5)
-        d1 -= box * math.floor(d1 / box + 0.5)
-        d2 -= box * math.floor(d2 / box + 0.5)
-        vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
-        am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
-                       + accel[p, 2] * accel[p, 2])
-        s = safety * (vm + 0.5 * am * dt_p) * dt_p
-        reach = max(reach, s)
-        tot = max(tot, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + s)
-    return tot, reach
-
-
-def lookahead_reference(x, x_ref, v, accel, box, dt_p, safety):
-    """NumPy twin of :func:`lookahead`."""
-    d = x - x_ref
-    d -= box * np.floor(d / box + 0.5)
-    s = safety * (np.sqrt((v * v).sum(axis=1))
-                  + 0.5 * np.sqrt((accel * accel).sum(axis=1)) * dt_p) * dt_p
-    if x.shape[0] == 0:
-        return 0.0, 0.0
-    return float((np.sqrt((d * d).sum(axis=1)) + s).max()), float(s.max())
 
 
 # --- grid fields for the fluid forces -------------------------------------------------------------

@@ -30,11 +30,8 @@ Parallelism and cost: the scatter is race-free by construction - particles are c
 by (x-slab, y-column) of their stencil (slabs of 2 planes, an even number of them); even slabs
 are spread concurrently, then odd ones, so no two threads ever write the same node; the visiting
 order is fixed, so the result does not depend on the thread count.  ``parallel=False`` runs
-the plain serial loop in particle order (same terms, the NumPy twin's addition order).
-Measured at N = 128 with 46,656 particles on the 2-core development machine while other jobs
-were running (median of 7): random positions, 1 numba thread 50 ms sorted vs 80 ms serial
-(the gain is cache locality from the sort), 2 threads 66 ms vs 96 ms; lattice-ordered
-particles ~21 ms (1 thread) either way.  Zeroing the 3 x 128^3 grid is 6-10 ms of that.
+the plain serial loop in particle order (same terms, the NumPy twin's addition order).  The sort
+also gains cache locality; the measured costs are in docs/performance.md.
 """
 from __future__ import annotations
 

@@ -96,7 +96,7 @@ are rebuilt every step from the fluid state and the DEM system), so a checkpoint
 state (u_hat, rhs_prev, t, step), the particle state and the DEM contact history continues
 bit-for-bit in a fresh stepper (tests/unit/test_coupling_stepper.py); there is no
 get_state/set_state.  The look-ahead check may rebuild the DEM neighbour list or widen its skin
-(``SKIN_GROWTH``): neither changes any result (a listed pair out of reach contributes exact
+(``turbagg.particles.contacts.cover_flight``): neither changes any result (a listed pair out of reach contributes exact
 zeros to the contact sums), so a restarted run with the original skin stays bit-for-bit.
 
 Why 6 fields and not the 12 ``[u; grad u]`` of ``velocity_gradient_fields``: the fluid forces
@@ -116,17 +116,12 @@ import numpy as np
 
 from turbagg.fluid.grid import BOX_LENGTH
 
-from turbagg.particles.contact.compose import HIST_FIELDS
-from turbagg.particles.contacts import rebuild as rebuild_neighbor_list
-from turbagg.particles.handover import HANDOVER, advance_split
-from turbagg.particles.integrator import advance, mass_terms
+from turbagg.particles.handover import HANDOVER
 
-from . import mts
-from .forces import FluidForceParams, fluid_forces
-from .interpolation import get_scheme, interpolate, sample_flow, velocity_gradient_fields
+from .forces import FluidForceParams
+from .interpolation import get_scheme
 from .momentum import Reaction
 from .spreading import get_kernel
-from .volume_fraction import local_volume_fraction
 
 __all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "PHI_UPDATE",
            "TIMING_KEYS", "HANDOVER_STATS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
@@ -149,13 +144,6 @@ TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "spreadin
 PARTICLE_SIZE_LIMIT = 2.0
 #: Default safety factor c_s on the kinematic closing distance (see .mts).
 MARGIN_SAFETY = 2.0
-#: When the look-ahead does not fit in the DEM skin even right after a rebuild, the skin is
-#: widened to this many times what is needed, so that the list then lasts a few particle steps
-#: (the DEM default, 0.1 r_max, is often below the reach of one particle step: 2 |v| dt_p =
-#: 1e-3 at |v| = 1, dt_p = 5e-4).  Counted in ``CoupledStepper.skin_widenings``; it changes no
-#: result, only the length of the pair list.
-SKIN_GROWTH = 4.0
-_BONDED = HIST_FIELDS.index("bonded")
 #: Step statistics of the hand-over (stats key -> key of ``advance_split``'s counts), summed
 #: over the particle steps of a fluid step (module docstring).
 HANDOVER_STATS = {"handover_added": "added", "frozen_contacts": "frozen_contacts",
@@ -254,6 +242,11 @@ class CoupledStepper:
             raise ValueError(f"phi_radius_factor = {phi_radius_factor} must be > 0 and give a "
                              f"ball smaller than half the box")
         self.solver, self.dem = solver, dem
+        # the kernels of the fluid's backend (turbagg.backends); the DEM must run on it too
+        if dem.backend is not solver.backend:
+            raise ValueError(f"the fluid runs on backend {solver.backend.name!r} and the particles on "
+                             f"{dem.backend.name!r}: both must use the same one")
+        self._ck, self._pk = solver.backend.coupling, solver.backend.particles
         self.mode, self.substepping = mode, substepping
         self.two_way = mode == "two-way"
         self.interpolation, self.kernel = interpolation, kernel
@@ -315,7 +308,7 @@ class CoupledStepper:
         (``FluidSolver.physical_fields``), which its next step then reuses."""
         phys = self.solver.physical_fields(fluid_state)
         for c0 in (0, 2, 4):
-            mts.store_pair(phys[c0], phys[c0 + 1], self._fields_nm, c0)
+            self._ck.store_pair(phys[c0], phys[c0 + 1], self._fields_nm, c0)
 
     def _backward(self, x_hat):
         """Normalised inverse transform of the retained modes of one spectrum, on the planned
@@ -326,7 +319,7 @@ class CoupledStepper:
 
     def _sample(self, x):
         """u, omega at x from the current fields, into the particle buffers."""
-        interpolate(self._fields, x, self.interpolation, out=self._flow)
+        self._ck.interpolate(self._fields, x, self.interpolation, out=self._flow)
         np.copyto(self._u, self._flow[:, :3])
         np.copyto(self._w, self._flow[:, 3:])
         return self._u, self._w
@@ -352,8 +345,8 @@ class CoupledStepper:
         """
         self._check_fluid(fluid_state)
         s = self.dem.state
-        grad = velocity_gradient_fields(fluid_state.u_hat, self._backward)
-        flow = sample_flow(grad, s.x, self.interpolation)
+        grad = self._ck.velocity_gradient_fields(fluid_state.u_hat, self._backward)
+        flow = self._ck.sample_flow(grad, s.x, self.interpolation)
         return {"u_fluid": flow.u, "vorticity_fluid": flow.omega, "strain_rate": flow.s,
                 "slip": s.v - flow.u}
 
@@ -372,7 +365,7 @@ class CoupledStepper:
         m = s.n
         dt_p = self.dt_p
         diameter = 2.0 * s.radius
-        masses = mass_terms(s)  # once per fluid step, for the n_p selections and advances
+        masses = self._pk.mass_terms(s)  # once per fluid step, for the n_p selections and advances
         mass = masses[0]
         force, moment, impulse = self._force, self._moment, self._impulse
         impulse.fill(0.0)
@@ -389,9 +382,9 @@ class CoupledStepper:
             u, w = self._sample(s.x)
             t1 = clock()
             if self.drag_crowding and not (held and k > 0):
-                phi = local_volume_fraction(s.x, s.radius, self.phi_radius_factor)
-            fluid_forces(self.params, u, w, s.v, s.omega, diameter, phi, force=force,
-                         moment=moment)
+                phi = self._ck.local_volume_fraction(s.x, s.radius, self.phi_radius_factor)
+            self._ck.fluid_forces(self.params, u, w, s.v, s.omega, diameter, phi, force=force,
+                                  moment=moment)
             np.subtract(u, s.v, out=self._slip)
             diss += float(np.einsum("ij,ij->", force, self._slip))
             power += float(np.einsum("ij,ij->", force, s.v))
@@ -401,14 +394,14 @@ class CoupledStepper:
             if self.substepping == "all":
                 n_sub = m
                 if m:
-                    advance(s, None, self.n_c, self.dt_c, force, moment, cs, masses,
-                            reuse_forces=k > 0)
+                    self._pk.advance(s, None, self.n_c, self.dt_c, force, moment, cs, masses,
+                                     reuse_forces=k > 0)
             else:
                 n_sub, forced, n_late = self._select(s, cs, force, mass)
                 rebuilds += forced
                 late += n_late
                 sub = self._mask.view(np.bool_)
-                res = advance_split(s, sub, self.n_c, dt_p, force, moment, cs, masses,
+                res = self._pk.advance_split(s, sub, self.n_c, dt_p, force, moment, cs, masses,
                                     reuse_forces=k > 0, handover=self.handover)
                 for key, name in HANDOVER_STATS.items():
                     counts[key] += res[name]
@@ -446,23 +439,15 @@ class CoupledStepper:
         accel = self._accel
         np.divide(force, mass[:, None], out=accel)
         c_s, dt_p = self.margin_safety, self.dt_p
-        forced = 0
         # the list must cover every particle's free flight over the step, for the selection and
         # for the hand-over's watch (turbagg.particles.handover): with the kinematic bound itself
         # (c_s = 1) at least, whatever margin the selection uses
-        total, reach = mts.lookahead(s.x, cs.nlist.x_ref, s.v, accel, s.box, dt_p,
-                                     max(c_s, 1.0))
-        if total >= 0.5 * (cs.gap + cs.skin - self.delta_sep):
-            need = 2.0 * reach + self.delta_sep - cs.gap
-            if cs.skin <= need:  # physics-neutral (a longer pair list), counted
-                cs.skin = SKIN_GROWTH * need
-                self.skin_widenings += 1
-            rebuild_neighbor_list(cs, s)
-            forced = 1
-        nl = cs.nlist
-        _, late = mts.substep_mask(nl.pi, nl.pj, cs.hist[:, _BONDED], s.x, s.v, accel, s.radius,
-                                   s.box, dt_p, self.delta_sep, c_s, self._mask)
-        if cs.n_evaluations == 0:  # a fresh system: its overlapping pairs were never evaluated
+        rebuilt, widened = self._pk.cover_flight(cs, s, s.v, accel, dt_p, max(c_s, 1.0), self.delta_sep)
+        self.skin_widenings += int(widened)
+        pi, pj, bonded = self._pk.listed_pairs(cs)
+        _, late = self._ck.substep_mask(pi, pj, bonded, s.x, s.v, accel, s.radius, s.box, dt_p, self.delta_sep, c_s,
+                                   self._mask)
+        if not self._pk.evaluated(cs):  # a fresh system: its overlapping pairs were never evaluated
             late = 0
-        return int(np.count_nonzero(self._mask)), forced, int(late)
+        return int(np.count_nonzero(self._mask)), int(rebuilt), int(late)
 

@@ -18,8 +18,8 @@ not capped: phi can exceed 1 only for strongly overlapping particles (then
 Neighbours are found with a periodic cell list (cells at least ``max R_phi`` wide, 27-cell
 search; numba, parallel over particles, each writes only its own phi - a gather, no races).
 The twin :func:`turbagg.coupling.reference.local_volume_fraction` uses
-``scipy.spatial.cKDTree(boxsize=2*pi)``; measured at 46,656 particles its periodic
-``query_pairs`` alone took ~100 ms, the cell list a few ms.
+``scipy.spatial.cKDTree(boxsize=2*pi)``, much slower at 46,656 particles than the cell list
+(docs/performance.md).
 """
 from __future__ import annotations
 

@@ -4,8 +4,7 @@ With pyFFTW each component's transform is its own FFTW plan, and ``FFTW.execute`
 GIL, so the six inverse (and three forward) transforms of a step can run on separate threads
 with single-threaded plans.  Compared with FFTW's internal threads this needs two hand-offs per
 phase instead of a barrier inside every plan stage, so it does not collapse when a core is busy
-with another process (measured at 64^3 on a 2-core machine with one core busy: FFTW with 2
-internal threads 290 ms per step, 1 thread 17 ms).  Each transform is still computed by one
+with another process (docs/performance.md, "Measurements behind design choices").  Each transform is still computed by one
 plan, so the values do not depend on which thread ran it.
 """
 from __future__ import annotations

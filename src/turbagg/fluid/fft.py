@@ -38,11 +38,9 @@ Backends (table ``BACKENDS``; ``"auto"`` = ``"pyfftw"``)
 ``"numpy"``
     ``numpy.fft.rfftn`` / ``irfftn`` (single-threaded; ``out=`` avoids a copy).
 
-``"auto"`` picks pyFFTW, the fastest measured: median per full 3-D transform at 128^3 float64
-on the 2-core development machine (AMD EPYC VM, one thread, the other core busy),
-forward / backward: pyFFTW FFTW objects 12.8 / 16.0 ms, scipy.fft 25.2 / 27.0 ms, numpy.fft
-23.9 / 25.6 ms (``python -m turbagg.bench.fluid 128 float64 1 --backends``; more in
-docs/performance_fluid.md).
+``"auto"`` picks pyFFTW, the fastest of the three as measured by
+``python -m turbagg.bench.fluid 128 float64 1 --backends`` (docs/performance.md,
+"Measurements behind design choices"; docs/performance_fluid.md).
 
 A backend that is asked for (including through ``"auto"``) and cannot be imported raises
 ImportError; nothing falls back silently.
@@ -200,7 +198,7 @@ class PyFFTWBackend(_Backend):
 
         Lines that are entirely zero (kx or kz outside the band) are not transformed.  The
         first two stages run in place in ``x_hat`` and touch only ``kz <= k_max``; the last
-        (1-D c2r along z, planned input-preserving, measured slightly faster than the
+        (1-D c2r along z, planned input-preserving, which measured no slower than the
         destroying variant) writes ``out``.  So the entries ``kz > k_max`` of ``x_hat`` are
         never written: zero them once and they stay zero (the solver relies on this).
         """

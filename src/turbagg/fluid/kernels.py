@@ -16,7 +16,6 @@ cast to the real dtype so float32 runs stay in float32 arithmetic.
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -218,12 +217,3 @@ def max_abs_sum(u):
         best[i] = m
     return best.max()
 
-
-def set_threads(n: int) -> int:
-    """Set numba's thread count for the calling thread (clamped to NUMBA_NUM_THREADS).
-
-    Returns the previous count so the caller can restore it.
-    """
-    prev = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
-    return prev

@@ -29,7 +29,8 @@ grad(|u|^2/2)> = 0`` in a periodic box, so only round-off would change the mean 
 dealiased subspace; k = 0 is always retained).
 
 The solver owns FFT plans and work buffers but no state: two solvers coexist in one process and
-a :class:`FluidState` can be stepped by any solver built with the same parameters.
+a :class:`FluidState` can be stepped by any solver built with the same parameters.  Its kernels,
+FFTs and arrays come from a backend (:mod:`turbagg.backends`; the CPU one by default).
 """
 from __future__ import annotations
 
@@ -38,10 +39,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from turbagg.backends import get_backend
+
 from . import diagnostics as diag
-from . import kernels
 from .executor import ComponentExecutor, split
-from .fft import default_threads, make_backend, resolve_backend
+from .fft import default_threads, resolve_backend
 from .forcing import forcing_coefficient
 from .grid import Grid
 
@@ -87,18 +89,21 @@ class FluidSolver:
     forcing_power : P of the linear forcing (eq. 18 with physics.md's fix); 0 disables it.
     k_f : forcing band 0 < |k| < k_f (strict).
     fft : FFT backend name (``"auto"``, ``"pyfftw"``, ``"scipy"``, ``"numpy"``).
-    threads : threads of the step; default ``os.cpu_count()``.  The numba kernels use all of
-        them (capped at NUMBA_NUM_THREADS).  With pyFFTW and threads >= 2 the transforms of
+    threads : FFT threads of the step; default ``os.cpu_count()``.  The kernels run on the
+        backend's threads, set once per run (``Backend.set_threads``).  With pyFFTW and threads >= 2 the transforms of
         different components run on 2 concurrent workers, each FFTW plan with threads // 2
         threads (robust when a core is shared, see executor.py); the FFT plans, and so the
         round-off, depend on threads // 2, so resume with the same thread count and wisdom.
     wisdom : FFTW wisdom from :meth:`export_wisdom` of an earlier run, imported before planning
         so a resumed run re-uses exactly the same FFT plans (bit-for-bit restarts).
+    backend : the :class:`turbagg.backends.Backend` giving kernels and FFTs (default: CPU).
     """
 
     def __init__(self, n: int, nu: float, dt: float, *, dealias: str = "2/3",
                  dtype: str = "float64", forcing_power: float = 0.0, k_f: float = 5.0,
-                 fft: str = "auto", threads: int | None = None, wisdom=None):
+                 fft: str = "auto", threads: int | None = None, wisdom=None, backend=None):
+        self.backend = backend or get_backend("cpu")
+        self._k = self.backend.fluid
         self.grid = grid = Grid(n, dtype, dealias)
         if not (nu >= 0.0 and np.isfinite(nu)):
             raise ValueError(f"nu must be finite and >= 0, got {nu}")
@@ -119,9 +124,10 @@ class FluidSolver:
         self.fft_workers = 2 if (self.threads >= 2 and resolve_backend(fft) == "pyfftw") else 1
         # public backend (all threads per plan) for callers that transform fields themselves;
         # the step's own plans use threads // fft_workers each
-        self.fft = make_backend(fft, n, grid.dtype, self.threads, wisdom)
+        make_fft = self.backend.make_fft
+        self.fft = make_fft(fft, n, grid.dtype, self.threads, wisdom)
         self._step_fft = (self.fft if self.fft_workers == 1 else
-                          make_backend(fft, n, grid.dtype, self.threads // self.fft_workers))
+                          make_fft(fft, n, grid.dtype, self.threads // self.fft_workers))
         self._executor = ComponentExecutor(self.fft_workers)
         rt, ct = grid.real_dtype.type, grid.complex_dtype.type
 
@@ -167,7 +173,6 @@ class FluidSolver:
         self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
         self._fields_of = None  # (id(state), step) whose [u; omega] _phys holds
         self._diag_cache = None
-        self._numba_threads = max(1, min(self.threads, kernels.numba.config.NUMBA_NUM_THREADS))
 
     # ------------------------------------------------------------------ state handling
     def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
@@ -205,7 +210,7 @@ class FluidSolver:
         return forcing_coefficient(self.forcing_power, self._e_low(state.u_hat))
 
     def _e_low(self, u_hat) -> float:
-        return kernels.low_mode_energy(u_hat, self._kx, self._ky, self._kz, self._keep_x,
+        return self._k.low_mode_energy(u_hat, self._kx, self._ky, self._kz, self._keep_x,
                                        self._keep_y, self._nz_keep, self._weight_z, self._kf2)
 
     def physical_fields(self, state: FluidState) -> np.ndarray:
@@ -218,18 +223,14 @@ class FluidSolver:
         (the coupling samples them at the particles: six transforms per fluid step saved).
         """
         self._check_state(state)
-        prev = kernels.set_threads(self._numba_threads)
-        try:
-            self._inverse(state.u_hat)
-        finally:
-            kernels.numba.set_num_threads(prev)
+        self._inverse(state.u_hat)
         self._fields_of = (id(state), state.step)
         view = self._phys.view()
         view.flags.writeable = False
         return view
 
     def _inverse(self, u_hat):
-        kernels.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
+        self._k.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
                                      self._keep_y, self._nz_keep, self._nz_end, self._iu,
                                      self._spec)
         self._executor.run(self._bwd_groups)
@@ -263,19 +264,16 @@ class FluidSolver:
         if first:
             state.rhs_prev = np.zeros_like(u_hat)
 
-        prev = kernels.set_threads(self._numba_threads)
         self._fields_of = None  # the step leaves _phys belonging to no state
-        try:
-            if not fields_ready:
-                self._inverse(u_hat)
-            kernels.cross_product(self._phys, self._lamb)
-            self._executor.run(self._fwd_groups)
-            kernels.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,
-                                    self._kx, self._ky, self._kz, self._keep_x, self._keep_y,
-                                    self._nz_keep, self._ex, self._ey, self._ez, self._scale,
-                                    c_force, self._kf2, self._dt, self._dt_ab1, self._dt_ab2)
-        finally:
-            kernels.numba.set_num_threads(prev)
+        k = self._k
+        if not fields_ready:
+            self._inverse(u_hat)
+        k.cross_product(self._phys, self._lamb)
+        self._executor.run(self._fwd_groups)
+        k.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,
+                          self._kx, self._ky, self._kz, self._keep_x, self._keep_y,
+                          self._nz_keep, self._ex, self._ey, self._ez, self._scale,
+                          c_force, self._kf2, self._dt, self._dt_ab1, self._dt_ab2)
         state.t = state.t + self.dt
         state.step += 1
         return state
@@ -336,7 +334,7 @@ class FluidSolver:
         ``|u| dt/dx`` along any direction).  Keep it well below 1: AB2 is only weakly stable for
         pure advection and relies on viscous damping at the grid scale.
         """
-        return float(kernels.max_abs_sum(self.velocity(state))) * self.dt / self.grid.dx
+        return float(self._k.max_abs_sum(self.velocity(state))) * self.dt / self.grid.dx
 
     # ------------------------------------------------------------------ diagnostics
     def energy(self, state: FluidState) -> float:

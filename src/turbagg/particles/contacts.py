@@ -5,9 +5,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact.compose import HIST_SIZE, ContactLaw, gather, pair_scales, validate_setup
+from .contact.compose import H_BONDED, HIST_SIZE, ContactLaw, gather, pair_scales, validate_setup
 from .history import carry_rows, empty_history, match_keys, merge_history
-from .neighbors import NeighborList, build_neighbor_list, needs_rebuild
+from .neighbors import NeighborList, build_neighbor_list, lookahead, needs_rebuild
+
+#: When a flight does not fit in the skin even right after a rebuild, :func:`cover_flight`
+#: widens the skin to this many times what is needed, so that the list then lasts a few steps
+#: (the default skin, 0.1 r_max, is often below the reach of one coupled particle step:
+#: 2 |v| dt_p = 1e-3 at |v| = 1, dt_p = 5e-4). It changes no result, only the list's length.
+SKIN_GROWTH = 4.0
 
 
 def default_skin(radius, box=None):
@@ -108,6 +114,39 @@ def _install_list(cs, state, new):
     pair_scales(state.radius, new.pi, new.pj, cs.law.params, cs.scales)
     cs._since_rebuild = 0
     cs.current = False
+
+
+def cover_flight(cs, state, v, accel, dt, safety, margin):
+    """Keep in the list every pair that could come within ``margin`` of contact (a gap below
+    ``margin``) while each particle flies x + v t + a t^2/2 for t <= dt, with reach
+    s_i = safety (|v_i| + |a_i| dt/2) dt (``safety`` >= 1 bounds the flight itself).
+
+    A pair missing from the list had a gap of at least gap + skin at the build; after the
+    displacements d_i since then it cannot come within ``margin`` while max_i (d_i + s_i) <
+    (gap + skin - margin)/2. Otherwise the list is rebuilt, first widening the skin to
+    :data:`SKIN_GROWTH` (2 max s_i + margin - gap) when it is below 2 max s_i + margin - gap.
+    Neither changes a result. Returns (rebuilt, widened)."""
+    total, reach = lookahead(state.x, cs.nlist.x_ref, v, accel, state.box, dt, safety)
+    if total < 0.5 * (cs.gap + cs.skin - margin):
+        return False, False
+    need = 2.0 * reach + margin - cs.gap
+    widened = cs.skin <= need
+    if widened:
+        cs.skin = SKIN_GROWTH * need
+    rebuild(cs, state)
+    return True, widened
+
+
+def listed_pairs(cs):
+    """(pi, pj, bonded) of the current list: the pairs (P,) int64 and their bonded flags (P,)
+    float64, nonzero = in contact (a view of the history)."""
+    return cs.nlist.pi, cs.nlist.pj, cs.hist[:, H_BONDED]
+
+
+def evaluated(cs):
+    """Whether the contact law has been evaluated on this set since it was made or restored
+    (before that, an overlapping pair is not yet bonded in the history)."""
+    return cs.n_evaluations > 0
 
 
 def update_list(cs, state, active):

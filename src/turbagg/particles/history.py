@@ -8,7 +8,7 @@ the new list means the search distance did not cover the contact: that raises.
 """
 import numpy as np
 
-from .contact.compose import HIST_SIZE
+from .contact.compose import H_BONDED, HIST_SIZE
 
 
 def empty_history(n_pairs):
@@ -38,7 +38,7 @@ def merge_history(old_keys, old_hist, new_keys):
     key exists. Raises ValueError if a bonded old pair has no new row."""
     pos, found = match_keys(old_keys, new_keys)
     new_hist = carry_rows(old_hist, pos, found, new_keys.shape[0])
-    lost = (~found) & (old_hist[:, HIST_SIZE - 1] != 0.0)
+    lost = (~found) & (old_hist[:, H_BONDED] != 0.0)
     if lost.any():
         k = int(np.argmax(lost))
         raise ValueError(f"bonded pair key {int(old_keys[k])} dropped from the neighbour list: "

@@ -142,6 +142,40 @@ def max_displacement(x, x_ref, box, active):
     return math.sqrt(m)
 
 
+@numba.njit(cache=True, parallel=True)
+def lookahead(x, x_ref, v, accel, box, dt_p, safety):
+    """(max_i (d_i + s_i), max_i s_i): displacement d_i since the list build (``x_ref``) plus
+    the reach ``s_i = safety (|v_i| + |a_i| dt_p / 2) dt_p`` of a flight x + v t + a t^2/2,
+    t <= dt_p (the list check of :func:`turbagg.particles.contacts.cover_flight`)."""
+    tot = 0.0
+    reach = 0.0
+    for p in numba.prange(x.shape[0]):
+        d0 = x[p, 0] - x_ref[p, 0]
+        d1 = x[p, 1] - x_ref[p, 1]
+        d2 = x[p, 2] - x_ref[p, 2]
+        d0 -= box * math.floor(d0 / box + 0.5)
+        d1 -= box * math.floor(d1 / box + 0.5)
+        d2 -= box * math.floor(d2 / box + 0.5)
+        vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
+        am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
+                       + accel[p, 2] * accel[p, 2])
+        s = safety * (vm + 0.5 * am * dt_p) * dt_p
+        reach = max(reach, s)
+        tot = max(tot, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + s)
+    return tot, reach
+
+
+def lookahead_reference(x, x_ref, v, accel, box, dt_p, safety):
+    """NumPy twin of :func:`lookahead`."""
+    d = x - x_ref
+    d -= box * np.floor(d / box + 0.5)
+    s = safety * (np.sqrt((v * v).sum(axis=1))
+                  + 0.5 * np.sqrt((accel * accel).sum(axis=1)) * dt_p) * dt_p
+    if x.shape[0] == 0:
+        return 0.0, 0.0
+    return float((np.sqrt((d * d).sum(axis=1)) + s).max()), float(s.max())
+
+
 @dataclass
 class NeighborList:
     """Pair list i < j sorted by (i, j), CSR rows and transpose, reference positions.

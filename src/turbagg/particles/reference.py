@@ -6,6 +6,9 @@ import math
 
 import numpy as np
 
+from .contact.compose import (H_A, H_BONDED, H_XI_R, H_XI_S, H_XI_T, HIST_SIZE, P_E_EFF, P_SURFACE_ENERGY,
+                              PARAM_FIELDS)
+
 SIXTH_ROOT = 6.0 ** (1.0 / 3.0)
 S_MIN = 6.0 ** (-1.0 / 3.0)
 NEWTON_TOL = 1e-14
@@ -140,17 +143,19 @@ TWISTING = {
 def pair(names, contact_point, dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
     """Reference of compose.make_pair_function; names = dict axis -> model name."""
     dx, vi, vj, wi, wj = (np.asarray(a, float) for a in (dx, vi, vj, wi, wj))
-    e_eff, g_eff, gamma, mu, alpha, theta, brk = params
+    p = dict(zip(PARAM_FIELDS, params))
+    e_eff, g_eff, gamma = p["e_eff"], p["g_eff"], p["surface_energy"]
+    mu, alpha, theta, brk = p["friction"], p["alpha"], p["rolling_angle_crit"], p["break_ratio"]
     d = np.linalg.norm(dx)
     n = dx / d
     delta = ri + rj - d
     r_eff = ri * rj / (ri + rj)
     m_eff = mi * mj / (mi + mj)
     f_c, a0, delta_c = jkr_scales(r_eff, e_eff, gamma)
-    f_ne, a, bonded = NORMAL[names["normal"]](delta, r_eff, e_eff, f_c, a0, delta_c, h[7], h[8],
+    f_ne, a, bonded = NORMAL[names["normal"]](delta, r_eff, e_eff, f_c, a0, delta_c, h[H_A], h[H_BONDED],
                                               brk)
     if bonded < 0.5:
-        return np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(9)
+        return np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(HIST_SIZE)
     li, lj = (d * ri / (ri + rj), d * rj / (ri + rj)) if contact_point else (ri, rj)
     vrel = vi - vj + np.cross(li * wi + lj * wj, n)
     vn = np.dot(vrel, n)
@@ -158,19 +163,22 @@ def pair(names, contact_point, dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt
     eta_n = DAMPING[names["damping"]](a, e_eff, m_eff, alpha)
     f_crit = mu * abs(f_ne + 2.0 * f_c)
     k_t = 8.0 * g_eff * a
-    fs, xs = SLIDING[names["sliding"]](h[0:3], vs, n, k_t, eta_n, f_crit, dt)
+    fs, xs = SLIDING[names["sliding"]](h[H_XI_S:H_XI_S + 3], vs, n, k_t, eta_n, f_crit, dt)
     f = fs - (f_ne + eta_n * vn) * n
     dw = wi - wj
     xa = a / a0 if a0 > 0 else 0.0
     k_r = 4.0 * f_c * xa * np.sqrt(xa)
-    mr, xr = ROLLING[names["rolling"]](h[3:6], -r_eff * np.cross(dw, n), n, k_r, theta * r_eff,
+    mr, xr = ROLLING[names["rolling"]](h[H_XI_R:H_XI_R + 3], -r_eff * np.cross(dw, n), n, k_r, theta * r_eff,
                                        dt)
-    mt, xt = TWISTING[names["twisting"]](h[6], np.dot(dw, n), 0.5 * k_t * a * a,
+    mt, xt = TWISTING[names["twisting"]](h[H_XI_T], np.dot(dw, n), 0.5 * k_t * a * a,
                                          0.5 * eta_n * a * a, a, f_crit, dt)
     nf = np.cross(n, fs)
     ti = li * nf + mr + mt * n
     tj = lj * nf - mr - mt * n
-    return f, ti, tj, np.concatenate([xs, xr, [xt, a, bonded]])
+    row = np.zeros(HIST_SIZE)
+    row[H_XI_S:H_XI_S + 3], row[H_XI_R:H_XI_R + 3] = xs, xr
+    row[H_XI_T], row[H_A], row[H_BONDED] = xt, a, bonded
+    return f, ti, tj, row
 
 
 def contact_forces(law, x, v, omega, radius, mass, box, pi, pj, active, hist, dt):
@@ -185,7 +193,7 @@ def contact_forces(law, x, v, omega, radius, mass, box, pi, pj, active, hist, dt
             continue
         dx = x[j] - x[i]
         dx -= box * np.floor(dx / box + 0.5)
-        if hist[k, 8] == 0.0 and np.dot(dx, dx) > (radius[i] + radius[j]) ** 2:
+        if hist[k, H_BONDED] == 0.0 and np.dot(dx, dx) > (radius[i] + radius[j]) ** 2:
             continue
         f, ti, tj, hn = pair(law.names, cp, dx, v[i], v[j], omega[i], omega[j], radius[i],
                              radius[j], mass[i], mass[j], law.params, hist[k], dt)
@@ -281,5 +289,5 @@ def pair_scales(radius, pi, pj, params):
     out = np.zeros((len(pi), 4))
     for k, (i, j) in enumerate(zip(pi, pj)):
         r_eff = radius[i] * radius[j] / (radius[i] + radius[j])
-        out[k] = (r_eff, *jkr_scales(r_eff, params[0], params[2]))
+        out[k] = (r_eff, *jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY]))
     return out

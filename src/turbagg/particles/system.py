@@ -1,9 +1,8 @@
 """Pure-DEM runs: a small facade holding state, compiled law, neighbour list and history."""
 import numpy as np
 
-from .contact.compose import build_contact_law, validate_setup
+from .contact.compose import H_BONDED, build_contact_law, validate_setup
 from .contacts import get_history as _get_history, make_contact_set, set_history as _set_history
-from .integrator import advance
 from .state import OVERLAP_TOL, validate_state
 
 
@@ -22,11 +21,16 @@ class DEMSystem:
     dt, v_impact   if given, check that dt resolves the stiffest contact at impact speed v_impact
     overlap_tol    initial-overlap check (fraction of the smaller radius); None skips it, e.g.
                    when restarting from a checkpoint taken mid-collision
+    backend    the :class:`turbagg.backends.Backend` whose particle kernels advance it
+               (default: CPU)
     """
 
     def __init__(self, state, material, models=None, jkr_break="delta_c",
                  lever_arm="contact_point", skin=None, rebuild_every=0, dt=None, v_impact=None,
-                 min_substeps=20, overlap_tol=OVERLAP_TOL):
+                 min_substeps=20, overlap_tol=OVERLAP_TOL, backend=None):
+        from turbagg.backends import get_backend
+
+        self.backend = backend or get_backend("cpu")
         validate_state(state, overlap_tol=overlap_tol or 0.0,
                        check_overlaps=overlap_tol is not None)
         self.state = state
@@ -42,7 +46,7 @@ class DEMSystem:
     # -- stepping ---------------------------------------------------------------------------
     def step(self, dt, n=1, f_ext=None, m_ext=None, subset=None):
         """Advance ``n`` velocity-Verlet steps of ``dt`` (see integrator.advance)."""
-        advance(self.state, subset, n, dt, f_ext, m_ext, self.contacts)
+        self.backend.particles.advance(self.state, subset, n, dt, f_ext, m_ext, self.contacts)
         self.time += n * dt
         self.n_steps += n
 
@@ -55,7 +59,7 @@ class DEMSystem:
         return et, er
 
     def _bonded(self):
-        return self.contacts.hist[:, 8] != 0.0
+        return self.contacts.hist[:, H_BONDED] != 0.0
 
     def n_bonded(self):
         """Pairs in mechanical contact (JKR: bonded, including necking at negative overlap)."""

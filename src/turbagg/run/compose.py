@@ -10,7 +10,8 @@ coupled    fluid, particles, coupling       coupling
 =========  ===============================  ==========
 
 The order is that of start, restore, timeseries columns and checkpoint entries; a part may
-use the parts before it.
+use the parts before it. The backend (:mod:`turbagg.backends`) is chosen and its threads set
+here, once per run (``fluid.threads``, 0 = all cores, for the FFTs and every kernel).
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from turbagg.backends import Backend, get_backend
 from turbagg.config import RunConfig
 from turbagg.run.part import Part
 
@@ -32,26 +34,26 @@ class Composition:
     driver: Part
 
 
-def _fluid(cfg, checkpoint):
+def _fluid(cfg, checkpoint, backend):
     from turbagg.run.fluid import FluidPart
 
-    fluid = FluidPart(cfg, checkpoint)
+    fluid = FluidPart(cfg, checkpoint, backend)
     return Composition((fluid,), fluid)
 
 
-def _dem(cfg, checkpoint):
+def _dem(cfg, checkpoint, backend):
     from turbagg.run.particles import DEMPart
 
     dem = DEMPart(cfg)
     return Composition((dem,), dem)
 
 
-def _coupled(cfg, checkpoint):
+def _coupled(cfg, checkpoint, backend):
     from turbagg.run.coupled import CoupledPart
     from turbagg.run.fluid import FluidPart
     from turbagg.run.particles import DEMPart
 
-    fluid = FluidPart(cfg, checkpoint)
+    fluid = FluidPart(cfg, checkpoint, backend)
     dem = DEMPart(cfg, box=fluid.box)
     coupled = CoupledPart(cfg, fluid, dem)
     return Composition((fluid, dem, coupled), coupled)
@@ -61,7 +63,10 @@ def _coupled(cfg, checkpoint):
 COMPOSITIONS = {"fluid": _fluid, "dem": _dem, "coupled": _coupled}
 
 
-def compose(cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None) -> Composition:
+def compose(cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None,
+            backend: Backend | None = None) -> Composition:
     """The parts of the run ``cfg`` describes, built but neither started nor restored
-    (``checkpoint`` only lends the fluid its FFT plans)."""
-    return COMPOSITIONS[cfg.kind](cfg, checkpoint)
+    (``checkpoint`` only lends the fluid its FFT plans), on ``backend`` (default: CPU)."""
+    backend = backend or get_backend("cpu")
+    backend.set_threads(cfg.fluid.threads)
+    return COMPOSITIONS[cfg.kind](cfg, checkpoint, backend)

@@ -38,7 +38,7 @@ class FluidPart(Part):
     series = FLUID_SERIES
     writes_fields = True
 
-    def __init__(self, cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None):
+    def __init__(self, cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None, backend=None):
         from turbagg.fluid.solver import FluidSolver
 
         fc = cfg.fluid
@@ -46,6 +46,7 @@ class FluidPart(Part):
         self.solver = FluidSolver(
             fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
             k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=_wisdom(checkpoint),
+            backend=backend,
         )
         self.state = None
 

@@ -1,5 +1,6 @@
 """turbagg.particles.contact: contact sub-models, one module per axis, and their composition.
 
-Tables (config keyword -> point function): normal.NORMAL, damping.DAMPING, sliding.SLIDING,
-rolling.ROLLING, twisting.TWISTING; compose.FAMILIES maps the axis names to them.
+Tables (config keyword -> :class:`.model.Model`, the point function and its declarations):
+normal.NORMAL, damping.DAMPING, sliding.SLIDING, rolling.ROLLING, twisting.TWISTING;
+compose.FAMILIES maps the axis names to them.
 """

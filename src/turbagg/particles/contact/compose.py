@@ -19,8 +19,11 @@ conserved to round-off). ``lever_arm="radius"`` uses l = r_i, r_j as printed in 
 delta n x F_s. The same lever arms enter the slip velocity, so the sliding force does no work on a
 rigid motion.
 
-History row per pair (HIST_FIELDS): xi_s (3), xi_R (3), xi_t, contact radius a, bonded flag.
-Parameter record (PARAM_FIELDS) is a float64 array, so one compiled law serves any material.
+History row per pair (HIST_FIELDS, generated from the axes' declared slots): xi_s (3), xi_R (3),
+xi_t, contact radius a, bonded flag; the ``H_*`` constants name the slots. The parameter record
+(PARAM_FIELDS, named by the ``P_*`` constants) is a float64 array, so one compiled law serves any
+material. Which model combinations are allowed follows from what each model declares
+(:class:`.model.Model`; :func:`combination_problems`), and the config's choices are these tables.
 """
 import math
 from dataclasses import dataclass, field
@@ -30,19 +33,78 @@ import numpy as np
 
 from ..material import Material, check_collision_step, contact_scales, largest_separation_distance
 from ._vec import FASTMATH, cross, dot, norm, scale
+from . import damping, normal, rolling, sliding, twisting
 from .damping import DAMPING, tsuji_alpha
 from .normal import BREAK_RATIOS, NORMAL, jkr_scales
 from .rolling import ROLLING
 from .sliding import SLIDING
 from .twisting import TWISTING
 
+#: Axis (config key in ``[contact]``) → its table, in the order the pair law applies them.
 FAMILIES = {"normal": NORMAL, "damping": DAMPING, "sliding": SLIDING, "rolling": ROLLING,
             "twisting": TWISTING}
-HIST_FIELDS = ("xi_s_x", "xi_s_y", "xi_s_z", "xi_r_x", "xi_r_y", "xi_r_z", "xi_t", "a", "bonded")
+#: The history row: the slots of the tangential axes, then those of the normal axis.
+HIST_FIELDS = sliding.HISTORY + rolling.HISTORY + twisting.HISTORY + damping.HISTORY + normal.HISTORY
 HIST_SIZE = len(HIST_FIELDS)
+H_XI_S = HIST_FIELDS.index("xi_s_x")  # xi_s: slots H_XI_S .. H_XI_S + 2 (x, y, z)
+H_XI_S_Y = HIST_FIELDS.index("xi_s_y")
+H_XI_S_Z = HIST_FIELDS.index("xi_s_z")
+H_XI_R = HIST_FIELDS.index("xi_r_x")  # xi_R: slots H_XI_R .. H_XI_R + 2 (x, y, z)
+H_XI_R_Y = HIST_FIELDS.index("xi_r_y")
+H_XI_R_Z = HIST_FIELDS.index("xi_r_z")
+H_XI_T = HIST_FIELDS.index("xi_t")
+H_A = HIST_FIELDS.index("a")
+H_BONDED = HIST_FIELDS.index("bonded")
+#: The parameter record of a law (float64, read-only).
 PARAM_FIELDS = ("e_eff", "g_eff", "surface_energy", "friction", "alpha", "rolling_angle_crit",
                 "break_ratio")
+P_E_EFF = PARAM_FIELDS.index("e_eff")
+P_G_EFF = PARAM_FIELDS.index("g_eff")
+P_SURFACE_ENERGY = PARAM_FIELDS.index("surface_energy")
+P_FRICTION = PARAM_FIELDS.index("friction")
+P_ALPHA = PARAM_FIELDS.index("alpha")
+P_ROLLING_ANGLE_CRIT = PARAM_FIELDS.index("rolling_angle_crit")
+P_BREAK_RATIO = PARAM_FIELDS.index("break_ratio")
+#: Lever arm of the tangential force (module docstring), the ``contact.lever_arm`` choices.
 LEVER_ARMS = ("contact_point", "radius")
+
+
+def combination_problems(names: dict[str, str], surface_energy: float | None = None,
+                         energy_name: str = "surface_energy") -> list[str]:
+    """What is wrong with a choice of one model per axis, given the surface energy γ (None:
+    not known yet), as messages naming the config keys; empty when the combination is valid.
+
+    Generated from the models' declarations (:class:`.model.Model`): an adhesive normal model
+    needs γ > 0 and a non-adhesive one with a force refuses γ > 0; a model that needs adhesion
+    or a normal force needs a normal model that has it. ``energy_name`` is how the caller names
+    γ (``surface_energy``, or ``ad`` in the dimensionless form).
+    """
+    out = []
+    for axis, name in names.items():
+        if name not in FAMILIES[axis]:
+            out.append(f"unknown {axis} model {name!r}; choose one of {sorted(FAMILIES[axis])}")
+    if out:
+        return out
+    n = names["normal"]
+    nm = NORMAL[n]
+    adhesive = sorted(k for k, m in NORMAL.items() if m.adhesive)
+    plain = sorted(k for k, m in NORMAL.items() if m.force and not m.adhesive)
+    if surface_energy is not None:
+        if nm.adhesive and not surface_energy > 0:
+            out.append(f"normal = {n!r} needs {energy_name} > 0; without adhesion set normal = "
+                       f"{' or '.join(map(repr, plain))} and every model that needs adhesion to 'none'")
+        if nm.force and not nm.adhesive and surface_energy > 0:
+            out.append(f"normal = {n!r} has no adhesion but {energy_name} = {surface_energy:g} > 0; use normal = "
+                       f"{' or '.join(map(repr, adhesive))}")
+    for axis, name in names.items():
+        m = FAMILIES[axis][name]
+        why = f" ({m.reason})" if m.reason else ""
+        if m.needs_adhesion and not nm.adhesive:
+            out.append(f"{axis} = {name!r}{why} needs adhesion (normal = {' or '.join(map(repr, adhesive))}); "
+                       f"set {axis} = 'none'")
+        elif m.needs_force and not nm.force:
+            out.append(f"{axis} = {name!r} needs a normal force; normal = {n!r} allows only 'none' here")
+    return out
 
 
 def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_fn, contact_point):
@@ -56,11 +118,12 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
     def pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params, h, dt):
         """As ``pair`` with r_eff = r_i r_j/(r_i + r_j) and the JKR scales (F_c, a0, delta_c)
         of :func:`.normal.jkr_scales` given."""
-        e_eff = params[0]
-        g_eff = params[1]
+        e_eff = params[P_E_EFF]
+        g_eff = params[P_G_EFF]
         d = norm(dx)
         delta = ri + rj - d
-        f_ne, a, bonded = normal_fn(delta, r_eff, e_eff, f_c, a0, delta_c, h[7], h[8], params[6])
+        f_ne, a, bonded = normal_fn(delta, r_eff, e_eff, f_c, a0, delta_c, h[H_A], h[H_BONDED],
+                                    params[P_BREAK_RATIO])
         z = (0.0, 0.0, 0.0)
         if bonded < 0.5:
             return z, z, z, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -77,25 +140,26 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
         vrel = (vi[0] - vj[0] + c[0], vi[1] - vj[1] + c[1], vi[2] - vj[2] + c[2])
         vn = dot(vrel, n)
         vs = (vrel[0] - vn * n[0], vrel[1] - vn * n[1], vrel[2] - vn * n[2])
-        eta_n = damping_fn(a, e_eff, m_eff, params[4])
+        eta_n = damping_fn(a, e_eff, m_eff, params[P_ALPHA])
         fn = f_ne + eta_n * vn
-        f_crit = params[3] * abs(f_ne + 2.0 * f_c)
+        f_crit = params[P_FRICTION] * abs(f_ne + 2.0 * f_c)
         k_t = 8.0 * g_eff * a
-        fs, xs = sliding_fn((h[0], h[1], h[2]), vs, n, k_t, eta_n, f_crit, dt)
+        fs, xs = sliding_fn((h[H_XI_S], h[H_XI_S_Y], h[H_XI_S_Z]), vs, n, k_t, eta_n, f_crit, dt)
         f = (fs[0] - fn * n[0], fs[1] - fn * n[1], fs[2] - fn * n[2])
         nf = cross(n, fs)
         dw = (wi[0] - wj[0], wi[1] - wj[1], wi[2] - wj[2])
         vl = scale(-r_eff, cross(dw, n))
         xa = a / a0 if a0 > 0.0 else 0.0
         k_r = 4.0 * f_c * xa * math.sqrt(xa)
-        mr, xr = rolling_fn((h[3], h[4], h[5]), vl, n, k_r, params[5] * r_eff, dt)
-        mt, xt = twisting_fn(h[6], dot(dw, n), 0.5 * k_t * a * a, 0.5 * eta_n * a * a, a,
+        mr, xr = rolling_fn((h[H_XI_R], h[H_XI_R_Y], h[H_XI_R_Z]), vl, n, k_r,
+                            params[P_ROLLING_ANGLE_CRIT] * r_eff, dt)
+        mt, xt = twisting_fn(h[H_XI_T], dot(dw, n), 0.5 * k_t * a * a, 0.5 * eta_n * a * a, a,
                              f_crit, dt)
         ti = (li * nf[0] + mr[0] + mt * n[0], li * nf[1] + mr[1] + mt * n[1],
               li * nf[2] + mr[2] + mt * n[2])
         tj = (lj * nf[0] - mr[0] - mt * n[0], lj * nf[1] - mr[1] - mt * n[1],
               lj * nf[2] - mr[2] - mt * n[2])
-        return f, ti, tj, (xs[0], xs[1], xs[2], xr[0], xr[1], xr[2], xt, a, bonded)
+        return f, ti, tj, (xs[0], xs[1], xs[2], xr[0], xr[1], xr[2], xt, a, bonded)  # HIST_FIELDS order
 
     @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
     def pair(dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
@@ -103,7 +167,7 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
         parameter record, incoming history 9-tuple, step dt. Returns (force on i, torque on i,
         torque on j, new history 9-tuple)."""
         r_eff = ri * rj / (ri + rj)
-        f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+        f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
         return pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params,
                            h, dt)
 
@@ -119,7 +183,7 @@ def pair_scales(radius, pi, pj, params, out):
         ri = radius[pi[k]]
         rj = radius[pj[k]]
         r_eff = ri * rj / (ri + rj)
-        f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+        f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
         out[k, 0] = r_eff
         out[k, 1] = f_c
         out[k, 2] = a0
@@ -159,7 +223,7 @@ def make_pair_loop(pair_scaled, cached):
         ri = radius[i]
         rj = radius[j]
         rr = ri + rj
-        if hist[k, 8] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
+        if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
             return
         if cached:
             r_eff = scales[k, 0]
@@ -168,9 +232,9 @@ def make_pair_loop(pair_scaled, cached):
             delta_c = scales[k, 3]
         else:
             r_eff = ri * rj / (ri + rj)
-            f_c, a0, delta_c = jkr_scales(r_eff, params[0], params[2])
+            f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
         h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
-             hist[k, 6], hist[k, 7], hist[k, 8])
+             hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
         f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
                                     (v[j, 0], v[j, 1], v[j, 2]),
                                     (omega[i, 0], omega[i, 1], omega[i, 2]),
@@ -181,7 +245,7 @@ def make_pair_loop(pair_scaled, cached):
             f_out[k, c] = f[c]
             ti_out[k, c] = ti[c]
             tj_out[k, c] = tj[c]
-        for c in range(9):
+        for c in range(HIST_SIZE):
             hist[k, c] = hn[c]
 
     if cached:
@@ -305,39 +369,28 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
     adhesion, tangential models without a normal force)."""
     names = {"normal": normal, "damping": damping, "sliding": sliding, "rolling": rolling,
              "twisting": twisting}
-    for axis, name in names.items():
-        if name not in FAMILIES[axis]:
-            raise ValueError(f"unknown {axis} model {name!r}; choose one of "
-                             f"{sorted(FAMILIES[axis])}")
+    if not isinstance(material, Material):
+        raise TypeError("material must be a turbagg.particles.material.Material")
     if jkr_break not in BREAK_RATIOS:
         raise ValueError(f"unknown jkr_break {jkr_break!r}; choose one of {sorted(BREAK_RATIOS)}")
     if lever_arm not in LEVER_ARMS:
         raise ValueError(f"unknown lever_arm {lever_arm!r}; choose one of {list(LEVER_ARMS)}")
-    if not isinstance(material, Material):
-        raise TypeError("material must be a turbagg.particles.material.Material")
-    if normal == "jkr" and material.surface_energy <= 0:
-        raise ValueError("normal = 'jkr' needs surface_energy > 0 (use normal = 'hertz' for "
-                         "gamma = 0)")
-    if normal == "hertz" and material.surface_energy > 0:
-        raise ValueError("normal = 'hertz' ignores surface_energy > 0; use normal = 'jkr'")
-    if rolling != "none" and normal != "jkr":
-        raise ValueError("rolling resistance k_R = 4 F_c (a/a0)^(3/2) needs adhesion "
-                         "(normal = 'jkr'); set rolling = 'none'")
-    if normal == "none" and (sliding, rolling, twisting) != ("none",) * 3:
-        raise ValueError("tangential models need a normal force; normal = 'none' allows only "
-                         "'none' elsewhere")
+    problems = combination_problems(names, material.surface_energy)
+    if problems:
+        raise ValueError("; ".join(problems))
     key = (normal, damping, sliding, rolling, twisting, lever_arm == "contact_point")
     if key not in _CACHE:
-        pair, pair_scaled = make_pair_function(NORMAL[normal], DAMPING[damping],
-                                               SLIDING[sliding], ROLLING[rolling],
-                                               TWISTING[twisting], key[-1])
+        pair, pair_scaled = make_pair_function(NORMAL[normal].fn, DAMPING[damping].fn,
+                                               SLIDING[sliding].fn, ROLLING[rolling].fn,
+                                               TWISTING[twisting].fn, key[-1])
         _CACHE[key] = (pair, make_pair_loop(pair_scaled, False),
                        make_pair_loop(pair_scaled, True))
     pair, loop, loop_cached = _CACHE[key]
     alpha = tsuji_alpha(material.restitution)
-    params = np.array([material.e_eff, material.g_eff, material.surface_energy,
-                       material.friction, alpha, material.rolling_angle_crit,
-                       BREAK_RATIOS[jkr_break]], dtype=np.float64)
+    values = {"e_eff": material.e_eff, "g_eff": material.g_eff, "surface_energy": material.surface_energy,
+              "friction": material.friction, "alpha": alpha, "rolling_angle_crit": material.rolling_angle_crit,
+              "break_ratio": BREAK_RATIOS[jkr_break]}
+    params = np.array([values[k] for k in PARAM_FIELDS], dtype=np.float64)
     params.setflags(write=False)
     return ContactLaw(normal, damping, sliding, rolling, twisting, jkr_break, lever_arm,
                       material, params, pair, loop, loop_cached, key)

@@ -1,4 +1,4 @@
-"""Normal damping models: table ``DAMPING = {name: function}``.
+"""Normal damping models: table ``DAMPING = {name: Model}`` (:mod:`.model`).
 
 Signature: ``damping(a, e_eff, m_eff, alpha) -> eta_n`` (normal damping coefficient, mass/time).
 The damping force on i is -eta_n (v_rel . n) n; the sliding and twisting dashpots reuse eta_n
@@ -9,6 +9,7 @@ import math
 import numba
 
 from ._vec import FASTMATH
+from .model import Model
 
 
 def tsuji_alpha(restitution):
@@ -37,4 +38,6 @@ def tsuji(a, e_eff, m_eff, alpha):
     return alpha * math.sqrt(2.0 * m_eff * (4.0 / 3.0) * e_eff * a)
 
 
-DAMPING = {"none": none, "tsuji": tsuji}
+#: History slots of the damping axis (none: it is instantaneous).
+HISTORY = ()
+DAMPING = {"none": Model(none), "tsuji": Model(tsuji, params=("e_eff", "alpha"))}

@@ -1,4 +1,4 @@
-"""Normal elastic(-adhesive) force models: table ``NORMAL = {name: function}``.
+"""Normal elastic(-adhesive) force models: table ``NORMAL = {name: Model}`` (:mod:`.model`).
 
 Every entry has the same signature::
 
@@ -21,6 +21,7 @@ import numba
 import numpy as np
 
 from ._vec import FASTMATH
+from .model import Model
 
 SIXTH_ROOT = 6.0 ** (1.0 / 3.0)  # 6^(1/3) of eq. 10
 S_MIN = 6.0 ** (-1.0 / 3.0)  # s = (a/a0)^(1/2) at delta = -delta_c: lower end of the stable branch
@@ -124,4 +125,10 @@ def jkr(delta, r_eff, e_eff, f_c, a0, delta_c, a_prev, bonded_prev, break_ratio)
     return f_ne, x * a0, 1.0
 
 
-NORMAL = {"none": none, "hertz": hertz, "jkr": jkr}
+#: History slots of the normal axis: contact radius a and the bonded flag.
+HISTORY = ("a", "bonded")
+NORMAL = {
+    "none": Model(none, force=False),
+    "hertz": Model(hertz, params=("e_eff",)),
+    "jkr": Model(jkr, params=("e_eff", "surface_energy", "break_ratio"), adhesive=True),
+}

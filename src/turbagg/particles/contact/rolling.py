@@ -1,4 +1,4 @@
-"""Rolling resistance models: table ``ROLLING = {name: function}``.
+"""Rolling resistance models: table ``ROLLING = {name: Model}`` (:mod:`.model`).
 
 Signature::
 
@@ -15,6 +15,7 @@ import math
 import numba
 
 from ._vec import FASTMATH, cross, dot, scale, to_tangent_plane
+from .model import Model
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
@@ -45,4 +46,8 @@ def marshall(xi, v_l, n, k_r, xi_crit, dt):
     return scale(-k_r, cross(x, n)), x
 
 
-ROLLING = {"none": none, "marshall": marshall}
+#: History slots of the rolling axis: the rolling displacement xi_R.
+HISTORY = ("xi_r_x", "xi_r_y", "xi_r_z")
+ROLLING = {"none": Model(none),
+           "marshall": Model(marshall, params=("rolling_angle_crit",), needs_force=True, needs_adhesion=True,
+                             reason="rolling resistance k_R = 4 F_c (a/a0)^(3/2)")}

@@ -1,4 +1,4 @@
-"""Sliding resistance models: table ``SLIDING = {name: function}``.
+"""Sliding resistance models: table ``SLIDING = {name: Model}`` (:mod:`.model`).
 
 Signature::
 
@@ -16,6 +16,7 @@ import math
 import numba
 
 from ._vec import FASTMATH, dot, scale, to_tangent_plane
+from .model import Model
 
 ZERO3 = (0.0, 0.0, 0.0)
 
@@ -60,4 +61,7 @@ def marshall(xi, v_s, n, k_t, eta_t, f_crit, dt):
     return f, x
 
 
-SLIDING = {"none": none, "marshall": marshall}
+#: History slots of the sliding axis: the spring displacement xi_s.
+HISTORY = ("xi_s_x", "xi_s_y", "xi_s_z")
+SLIDING = {"none": Model(none),
+           "marshall": Model(marshall, params=("g_eff", "friction"), needs_force=True)}

@@ -1,4 +1,4 @@
-"""Twisting resistance models: table ``TWISTING = {name: function}``.
+"""Twisting resistance models: table ``TWISTING = {name: Model}`` (:mod:`.model`).
 
 Signature::
 
@@ -15,6 +15,7 @@ import math
 import numba
 
 from ._vec import FASTMATH
+from .model import Model
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
@@ -59,4 +60,8 @@ def marshall_mindlin(xi_t, omega_t, k_q, eta_q, a, f_crit, dt):
     return _spring_dashpot(xi_t, omega_t, k_q, eta_q, 3.0 * math.pi * a * f_crit / 16.0, dt)
 
 
-TWISTING = {"none": none, "marshall": marshall, "marshall_mindlin": marshall_mindlin}
+#: History slots of the twisting axis: the twist angle xi_t.
+HISTORY = ("xi_t",)
+TWISTING = {"none": Model(none),
+            "marshall": Model(marshall, params=("g_eff", "friction"), needs_force=True),
+            "marshall_mindlin": Model(marshall_mindlin, params=("g_eff", "friction"), needs_force=True)}
