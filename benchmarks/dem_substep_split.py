@@ -22,6 +22,7 @@ from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.run.particles import contact_models, material_from_config
 from turbagg.particles.integrator import advance, gather_kick_drift
 from turbagg.particles.material import stiffest_pair_scales
+from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
 from turbagg.particles.system import DEMSystem
 
 
@@ -48,16 +49,15 @@ def main():
     advance(s, None, 5, dt, None, None, cs)
     nl = cs.nlist
     act = np.ones(s.n, np.uint8)
-    mass, inv_m, inv_i, z = s.mass, 1.0 / s.mass, 1.0 / s.inertia, np.zeros((0, 3))
+    b = bodies(s, s.mass, 1.0 / s.mass, 1.0 / s.inertia)
+    no_loads = Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
 
     def pair_loop():
-        cs.law.pair_loop_cached(s.x, s.v, s.omega, s.radius, mass, s.box, nl.pi, nl.pj, act, cs.law.params,
-                                cs.hist, 0.0, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.scales)
+        cs.law.pair_loop_cached(b, s.box, pair_list(nl), act, pair_arrays(cs), 0.0)
 
     def gather():
-        gather_kick_drift(nl.row_ptr, nl.col_ptr, nl.col_pair, act, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.force,
-                          cs.torque, s.x.copy(), s.v.copy(), s.omega.copy(), s.image.copy(), nl.x_ref, z, z, False,
-                          inv_m, inv_i, dt, s.box, True, False)
+        copy = b._replace(x=s.x.copy(), v=s.v.copy(), omega=s.omega.copy(), image=s.image.copy())
+        gather_kick_drift(pair_list(nl), pair_arrays(cs), copy, no_loads, act, dt, s.box, True, False)
 
     print(f"threads {numba.get_num_threads()}: {s.n} particles, {nl.n_pairs} listed pairs, "
           f"{dem.n_bonded()} bonded contacts")
@@ -73,9 +73,10 @@ def main():
         c, st = d.contacts, d.state  # the same agglomerates: overlapping pairs bond at the first step
         advance(st, None, 3, dt, None, None, c)
 
+        bt = bodies(st, st.mass, 1.0 / st.mass, 1.0 / st.inertia)
+
         def loop():
-            c.law.pair_loop_cached(st.x, st.v, st.omega, st.radius, st.mass, st.box, c.nlist.pi, c.nlist.pj,
-                                   act, c.law.params, c.hist, dt, c.f_pair, c.ti_pair, c.tj_pair, c.scales)
+            c.law.pair_loop_cached(bt, st.box, pair_list(c.nlist), act, pair_arrays(c), dt)
         label = "full law" if not drop else "without " + ", ".join(drop)
         print(f"pair loop, {label}: {median_ms(loop, 20):.2f} ms ({d.n_bonded()} bonded)")
 

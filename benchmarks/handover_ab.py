@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper
 from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.particles.material import stiffest_pair_scales
 from turbagg.run.fluid import FluidPart
+from turbagg.run.coupled import coupling_settings
 from turbagg.run.particles import DEMPart, dem_system, material_from_config
 
 SCHEMES = ("count", "join")
@@ -31,11 +33,7 @@ SCHEMES = ("count", "join")
 
 def _stepper(cfg, solver, state, handover):
     dem = dem_system(cfg, state.copy())
-    c = cfg.coupling
-    return CoupledStepper(solver, dem, mode="two-way", particle_substeps=cfg.time.particle_substeps,
-                          collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
-                          kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
-                          phi_radius_factor=c.phi_radius, phi_update=c.phi_update, handover=handover)
+    return CoupledStepper(solver, dem, replace(coupling_settings(cfg), mode="two-way", handover=handover))
 
 
 def main(argv=None):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from turbagg.analysis import InsufficientDataError, analyze_snapshot, fit_binned_volume_fraction
+from turbagg.analysis import AnalysisOptions, InsufficientDataError, analyze_snapshot, fit_binned_volume_fraction
 
 L = 2 * np.pi
 R_P = 0.02
@@ -67,7 +67,7 @@ def test_binned_slope_is_the_fit_on_the_bin_means():
 def test_binned_fit_uses_the_agglomerates_of_the_d_f_fit():
     rng = np.random.default_rng(8)
     x, c, truth = branched(rng, list(range(2, 80, 3)))
-    res = analyze_snapshot(x, R_P, c, L, fit_n_min=20)
+    res = analyze_snapshot(x, R_P, c, L, options=AnalysisOptions(fit_n_min=20))
     sizes = np.array([len(t) for t in truth])
     r = np.array([np.sqrt(np.mean(np.sum((t - t.mean(axis=0)) ** 2, axis=1))) / R_P for t in truth])
     keep = sizes >= 20

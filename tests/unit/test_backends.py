@@ -30,6 +30,7 @@ def test_fluid_and_particles_must_share_a_backend():
     from types import SimpleNamespace
 
     from turbagg.backends import Backend, cpu
+    from turbagg.coupling.settings import CouplingSettings
     from turbagg.coupling.stepper import CoupledStepper
     from turbagg.fluid.solver import FluidSolver
     from turbagg.particles.initial import lattice
@@ -42,7 +43,7 @@ def test_fluid_and_particles_must_share_a_backend():
     solver = FluidSolver(16, 0.01, 0.005, threads=1, backend=other)
     dem = DEMSystem(lattice(2, 2 * np.pi, 0.05, 10.0), Material(young_modulus=1e6, surface_energy=0.2))
     with pytest.raises(ValueError, match="same one"):
-        CoupledStepper(solver, dem, mode="one-way")
+        CoupledStepper(solver, dem, CouplingSettings(mode="one-way"))
 
 
 def test_a_run_sets_the_kernel_threads_once(tmp_path):

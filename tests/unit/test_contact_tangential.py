@@ -11,6 +11,7 @@ from turbagg.particles.contact.damping import tsuji
 from turbagg.particles.contact import sliding, twisting
 from turbagg.particles.contact.normal import jkr_scales
 from turbagg.particles.material import Material
+from turbagg.particles.records import Bodies, PairArrays, PairList
 
 RAD = 0.02
 SIGMA = 0.3
@@ -201,6 +202,19 @@ FULL = dict(normal="jkr", damping="tsuji", sliding="marshall", rolling="marshall
             twisting="marshall")
 
 
+def _one_pair(lw, x, v, w, radius, mass, box, hist):
+    """The law's pair loop and gather on the one pair (0, 1) of two particles, with a 1e-5
+    step; returns its PairArrays (pair results, gathered force and torque, updated hist)."""
+    b = Bodies(x, v, w, np.zeros((2, 3), np.int64), radius, mass, 1.0 / mass, 1.0 / mass)
+    pl = PairList(np.array([0]), np.array([1]), np.array([0, 1, 1]), np.array([0, 0, 1]), np.array([0]), x.copy())
+    pa = PairArrays(lw.params, hist, np.empty((0, 4)), *(np.zeros((1, 3)) for _ in range(3)),
+                    np.zeros((2, 3)), np.zeros((2, 3)))
+    both = np.ones(2, np.uint8)
+    lw.pair_loop(b, box, pl, both, pa, 1e-5)
+    compose.gather(pl, pa, both)
+    return pa
+
+
 @pytest.mark.parametrize("lever", compose.LEVER_ARMS)
 def test_third_law_and_torque_balance(lever):
     """Force: F_j = -F_i (by construction of the gather). Torque: about the contact point
@@ -213,14 +227,8 @@ def test_third_law_and_torque_balance(lever):
         dx, vi, vj, wi, wj, ri, rj, mi, mj, h = _random_pair(rng)
         x = np.array([[0.5, 0.5, 0.5], np.add((0.5, 0.5, 0.5), dx)])
         st = dict(v=np.array([vi, vj]), w=np.array([wi, wj]))
-        hist = np.array([h])
-        fp, tip, tjp = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
-        lw.pair_loop(x, st["v"], st["w"], np.array([ri, rj]), np.array([mi, mj]), 1.0,
-                     np.array([0]), np.array([1]), np.ones(2, np.uint8), lw.params, hist, 1e-5,
-                     fp, tip, tjp)
-        force, torque = np.zeros((2, 3)), np.zeros((2, 3))
-        compose.gather(np.array([0, 1, 1]), np.array([0, 0, 1]), np.array([0]),
-                       np.ones(2, np.uint8), fp, tip, tjp, force, torque)
+        pa = _one_pair(lw, x, st["v"], st["w"], np.array([ri, rj]), np.array([mi, mj]), 1.0, np.array([h]))
+        force, torque = pa.force, pa.torque
         np.testing.assert_array_equal(force[0], -force[1])
         lz = np.cross(x[0], force[0]) + np.cross(x[1], force[1]) + torque[0] + torque[1]
         scale = np.abs(np.cross(x[0], force[0])).max() + np.abs(torque).max()
@@ -303,12 +311,9 @@ def test_periodic_image_gives_same_forces():
         xi = np.array([shift, 0.15, 0.15])
         xj = xi + dx
         x = np.mod(np.array([xi, xj]), box)
-        hist = np.array([h])
-        fp, tip, tjp = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
-        lw.pair_loop(x, np.array([vi, vj]), np.array([wi, wj]), np.array([ri, rj]),
-                     np.array([mi, mj]), box, np.array([0]), np.array([1]),
-                     np.ones(2, np.uint8), lw.params, hist, 1e-5, fp, tip, tjp)
-        out.append((fp.copy(), tip.copy(), tjp.copy(), hist.copy()))
+        pa = _one_pair(lw, x, np.array([vi, vj]), np.array([wi, wj]), np.array([ri, rj]), np.array([mi, mj]),
+                       box, np.array([h]))
+        out.append((pa.f_pair, pa.ti_pair, pa.tj_pair, pa.hist))
     for a, b in zip(*out):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-15)
 
@@ -338,8 +343,7 @@ def test_composed_law_matches_reference(models):
         for _ in range(40):
             args = _random_pair(rng, overlap_scale=30.0 if models["normal"] != "jkr" else 1.0)
             got = lw.pair(*args[:-1], lw.params, args[-1], 1e-5)
-            exp = ref.pair(lw.names, lever == "contact_point", *args[:-1], lw.params,
-                           np.array(args[-1]), 1e-5)
+            exp = ref.pair(lw, *args[:-1], np.array(args[-1]), 1e-5)
             for g, e in zip(got, exp):
                 np.testing.assert_allclose(g, e, rtol=1e-10, atol=1e-14 * (np.abs(e).max()
                                                                            + 1e-300))

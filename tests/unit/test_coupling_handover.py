@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+from turbagg.coupling.settings import CouplingSettings
 from turbagg.coupling.stepper import CoupledStepper
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver
@@ -23,6 +24,7 @@ from turbagg.particles import boundary
 from turbagg.particles.handover import advance_split
 from turbagg.particles.integrator import advance
 from turbagg.particles.material import Material
+from turbagg.particles.records import Bodies, Loads, PairList
 from turbagg.particles.state import ParticleState
 from turbagg.particles.system import DEMSystem
 
@@ -55,8 +57,9 @@ def _coupled(substepping="adaptive", handover="join", steps=20):
     solver = FluidSolver(16, 0.01, 0.005, threads=1)
     fs = solver.make_state(initial.random_field(solver.grid, 3, 0.02, 3.0))
     ps = _cradles()
-    st = CoupledStepper(solver, DEMSystem(ps, ADHESIVE), mode="two-way", particle_substeps=10,
-                        collision_substeps=40, substepping=substepping, handover=handover)
+    settings = CouplingSettings(mode="two-way", particle_substeps=10, collision_substeps=40, substepping=substepping,
+                                handover=handover)
+    st = CoupledStepper(solver, DEMSystem(ps, ADHESIVE), settings)
     scale = float((ps.mass * np.linalg.norm(ps.v, axis=1)).sum())
     p0 = _momentum(fs, ps)
     totals = {}
@@ -164,13 +167,16 @@ def test_boundary_kernels_match_numpy_twins():
     a, b = active[pi] != 0, active[pj] != 0
     np.testing.assert_array_equal(inner[:ni], np.flatnonzero(a & b))
     np.testing.assert_array_equal(bnd[:nb], np.flatnonzero(a != b))
+    none = np.empty(0, np.int64)
+    pl = PairList(pi, pj, none, none, none, x)  # the watch reads only the pairs
+    b = Bodies(x, v, v, np.zeros((n, 3), np.int64), radius, 1.0 / inv_m, inv_m, inv_m)
+    ld = Loads(f_ext, f_ext, True)
     for obstacles in (True, False):
         for t in (0.0, 0.01, 0.03):
             touched = np.zeros(n, np.uint8)
-            got = boundary.held_partner_hits(bnd[:nb], pi, pj, active, x, v, f_ext, inv_m, True,
-                                             radius, 1.0, t, obstacles, touched)
-            ref_touched, held, flight = boundary.held_partner_hits_reference(
-                bnd[:nb], pi, pj, active, x, v, f_ext, inv_m, radius, 1.0, t, obstacles)
+            got = boundary.held_partner_hits(bnd[:nb], pl, active, b, ld, 1.0, t, obstacles, touched)
+            ref_touched, held, flight = boundary.held_partner_hits_reference(bnd[:nb], pl, active, b, ld, 1.0, t,
+                                                                             obstacles)
             assert got == (held, flight) and flight > 0
             assert (held > 0) == obstacles
             np.testing.assert_array_equal(touched, ref_touched)

@@ -155,7 +155,7 @@ def test_fluid_forces_match_reference(switches):
     d = rng.uniform(0.01, 0.1, m)
     phi = rng.uniform(0.0, 0.6, m)
     phi[:10] = 0.0
-    args = (u, w, v, om, d, phi, 0.001, 1.3) + switches
+    args = (u, w, v, om, d, phi, (0.001, 1.3) + switches)
     f_nb, m_nb = np.empty((m, 3)), np.empty((m, 3))
     f_np, m_np = np.empty((m, 3)), np.empty((m, 3))
     forces.fluid_forces_kernel(*args, f_nb, m_nb)

@@ -11,6 +11,7 @@ import pytest
 
 from turbagg.coupling import mts
 from turbagg.coupling.interpolation import interpolate, velocity_vorticity_fields
+from turbagg.coupling.settings import CouplingSettings
 from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper, check_particle_size
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver, FluidState
@@ -71,8 +72,8 @@ def test_two_way_momentum_conserved(power):
     solver = _solver(power=power)
     fs = _fluid(solver)
     ps = _particles(vstd=0.3, vmean=(0.2, -0.1, 0.05))
-    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=4,
-                        collision_substeps=10)
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="two-way", particle_substeps=4,
+                                                           collision_substeps=10))
     pf0, pp0 = _momentum(fs, ps)
     total0 = pf0 + pp0
     scale = float((ps.mass * np.linalg.norm(ps.v, axis=1)).sum())  # stricter than |total0|
@@ -98,8 +99,8 @@ def test_one_way_fluid_bit_for_bit():
     solver = _solver(power=0.05)
     fs = _fluid(solver)
     ref = fs.copy()
-    st = CoupledStepper(solver, _dem(_particles(vstd=0.3)), mode="one-way",
-                        particle_substeps=4, collision_substeps=10)
+    settings = CouplingSettings(mode="one-way", particle_substeps=4, collision_substeps=10)
+    st = CoupledStepper(solver, _dem(_particles(vstd=0.3)), settings)
     for _ in range(10):
         st.step(fs)
         solver.step(ref)
@@ -118,7 +119,7 @@ def test_stokes_relaxation_time_constant():
     fs = solver.make_state(u_hat)
     ps = ParticleState(np.array([[1.0, 2.0, 3.0]]), np.zeros((1, 3)), np.zeros((1, 3)),
                        RAD, RHO, L)
-    st = CoupledStepper(solver, _dem(ps), mode="one-way", lift=False, drag_crowding=False)
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="one-way", lift=False, drag_crowding=False))
     tau_p = RHO * (2 * RAD) ** 2 / (18 * 0.001)
     checked = 0
     for k in range(1, 81):
@@ -138,7 +139,7 @@ def test_initial_velocity_and_spin_from_fluid():
     solver = _solver()
     fs = solver.make_state(initial.abc(solver.grid, A=0.5, B=0.3, C=0.2))
     ps = _particles(vstd=1.0)
-    st = CoupledStepper(solver, _dem(ps), mode="one-way")
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="one-way"))
     st.init_particles_from_fluid(fs)
     fields = velocity_vorticity_fields(fs.u_hat, solver.fft.backward)
     ref = interpolate(fields, ps.x, "lagrange4")
@@ -155,8 +156,8 @@ def test_initial_velocity_and_spin_from_fluid():
 def _fraction(ps, steps=3):
     solver = _solver()
     fs = _fluid(solver, energy=0.01)
-    st = CoupledStepper(solver, _dem(ps), mode="one-way", particle_substeps=4,
-                        collision_substeps=10)
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="one-way", particle_substeps=4,
+                                                           collision_substeps=10))
     st.init_particles_from_fluid(fs)
     return [st.step(fs)["substepped_fraction"] for _ in range(steps)]
 
@@ -224,7 +225,7 @@ def test_fields_match_velocity_vorticity_fields(dtype, threads, dealias):
     threads) equal the primitive's fields of the retained modes."""
     solver = FluidSolver(N, 0.01, 0.005, dtype=dtype, threads=threads, dealias=dealias)
     fs = _fluid(solver)
-    st = CoupledStepper(solver, _dem(_particles()), mode="two-way")
+    st = CoupledStepper(solver, _dem(_particles()), CouplingSettings(mode="two-way"))
     ref = velocity_vorticity_fields(fs.u_hat, solver.fft.backward)
     tol = (1e-14 if dtype == "float64" else 1e-5) * np.abs(ref).max()
     st._build_fields(fs)
@@ -266,7 +267,7 @@ def test_particle_fields_of_a_shear_flow():
     u[0] = amp * np.sin(g)[None, :, None]
     fs = solver.make_state(np.stack([solver.fft.forward(c) for c in u]))
     ps = _particles(vstd=0.1)
-    st = CoupledStepper(solver, _dem(ps), mode="one-way")
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="one-way"))
     out = st.particle_fields(fs)
     m = ps.n
     assert out["u_fluid"].shape == (m, 3) and out["vorticity_fluid"].shape == (m, 3)
@@ -290,7 +291,7 @@ def test_restart_bit_for_bit():
     fs = _fluid(solver)
     ps = _particles(vstd=0.3, clusters=4)
     dem = _dem(ps)
-    st = CoupledStepper(solver, dem, **kw)
+    st = CoupledStepper(solver, dem, CouplingSettings(**kw))
     st.init_particles_from_fluid(fs)
     for _ in range(4):
         st.step(fs)
@@ -298,7 +299,7 @@ def test_restart_bit_for_bit():
     solver2 = _solver(power=0.05)
     dem2 = _dem(ps2, overlap_tol=None)
     dem2.set_history(hist)
-    st2 = CoupledStepper(solver2, dem2, **kw)
+    st2 = CoupledStepper(solver2, dem2, CouplingSettings(**kw))
     for _ in range(4):
         a, b = st.step(fs), st2.step(fs2)
         assert a["substepped_fraction"] == b["substepped_fraction"] > 0
@@ -319,8 +320,8 @@ def test_restart_bit_for_bit():
 def test_step_allocates_no_grid_sized_array():
     solver = FluidSolver(32, 0.01, 0.005, threads=1)
     fs = solver.make_state(initial.random_field(solver.grid, 3, 0.1, 3.0))
-    st = CoupledStepper(solver, _dem(_particles(n_side=4, clusters=1)), mode="two-way",
-                        particle_substeps=2, collision_substeps=4)
+    settings = CouplingSettings(mode="two-way", particle_substeps=2, collision_substeps=4)
+    st = CoupledStepper(solver, _dem(_particles(n_side=4, clusters=1)), settings)
     st.step(fs)  # warm-up: compilation, the solver's AB2 history
     grid_bytes = 32 ** 3 * 8
     tracemalloc.start()
@@ -345,8 +346,8 @@ def test_step_statistics_against_their_definitions():
     solver = _solver()
     fs = _fluid(solver)
     ps = _particles()
-    st = CoupledStepper(solver, _dem(ps), mode="two-way", particle_substeps=1,
-                        collision_substeps=4, lift=False, drag_crowding=False)
+    st = CoupledStepper(solver, _dem(ps), CouplingSettings(mode="two-way", particle_substeps=1,
+                                                           collision_substeps=4, lift=False, drag_crowding=False))
     fields = velocity_vorticity_fields(fs.u_hat, solver.fft.backward)
     u = interpolate(fields, ps.x, "lagrange4")[:, :3]
     drag = 3.0 * math.pi * solver.nu * 2.0 * RAD * u  # rho_f = 1: mu = nu
@@ -383,14 +384,14 @@ def test_check_particle_size_warns_naming_the_key():
 ])
 def test_bad_arguments_raise(kw, match):
     with pytest.raises(ValueError, match=match):
-        CoupledStepper(_solver(), _dem(_particles(n_side=2, clusters=0)), **kw)
+        CoupledStepper(_solver(), _dem(_particles(n_side=2, clusters=0)), CouplingSettings(**kw))
 
 
 def test_box_must_be_the_fluid_box():
     x = np.array([[0.5, 0.5, 0.5]])
     ps = ParticleState(x, np.zeros((1, 3)), np.zeros((1, 3)), RAD, RHO, 1.0)
     with pytest.raises(ValueError, match="2 pi"):
-        CoupledStepper(_solver(), _dem(ps), mode="one-way")
+        CoupledStepper(_solver(), _dem(ps), CouplingSettings(mode="one-way"))
 
 
 # --- local volume fraction held over a fluid step ----------------------------------------------
@@ -417,8 +418,8 @@ def _run_phi(phi_update, n_p, steps=3):
     solver = FluidSolver(N, 0.01, 0.005, k_f=3.0, threads=1, backend=backend)
     fluid = _fluid(solver)
     ps = _particles(n_side=4, clusters=3, vstd=0.05)
-    st = CoupledStepper(solver, _dem(ps, backend=backend), mode="two-way", particle_substeps=n_p,
-                        collision_substeps=4, phi_update=phi_update)
+    settings = CouplingSettings(mode="two-way", particle_substeps=n_p, collision_substeps=4, phi_update=phi_update)
+    st = CoupledStepper(solver, _dem(ps, backend=backend), settings)
     st.init_particles_from_fluid(fluid)
     for _ in range(steps):
         st.step(fluid)

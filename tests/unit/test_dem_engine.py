@@ -11,7 +11,8 @@ from turbagg.particles import reference as ref
 from turbagg.particles.contacts import (cover_flight, evaluate, evaluated, get_history, listed_pairs, rebuild,
                                        set_history)
 from turbagg.particles.history import merge_history
-from turbagg.particles.integrator import active_mask, advance, free_flight, kick, kick_drift
+from turbagg.particles.integrator import active_mask, advance, free_flight
+from turbagg.particles.records import Bodies, Loads, bodies, pair_arrays, pair_list
 from turbagg.particles.material import Material, contact_scales
 from turbagg.particles.neighbors import build_neighbor_list
 from turbagg.particles.state import ParticleState
@@ -77,34 +78,13 @@ def test_pair_loop_and_gather_match_reference():
     cs = s.contacts
     active = np.ones(st.n, np.uint8)
     active[::3] = 0
-    f_ref, t_ref, h_ref = ref.contact_forces(s.law, st.x, st.v, st.omega, st.radius, st.mass,
-                                             st.box, cs.nlist.pi, cs.nlist.pj, active, cs.hist,
-                                             DT)
+    b = bodies(st, st.mass, 1 / st.mass, 1 / st.inertia)
+    f_ref, t_ref, h_ref = ref.contact_forces(s.law, b, st.box, pair_list(cs.nlist), active, cs.hist, DT)
     evaluate(cs, st, active, DT)
     scale_f = np.abs(f_ref).max()
     np.testing.assert_allclose(cs.force, f_ref, rtol=0, atol=1e-11 * scale_f)
     np.testing.assert_allclose(cs.torque, t_ref, rtol=0, atol=1e-11 * np.abs(t_ref).max())
     np.testing.assert_allclose(cs.hist, h_ref, rtol=1e-10, atol=1e-18)
-
-
-def test_integrator_kernels_match_reference():
-    rng = np.random.default_rng(2)
-    n, box, dt = 500, 1.0, 1e-3
-    arrs = [rng.random((n, 3)) * box, rng.normal(size=(n, 3)), rng.normal(size=(n, 3))]
-    image = rng.integers(-2, 3, (n, 3))
-    loads = [rng.normal(size=(n, 3)) for _ in range(4)]
-    inv_m, inv_i = rng.uniform(1, 2, n), rng.uniform(1, 2, n)
-    active = (rng.random(n) < 0.7).astype(np.uint8)
-    a = [x.copy() for x in arrs] + [image.copy()]
-    b = [x.copy() for x in arrs] + [image.copy()]
-    kick_drift(*a, *loads, inv_m, inv_i, active, dt, box)
-    ref.kick_drift(*b, *loads, inv_m, inv_i, active, dt, box)
-    for p, q in zip(a, b):
-        np.testing.assert_allclose(p, q, rtol=1e-15, atol=1e-15)
-    kick(a[1], a[2], *loads, inv_m, inv_i, active, dt)
-    ref.kick(b[1], b[2], *loads, inv_m, inv_i, active, dt)
-    np.testing.assert_allclose(a[1], b[1], rtol=1e-15, atol=1e-15)
-    assert ((a[0] >= 0) & (a[0] < box)).all()
 
 
 def test_momentum_conserved_in_adhesive_run():
@@ -245,12 +225,11 @@ def test_free_flight_is_advance_without_contacts(loads):
     # the NumPy twin: kick-drift and kick with zero contact force
     c = st.copy()
     zero = np.zeros((st.n, 3))
-    fe = zero if f_ext is None else f_ext
-    me = zero if m_ext is None else m_ext
+    ld = Loads(zero if f_ext is None else f_ext, zero if m_ext is None else m_ext, True)
     act = far.astype(np.uint8)
-    inv_m, inv_i = 1.0 / c.mass, 1.0 / c.inertia
-    ref.kick_drift(c.x, c.v, c.omega, c.image, zero, zero, fe, me, inv_m, inv_i, act, dt, c.box)
-    ref.kick(c.v, c.omega, zero, zero, fe, me, inv_m, inv_i, act, dt)
+    bc = bodies(c, c.mass, 1.0 / c.mass, 1.0 / c.inertia)
+    ref.kick_drift(bc, zero, zero, ld, act, dt, c.box)
+    ref.kick(bc, zero, zero, ld, act, dt)
     for name in ("x", "v", "omega", "image"):
         np.testing.assert_allclose(getattr(b, name), getattr(c, name), rtol=1e-15, atol=1e-17)
 
@@ -296,31 +275,6 @@ def test_reused_forces_join_calls_as_sub_steps():
     assert not cs.current
 
 
-def test_fused_gather_kick_matches_gather_then_kick():
-    from turbagg.particles.contact.compose import gather
-    from turbagg.particles.integrator import gather_kick
-
-    st = cluster(n=6, keep=0.8, seed=7)
-    s = DEMSystem(st, ADHESIVE, models=FULL)
-    s.step(DT, 5)
-    cs, nl = s.contacts, s.contacts.nlist
-    active = np.ones(st.n, np.uint8)
-    active[::4] = 0
-    rng = np.random.default_rng(8)
-    f_ext, m_ext = rng.normal(size=(st.n, 3)), rng.normal(size=(st.n, 3))
-    inv_m, inv_i = 1 / st.mass, 1 / st.inertia
-    v1, w1 = st.v.copy(), st.omega.copy()
-    f1, t1 = np.zeros((st.n, 3)), np.zeros((st.n, 3))
-    gather(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair, f1, t1)
-    ref.kick(v1, w1, f1, t1, f_ext, m_ext, inv_m, inv_i, active, DT)
-    v2, w2 = st.v.copy(), st.omega.copy()
-    f2, t2 = np.zeros((st.n, 3)), np.zeros((st.n, 3))
-    gather_kick(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
-                f2, t2, v2, w2, f_ext, m_ext, inv_m, inv_i, DT)
-    for a, b in ((f1, f2), (t1, t2), (v1, v2), (w1, w2)):
-        np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-300)
-
-
 def test_gather_kick_drift_matches_reference():
     from turbagg.particles.integrator import gather_kick_drift
 
@@ -340,9 +294,11 @@ def test_gather_kick_drift_matches_reference():
                 for fn in (gather_kick_drift, ref.gather_kick_drift):
                     a = [st.x.copy(), st.v.copy(), st.omega.copy(), st.image.copy()]
                     f, t = np.full((st.n, 3), np.nan), np.full((st.n, 3), np.nan)
-                    m2 = fn(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair,
-                            cs.tj_pair, f, t, *a, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
-                            0.37, st.box, close_kick, drift)  # large dt: wraps and images
+                    b = Bodies(*a, st.radius, st.mass, inv_m, inv_i)
+                    pl = pair_list(nl)._replace(x_ref=x_ref)
+                    pa = pair_arrays(cs)._replace(force=f, torque=t)
+                    ld = Loads(f_ext, m_ext, has_ext)
+                    m2 = fn(pl, pa, b, ld, active, 0.37, st.box, close_kick, drift)  # large dt: wraps and images
                     moved = a[0] + (a[3] - st.image) * st.box - st.x  # unwrapped drift
                     out.append((m2, f, t, a[1], a[2], moved, a[3]))
                 assert out[0][0] == pytest.approx(out[1][0], rel=1e-10, abs=1e-300)
@@ -354,23 +310,28 @@ def test_gather_kick_drift_matches_reference():
 
 
 def _advance_by_kernels(state, subset, k, dt, f_ext, cs):
-    """The sub-step sequence of advance written with the separate kernels."""
+    """The sub-step sequence of advance written with its kernels called one after the other
+    from Python (gather_kick_drift, the pair loop, the list check after every drift)."""
     from turbagg.particles.contacts import update_list
-    from turbagg.particles.integrator import gather_kick
+    from turbagg.particles.integrator import gather_kick_drift
 
     n = state.n
     active = active_mask(n, subset)
-    f_ext = np.zeros((n, 3)) if f_ext is None else f_ext
-    m_ext = np.zeros((n, 3))
-    inv_m, inv_i = 1 / state.mass, 1 / state.inertia
+    ld = Loads(np.zeros((n, 3)) if f_ext is None else f_ext, np.zeros((n, 3)), True)
+    b = bodies(state, state.mass, 1 / state.mass, 1 / state.inertia)
+
+    def pair_eval(dt_hist):
+        cs.law.pair_loop_cached(b, state.box, pair_list(cs.nlist), active, pair_arrays(cs), dt_hist)
+        cs.n_evaluations += 1
+        cs._since_rebuild += 1
+
     update_list(cs, state, active)
-    evaluate(cs, state, active, 0.0)
-    for _ in range(k):
-        kick_drift(state.x, state.v, state.omega, state.image, cs.force, cs.torque, f_ext,
-                   m_ext, inv_m, inv_i, active, dt, state.box)
+    pair_eval(0.0)
+    for s in range(k):
+        gather_kick_drift(pair_list(cs.nlist), pair_arrays(cs), b, ld, active, dt, state.box, s > 0, True)
         update_list(cs, state, active)
-        evaluate(cs, state, active, dt, gather_and_kick=(
-            gather_kick, state.v, state.omega, f_ext, m_ext, inv_m, inv_i, dt))
+        pair_eval(dt)
+    gather_kick_drift(pair_list(cs.nlist), pair_arrays(cs), b, ld, active, dt, state.box, k > 0, False)
 
 
 @pytest.mark.parametrize("rebuild_every", [0, 7])
@@ -415,12 +376,12 @@ def test_pair_scales_cached_match_reference_and_uncached_loop():
     for cached in (True, False):
         h = cs.hist.copy()
         f, ti, tj = (np.zeros((nl.n_pairs, 3)) for _ in range(3))
-        args = (st.x, st.v, st.omega, st.radius, st.mass, st.box, nl.pi, nl.pj, act,
-                s.law.params, h, DT, f, ti, tj)
+        b = bodies(st, st.mass, 1 / st.mass, 1 / st.inertia)
+        pa = pair_arrays(cs)._replace(hist=h, f_pair=f, ti_pair=ti, tj_pair=tj)
         if cached:
-            s.law.pair_loop_cached(*args, cs.scales)
+            s.law.pair_loop_cached(b, st.box, pair_list(nl), act, pa, DT)
         else:
-            s.law.pair_loop(*args)
+            s.law.pair_loop(b, st.box, pair_list(nl), act, pa._replace(scales=np.empty((0, 4))), DT)
         res.append((h, f, ti, tj))
     for p, q in zip(*res):
         np.testing.assert_array_equal(p, q)

@@ -4,6 +4,7 @@ import pytest
 
 from turbagg.fluid import kernels, reference
 from turbagg.fluid.grid import Grid
+from turbagg.fluid.records import Modes, StepFactors
 
 RTOL = {"float64": 1e-14, "float32": 1e-5}
 
@@ -13,8 +14,7 @@ def _setup(n, dtype, dealias="2/3", nu=0.02, dt=0.01):
     rt = g.real_dtype.type
     ex, ey, ez = (np.exp(-nu * dt * k.astype(np.float64) ** 2).astype(g.real_dtype)
                   for k in (g.kx, g.ky, g.kz))
-    return g, dict(kx=g.kx, ky=g.ky, kz=g.kz, keep_x=g.keep_x, keep_y=g.keep_y,
-                   nz_keep=int(g.keep_z.sum())), (ex, ey, ez), rt
+    return g, Modes(g.kx, g.ky, g.kz, g.keep_x, g.keep_y, int(g.keep_z.sum())), (ex, ey, ez), rt
 
 
 def _cplx(rng, shape, dtype):
@@ -34,14 +34,12 @@ def test_build_inverse_inputs(dtype, dealias):
     u = _cplx(rng, (3,) + g.spectral_shape, g.complex_dtype)
     iu = g.complex_dtype.type(1j)
     m = g.dealias_mask()
-    for nz_end in (k["nz_keep"], g.spectral_shape[2]):
+    for nz_end in (k.nz_keep, g.spectral_shape[2]):
         out_nb = _cplx(rng, (6,) + g.spectral_shape, g.complex_dtype)  # garbage to overwrite
         out_np = out_nb.copy()
         before = out_nb.copy()
-        kernels.build_inverse_inputs(u, k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"],
-                                     k["nz_keep"], nz_end, iu, out_nb)
-        reference.build_inverse_inputs(u, k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"],
-                                       k["nz_keep"], nz_end, iu, out_np)
+        kernels.build_inverse_inputs(u, k, nz_end, iu, out_nb)
+        reference.build_inverse_inputs(u, k, nz_end, iu, out_np)
         _close(out_nb, out_np, dtype)
         assert np.all(out_nb[:, :, :, :nz_end][:, ~m[:, :, :nz_end]] == 0)
         np.testing.assert_array_equal(out_nb[..., nz_end:], before[..., nz_end:])
@@ -70,8 +68,7 @@ def test_spectral_update(dtype, first, has_fp):
     f_raw = _cplx(rng, shape, g.complex_dtype) * 100
     prev0 = _cplx(rng, shape, g.complex_dtype)
     fp = _cplx(rng, shape, g.complex_dtype)
-    args = (k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"], k["nz_keep"], ex, ey, ez,
-            rt(1 / 16 ** 3), rt(0.37), 25.0, rt(0.01), rt(0.015), rt(0.005))
+    args = (k, StepFactors(ex, ey, ez, rt(1 / 16 ** 3), rt(0.01), rt(0.015), rt(0.005)), rt(0.37), 25.0)
     u_nb, p_nb = u0.copy(), prev0.copy()
     u_np, p_np = u0.copy(), prev0.copy()
     kernels.spectral_update(u_nb, f_raw.copy(), p_nb, fp, has_fp, first, *args)
@@ -92,13 +89,10 @@ def test_low_mode_energy(dtype):
     rng = np.random.default_rng(3)
     u = _cplx(rng, (3,) + g.spectral_shape, g.complex_dtype)
     for kf2 in (1.0, 2.0, 25.0, 30.5):
-        a = kernels.low_mode_energy(u, k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"],
-                                    k["nz_keep"], g.weight_z, kf2)
-        b = reference.low_mode_energy(u, k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"],
-                                      k["nz_keep"], g.weight_z, kf2)
+        a = kernels.low_mode_energy(u, k, g.weight_z, kf2)
+        b = reference.low_mode_energy(u, k, g.weight_z, kf2)
         assert abs(a - b) <= 1e-13 * max(b, 1e-300)
-    assert kernels.low_mode_energy(u, k["kx"], k["ky"], k["kz"], k["keep_x"], k["keep_y"],
-                                   k["nz_keep"], g.weight_z, 1.0) == 0.0
+    assert kernels.low_mode_energy(u, k, g.weight_z, 1.0) == 0.0
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])

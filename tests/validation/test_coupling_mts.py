@@ -26,6 +26,7 @@ import time
 import numpy as np
 import pytest
 
+from turbagg.coupling.settings import CouplingSettings
 from turbagg.coupling.stepper import CoupledStepper
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver
@@ -80,9 +81,9 @@ def _run(substepping, margin_safety=2.0, mode="one-way", handover="join"):
     fs = solver.make_state(initial.random_field(solver.grid, 7, 0.02, 2.0))
     ps = _clusters()
     dem = DEMSystem(ps, ADHESIVE)
-    st = CoupledStepper(solver, dem, mode=mode, particle_substeps=10, collision_substeps=40,
-                        substepping=substepping, margin_safety=margin_safety,
-                        handover=handover)
+    st = CoupledStepper(solver, dem, CouplingSettings(mode=mode, particle_substeps=10, collision_substeps=40,
+                                                      substepping=substepping, margin_safety=margin_safety,
+                                                      handover=handover))
     contacts0 = dem.n_contacts()
     stats = [st.step(fs)]  # the first step also compiles: not timed
     t0 = time.perf_counter()

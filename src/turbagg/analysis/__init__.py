@@ -36,7 +36,7 @@ from .measures import (
     second_moment,
     size_distribution_log2,
 )
-from .snapshot import analyze_snapshot, to_jsonable
+from .snapshot import AnalysisOptions, analyze_snapshot, to_jsonable
 from .spectra import nearest_time_index, spectrum_diagnostics
 from .store import read_analysis, write_analysis
 
@@ -49,6 +49,6 @@ __all__ = [
     "agglomerated_velocity_means", "log2_bins", "mean_particles_per_agglomerate", "moment_by_size",
     "phi_distribution", "rgyr_distribution", "rgyr_eq27", "rgyr_weighted", "second_moment",
     "size_distribution_log2",
-    "analyze_snapshot", "to_jsonable", "nearest_time_index", "spectrum_diagnostics",
+    "AnalysisOptions", "analyze_snapshot", "to_jsonable", "nearest_time_index", "spectrum_diagnostics",
     "read_analysis", "write_analysis",
 ]

@@ -14,6 +14,8 @@ include them, as the paper's definitions do.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .agglomerates import SPHERE_GYRATION_FACTOR, agglomerate_table
@@ -95,31 +97,31 @@ DISTRIBUTION_KEYS = ("size_bins", "rgyr_bins", "phi_bins", "moment_slip_bins", "
 TABLE_KEYS = ("n", "centroid", "r_gyr", "r_gyr_over_rp", "phi", "spanning", "mu_slip", "mu_strain")
 
 
-def analyze_snapshot(
-    x,
-    radius,
-    contacts,
-    box_length: float,
-    v=None,
-    u=None,
-    strain_rate=None,
-    *,
-    t: float | None = None,
-    r_p: float | None = None,
-    min_size: int = 2,
-    min_fit_count: int = DEFAULT_MIN_COUNT,
-    fit_n_min: int = 2,
-    rgyr_bin_width: float = 1.0,
-    gyration_factor: float = SPHERE_GYRATION_FACTOR,
-    n_largest: int = 5,
-) -> dict:
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """How :func:`analyze_snapshot` measures: r_p normalises R_gyr (None: the mean radius);
+    min_size the smallest agglomerate (particles); min_fit_count the fewest agglomerates a fit
+    is made on; fit_n_min the smallest N_i included in the fits; rgyr_bin_width the width of
+    the R_gyr/r_p bins; gyration_factor the sphere term of R_gyr (:mod:`.agglomerates`);
+    n_largest how many of the largest agglomerates are listed."""
+
+    r_p: float | None = None
+    min_size: int = 2
+    min_fit_count: int = DEFAULT_MIN_COUNT
+    fit_n_min: int = 2
+    rgyr_bin_width: float = 1.0
+    gyration_factor: float = SPHERE_GYRATION_FACTOR
+    n_largest: int = 5
+
+
+def analyze_snapshot(x, radius, contacts, box_length: float, v=None, u=None, strain_rate=None, *,
+                     t: float | None = None, options: AnalysisOptions | None = None) -> dict:
     """Analyse one snapshot.
 
     x (N, 3) centres; radius (N,) or scalar; contacts (M, 2) bonded pairs; box_length L;
     v (N, 3) particle velocity; u (N, 3) fluid velocity at the particles; strain_rate (N,)
-    S = (2 D:D)^½ at the particles. ``t`` is copied into the result. r_p normalises R_gyr
-    (default mean radius). ``min_fit_count``: fewest agglomerates a fit is made on; ``fit_n_min``:
-    smallest N_i included in the fits; ``rgyr_bin_width``: width of the R_gyr/r_p bins.
+    S = (2 D:D)^½ at the particles. ``t`` is copied into the result. ``options``: an
+    :class:`AnalysisOptions` (default: its defaults).
 
     Scalars: n_agglomerates, n_spanning, mean_n, max_n, rgyr_weighted (Σ N_i R_i / Σ N_i, the
     default, physics.md §4) and rgyr_eq27 (eq. 27 literally), both / r_p; mean_n, rgyr_weighted and
@@ -134,10 +136,11 @@ def analyze_snapshot(
     ``agglomerates``: per-agglomerate table (TABLE_KEYS); ``agglomerate_id`` (N,) per particle
     (-1 single); ``largest``: ids of the ``n_largest`` largest agglomerates.
     """
+    o = options or AnalysisOptions()
+    min_fit_count, fit_n_min, rgyr_bin_width = o.min_fit_count, o.fit_n_min, o.rgyr_bin_width
     x = np.asarray(x, dtype=float)
-    tab = agglomerate_table(
-        x, radius, contacts, box_length, r_p=r_p, min_size=min_size, gyration_factor=gyration_factor
-    )
+    tab = agglomerate_table(x, radius, contacts, box_length, r_p=o.r_p, min_size=o.min_size,
+                            gyration_factor=o.gyration_factor)
     n_agg = tab.n_agglomerates
     r_over = tab.r_gyr_over_rp
     res: dict = {k: None for k in SCALAR_KEYS}
@@ -214,7 +217,7 @@ def analyze_snapshot(
         "mu_strain": mu_strain,
     }
     res["agglomerate_id"] = tab.labels
-    res["largest"] = tab.largest(n_largest)
+    res["largest"] = tab.largest(o.n_largest)
     return res
 
 

@@ -163,16 +163,14 @@ def tree_agglomerates_state(n_particles: int, radius: float, density: float, del
 
 
 def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substepping="adaptive"):
+    from dataclasses import replace
+
     from turbagg.coupling.stepper import CoupledStepper
+    from turbagg.run.coupled import coupling_settings
     from turbagg.run.particles import dem_system
 
     dem = dem_system(cfg, state)
-    c = cfg.coupling
-    stepper = CoupledStepper(solver, dem, mode=mode, particle_substeps=cfg.time.particle_substeps,
-                             collision_substeps=cfg.time.collision_substeps, interpolation=c.interpolation,
-                             kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
-                             phi_radius_factor=c.phi_radius, phi_update=c.phi_update,
-                             substepping=substepping)
+    stepper = CoupledStepper(solver, dem, replace(coupling_settings(cfg), mode=mode, substepping=substepping))
     fs = fluid_state.copy()
     stepper.init_particles_from_fluid(fs)
     for _ in range(warmup):

@@ -60,6 +60,11 @@ class FluidForceParams:
     saffman: bool = True
     magnus: bool = True
 
+    def model(self) -> tuple:
+        """(mu, rho_f, drag, crowding, torque, saffman, magnus) as the kernels take it."""
+        return (float(self.mu), float(self.rho_f), bool(self.drag), bool(self.crowding), bool(self.torque),
+                bool(self.saffman), bool(self.magnus))
+
     def __post_init__(self):
         if not (self.mu > 0.0 and math.isfinite(self.mu)):
             raise ValueError(f"mu must be finite and > 0, got {self.mu}")
@@ -94,12 +99,14 @@ def _cross(ax, ay, az, bx, by, bz):
 
 
 @njit(cache=True, parallel=True)
-def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, mu, rho_f,
-                        drag, crowding, torque, saffman, magnus, force, moment):
+def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, moment):
     """F_F (M, 3) into ``force`` and M_F (M, 3) into ``moment`` (overwritten).
 
-    u, vorticity, v, omega (M, 3);  diameter, phi (M,);  mu, rho_f floats;  switches bools.
+    u, vorticity, v, omega (M, 3);  diameter, phi (M,);  model the tuple of
+    :meth:`FluidForceParams.model`: mu, rho_f floats and the switches drag, crowding, torque,
+    saffman, magnus.
     """
+    mu, rho_f, drag, crowding, torque, saffman, magnus = model
     nu = mu / rho_f
     c_drag = 3.0 * math.pi * mu
     c_torque = -math.pi * mu
@@ -188,8 +195,5 @@ def fluid_forces(params: FluidForceParams, u, vorticity, v, omega, diameter, phi
     for a, name in ((force, "force"), (moment, "moment")):
         if a.shape != (m, 3) or a.dtype != np.float64 or not a.flags.c_contiguous:
             raise ValueError(f"{name} must be C-contiguous float64 ({m}, 3)")
-    fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, float(params.mu),
-                        float(params.rho_f), bool(params.drag), bool(params.crowding),
-                        bool(params.torque), bool(params.saffman), bool(params.magnus),
-                        force, moment)
+    fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, params.model(), force, moment)
     return force, moment

@@ -109,9 +109,9 @@ def crowding_factor(phi, re_p):
     return (1.0 - phi) ** (1.0 - di_felice_zeta(re_p))
 
 
-def fluid_forces(u, vorticity, v, omega, diameter, phi, mu, rho_f,
-                 drag, crowding, torque, saffman, magnus, force, moment):
+def fluid_forces(u, vorticity, v, omega, diameter, phi, model, force, moment):
     """Same arguments and outputs as forces.fluid_forces_kernel, vectorised."""
+    mu, rho_f, drag, crowding, torque, saffman, magnus = model
     nu = mu / rho_f
     d = diameter[:, None]
     s = u - v

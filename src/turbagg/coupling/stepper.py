@@ -116,34 +116,18 @@ import numpy as np
 
 from turbagg.fluid.grid import BOX_LENGTH
 
-from turbagg.particles.handover import HANDOVER
 
 from .forces import FluidForceParams
-from .interpolation import get_scheme
+from .settings import CouplingSettings
 from .momentum import Reaction
-from .spreading import get_kernel
 
-__all__ = ["CoupledStepper", "check_particle_size", "MODES", "SUBSTEPPING", "PHI_UPDATE",
-           "TIMING_KEYS", "HANDOVER_STATS", "PARTICLE_SIZE_LIMIT", "MARGIN_SAFETY"]
+__all__ = ["CoupledStepper", "CouplingSettings", "check_particle_size", "TIMING_KEYS", "HANDOVER_STATS",
+           "PARTICLE_SIZE_LIMIT"]
 
 BOX_VOLUME = BOX_LENGTH ** 3
-MODES = ("one-way", "two-way")
-#: When the local volume fraction phi of the crowding factor is recomputed (key =
-#: ``coupling.phi_update``; module docstring, step 2).
-PHI_UPDATE = {
-    "particle_step": "at every particle step, with the fluid forces",
-    "fluid_step": "once per fluid step, at its start, then held (like the frozen fluid field)",
-}
-#: Which particles take collision sub-steps (numerics as data; key = ``substepping``).
-SUBSTEPPING = {
-    "adaptive": "contacts, pairs whose gap could close within dt_p, and their clusters (MTS)",
-    "all": "every particle, every particle step (uniform dt_c; the reference for MTS)",
-}
 TIMING_KEYS = ("fluid", "interpolation", "fluid_forces", "collisions", "spreading")
 #: d / dx above which :func:`check_particle_size` warns.
 PARTICLE_SIZE_LIMIT = 2.0
-#: Default safety factor c_s on the kinematic closing distance (see .mts).
-MARGIN_SAFETY = 2.0
 #: Step statistics of the hand-over (stats key -> key of ``advance_split``'s counts), summed
 #: over the particle steps of a fluid step (module docstring).
 HANDOVER_STATS = {"handover_added": "added", "frozen_contacts": "frozen_contacts",
@@ -179,12 +163,6 @@ def check_particle_size(radius, n: int, limit: float = PARTICLE_SIZE_LIMIT) -> f
     return ratio
 
 
-def _positive_int(value, name):
-    if isinstance(value, bool) or int(value) != value or int(value) < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
 class CoupledStepper:
     """Advance a fluid state and a DEM system together by fluid steps (module docstring).
 
@@ -193,67 +171,34 @@ class CoupledStepper:
     solver : turbagg.fluid.solver.FluidSolver (its dt is the fluid step dt_f).
     dem : turbagg.particles.system.DEMSystem in the same 2 pi box; its state, contact law and
         history are advanced in place.
-    mode : ``"one-way"`` or ``"two-way"`` (config ``coupling.mode``).
-    particle_substeps, collision_substeps : n_p and n_c (config ``time.*``).
-    interpolation : scheme of :mod:`.interpolation` (``"lagrange4"``, ``"trilinear"``).
-    kernel : spreading kernel of :mod:`.spreading` (``"roma"``, ``"uniform"``; two-way only).
-    lift : Saffman and Magnus lift on.   drag_crowding : Di Felice crowding factor on.
-    phi_radius_factor : R_phi / r_p of the local volume fraction (:mod:`.volume_fraction`).
-    phi_update : key of ``PHI_UPDATE`` (config ``coupling.phi_update``).
-    rho_f : fluid density (mu = rho_f nu; the solver's equations are per unit mass).
-    substepping : key of ``SUBSTEPPING``; ``"all"`` is the uniform-dt_c reference.
-    margin_safety : the factor c_s of the closing criterion (.mts); below 1 contacts between
-        free particles can be missed (kept for tests that show the criterion matters).
-    handover : key of ``turbagg.particles.handover.HANDOVER``: ``"join"`` (exact, the
-        default) or ``"count"`` (the scheme before the exact hand-over, which only counts the
-        pairs it evaluates against a frozen partner; for measurements and tests).
+    settings : the :class:`turbagg.coupling.settings.CouplingSettings` (mode, n_p, n_c, models);
+        its fields are attributes of the stepper.
     """
 
-    def __init__(self, solver, dem, *, mode: str, particle_substeps: int = 10,
-                 collision_substeps: int = 40, interpolation: str = "lagrange4",
-                 kernel: str = "roma", lift: bool = True, drag_crowding: bool = True,
-                 phi_radius_factor: float = 4.0, rho_f: float = 1.0,
-                 substepping: str = "adaptive", margin_safety: float = MARGIN_SAFETY,
-                 phi_update: str = "particle_step", handover: str = "join"):
-        if mode not in MODES:
-            raise ValueError(f"coupling mode must be one of {MODES}, got {mode!r}")
-        if phi_update not in PHI_UPDATE:
-            raise ValueError(f"phi_update must be one of {sorted(PHI_UPDATE)}, "
-                             f"got {phi_update!r}")
-        if substepping not in SUBSTEPPING:
-            raise ValueError(f"substepping must be one of {sorted(SUBSTEPPING)}, "
-                             f"got {substepping!r}")
-        if handover not in HANDOVER:
-            raise ValueError(f"handover must be one of {sorted(HANDOVER)}, got {handover!r}")
-        self.handover = handover
-        self.n_p = _positive_int(particle_substeps, "particle_substeps")
-        self.n_c = _positive_int(collision_substeps, "collision_substeps")
-        get_scheme(interpolation)
-        get_kernel(kernel)
-        if not (rho_f > 0.0 and math.isfinite(rho_f)):
-            raise ValueError(f"rho_f must be finite and > 0, got {rho_f}")
-        if not (margin_safety >= 0.0 and math.isfinite(margin_safety)):
-            raise ValueError(f"margin_safety must be finite and >= 0, got {margin_safety}")
+    def __init__(self, solver, dem, settings: CouplingSettings):
+        c = settings
+        self.settings = c
+        self.handover = c.handover
+        self.n_p, self.n_c = int(c.particle_substeps), int(c.collision_substeps)
+        phi_radius_factor = c.phi_radius_factor
         state = dem.state
         if abs(state.box - BOX_LENGTH) > 1e-12 * BOX_LENGTH:
             raise ValueError(f"the particle box side {state.box} must be the fluid box 2 pi")
-        if state.n and not (phi_radius_factor > 0.0
-                            and phi_radius_factor * float(state.radius.max()) < 0.5 * BOX_LENGTH):
-            raise ValueError(f"phi_radius_factor = {phi_radius_factor} must be > 0 and give a "
-                             f"ball smaller than half the box")
+        if state.n and not phi_radius_factor * float(state.radius.max()) < 0.5 * BOX_LENGTH:
+            raise ValueError(f"phi_radius_factor = {phi_radius_factor} must give a ball smaller than half the box")
         self.solver, self.dem = solver, dem
         # the kernels of the fluid's backend (turbagg.backends); the DEM must run on it too
         if dem.backend is not solver.backend:
             raise ValueError(f"the fluid runs on backend {solver.backend.name!r} and the particles on "
                              f"{dem.backend.name!r}: both must use the same one")
         self._ck, self._pk = solver.backend.coupling, solver.backend.particles
-        self.mode, self.substepping = mode, substepping
-        self.two_way = mode == "two-way"
-        self.interpolation, self.kernel = interpolation, kernel
-        self.lift, self.drag_crowding = bool(lift), bool(drag_crowding)
-        self.phi_radius_factor, self.rho_f = float(phi_radius_factor), float(rho_f)
-        self.phi_update = phi_update
-        self.margin_safety = float(margin_safety)
+        self.mode, self.substepping = c.mode, c.substepping
+        self.two_way = c.mode == "two-way"
+        self.interpolation, self.kernel = c.interpolation, c.kernel
+        self.lift, self.drag_crowding = bool(c.lift), bool(c.drag_crowding)
+        self.phi_radius_factor, self.rho_f = float(phi_radius_factor), float(c.rho_f)
+        self.phi_update = c.phi_update
+        self.margin_safety = float(c.margin_safety)
         self.dt_f = float(solver.dt)
         self.dt_p = self.dt_f / self.n_p
         self.dt_c = self.dt_p / self.n_c

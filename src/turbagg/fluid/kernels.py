@@ -7,6 +7,8 @@ its own slab, so there are no races, and no kernel reduces across threads (resul
 on the thread count).  No ``fastmath``: operation order is fixed, so a step is bit-reproducible.
 
 Conventions: spectral arrays ``(c, N, N, N//2+1)`` in the normalisation ``u_hat = FFT(u)/N^3``;
+the records ``md`` (:class:`~turbagg.fluid.records.Modes`) and ``fac``
+(:class:`~turbagg.fluid.records.StepFactors`) hold the grid's and the step's constants:
 ``kx, ky, kz`` 1-D integer-valued wavenumbers of the real dtype; the dealias mask is separable,
 ``keep_x[i] & keep_y[j] & (l < nz_keep)`` (both rules keep a prefix of kz, see grid.py);
 the viscous integrating factor is separable too:
@@ -21,7 +23,7 @@ from numba import njit, prange
 
 
 @njit(parallel=True, cache=True)
-def build_inverse_inputs(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, iu, out):
+def build_inverse_inputs(u_hat, md, nz_end, iu, out):
     """Dealiased velocity and vorticity spectra, the six c2r inputs, in one pass.
 
     out[0:3] = mask * u_hat;  out[3:6] = mask * (i k x u_hat)   (omega_hat = i k x u_hat),
@@ -30,6 +32,7 @@ def build_inverse_inputs(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, iu,
     transforms overwrite them; entries ``l >= nz_end`` are left alone (the pruned transforms
     preserve them, so they stay zero from one step to the next, see fft.py).
     """
+    kx, ky, kz, keep_x, keep_y, nz_keep = md
     n0, n1 = u_hat.shape[1], u_hat.shape[2]
     for i in prange(n0):
         kxi = kx[i]
@@ -79,9 +82,7 @@ def cross_product(uw, out):
 
 
 @njit(parallel=True, cache=True)
-def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
-                    kx, ky, kz, keep_x, keep_y, nz_keep, ex, ey, ez,
-                    scale, c_force, kf2, dt, dt_ab1, dt_ab2):
+def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_force, kf2):
     """The whole spectral update of eq. 15 (Dizaji & Marshall), in place, one pass.
 
     Per retained mode k (discarded modes only decay: u_hat <- e u_hat, rhs_prev untouched):
@@ -98,6 +99,8 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
 
     with dt_ab1 = 3/2 dt, dt_ab2 = 1/2 dt.  ``fp_hat`` is only read when ``has_fp``.
     """
+    kx, ky, kz, keep_x, keep_y, nz_keep = md
+    ex, ey, ez, scale, dt, dt_ab1, dt_ab2 = fac
     n0, n1, n2 = u_hat.shape[1], u_hat.shape[2], u_hat.shape[3]
     for i in prange(n0):
         kxi = kx[i]
@@ -169,12 +172,13 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
 
 
 @njit(cache=True)
-def low_mode_energy(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, weight_z, kf2):
+def low_mode_energy(u_hat, md, weight_z, kf2):
     """E_low = 1/2 sum_{retained, 0 < k^2 < kf2} w |u_hat|^2  (eq. 18 with physics.md's fix).
 
     Serial (fixed summation order, float64 accumulator) so the forcing coefficient, which feeds
     the state, is independent of the thread count.  Visits only the low-k corners.
     """
+    kx, ky, kz, keep_x, keep_y, nz_keep = md
     n0, n1 = u_hat.shape[1], u_hat.shape[2]
     acc = 0.0
     for i in range(n0):

@@ -9,14 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 
-def _mask(kx, ky, kz, keep_x, keep_y, nz_keep):
+def _mask(md):
+    kx, ky, kz, keep_x, keep_y, nz_keep = md
     keep_z = np.arange(kz.shape[0]) < nz_keep
     return keep_x[:, None, None] & keep_y[None, :, None] & keep_z[None, None, :]
 
 
-def build_inverse_inputs(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, nz_end, iu, out):
+def build_inverse_inputs(u_hat, md, nz_end, iu, out):
     """out[0:3] = mask u_hat, out[3:6] = mask (i k x u_hat), for l < nz_end only."""
-    m = _mask(kx, ky, kz, keep_x, keep_y, nz_keep)
+    m = _mask(md)
+    kx, ky, kz = md.kx, md.ky, md.kz
     KX, KY, KZ = kx[:, None, None], ky[None, :, None], kz[None, None, :]
     ux, uy, uz = u_hat
     full = [ux, uy, uz, iu * (KY * uz - KZ * uy), iu * (KZ * ux - KX * uz),
@@ -33,11 +35,11 @@ def cross_product(uw, out):
     out[2] = ux * wy - uy * wx
 
 
-def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
-                    kx, ky, kz, keep_x, keep_y, nz_keep, ex, ey, ez,
-                    scale, c_force, kf2, dt, dt_ab1, dt_ab2):
+def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_force, kf2):
     """Eq. 15 update in place; see kernels.spectral_update for the expressions."""
-    m = _mask(kx, ky, kz, keep_x, keep_y, nz_keep)
+    m = _mask(md)
+    kx, ky, kz = md.kx, md.ky, md.kz
+    ex, ey, ez, scale, dt, dt_ab1, dt_ab2 = fac
     KX, KY, KZ = kx[:, None, None], ky[None, :, None], kz[None, None, :]
     k2 = KX * KX + KY * KY + KZ * KZ
     e = (ex[:, None, None] * ey[None, :, None]) * ez[None, None, :]
@@ -63,9 +65,10 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first,
     rhs_prev[...] = np.where(m, f, rhs_prev)
 
 
-def low_mode_energy(u_hat, kx, ky, kz, keep_x, keep_y, nz_keep, weight_z, kf2):
+def low_mode_energy(u_hat, md, weight_z, kf2):
     """E_low = 1/2 sum_{retained, 0 < k^2 < kf2} w |u_hat|^2 (float64)."""
-    m = _mask(kx, ky, kz, keep_x, keep_y, nz_keep)
+    m = _mask(md)
+    kx, ky, kz = md.kx, md.ky, md.kz
     KX, KY, KZ = kx[:, None, None], ky[None, :, None], kz[None, None, :]
     k2 = KX * KX + KY * KY + KZ * KZ
     sel = m & (k2 > 0) & (k2 < kf2)

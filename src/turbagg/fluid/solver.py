@@ -46,6 +46,7 @@ from .executor import ComponentExecutor, split
 from .fft import default_threads, resolve_backend
 from .forcing import forcing_coefficient
 from .grid import Grid
+from .records import Modes, StepFactors
 
 
 class FluidInstabilityError(FloatingPointError):
@@ -132,19 +133,14 @@ class FluidSolver:
         rt, ct = grid.real_dtype.type, grid.complex_dtype.type
 
         # kernel constants, cast to the working dtype (float32 runs stay float32)
-        self._kx, self._ky, self._kz = grid.kx, grid.ky, grid.kz
-        self._keep_x, self._keep_y = grid.keep_x, grid.keep_y
-        self._nz_keep = int(grid.keep_z.sum())
+        self._modes = Modes(grid.kx, grid.ky, grid.kz, grid.keep_x, grid.keep_y, int(grid.keep_z.sum()))
         self._weight_z = grid.weight_z
-        fac = [np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype)
-               for k in (self._kx, self._ky, self._kz)]
-        self._ex, self._ey, self._ez = fac
+        ex, ey, ez = [np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype)
+                      for k in (grid.kx, grid.ky, grid.kz)]
+        self._factors = StepFactors(ex, ey, ez, rt(1.0 / float(grid.n) ** 3), rt(self.dt), rt(1.5 * self.dt),
+                                    rt(0.5 * self.dt))
         self._iu = ct(1j)
-        self._scale = rt(1.0 / float(grid.n) ** 3)
         self._kf2 = self.k_f ** 2
-        self._dt = rt(self.dt)
-        self._dt_ab1 = rt(1.5 * self.dt)
-        self._dt_ab2 = rt(0.5 * self.dt)
 
         # work buffers: 6 spectral c2r inputs, 6 real (u, omega), 3 real (u x omega), 3 spectral
         # r2c outputs (kept apart so the c2r inputs keep their zeros, see below)
@@ -161,7 +157,7 @@ class FluidSolver:
                          for c in range(3)]
             # the pruned c2r never writes kz > k_max of its input: zero it once (after all
             # planning, which scribbles on the buffers) and build_inverse_inputs skips it
-            self._nz_end = self._nz_keep
+            self._nz_end = self._modes.nz_keep
         else:
             b = self._step_fft
             self._bwd = [b.plan_backward(self._spec[c], self._phys[c]) for c in range(6)]
@@ -210,8 +206,7 @@ class FluidSolver:
         return forcing_coefficient(self.forcing_power, self._e_low(state.u_hat))
 
     def _e_low(self, u_hat) -> float:
-        return self._k.low_mode_energy(u_hat, self._kx, self._ky, self._kz, self._keep_x,
-                                       self._keep_y, self._nz_keep, self._weight_z, self._kf2)
+        return self._k.low_mode_energy(u_hat, self._modes, self._weight_z, self._kf2)
 
     def physical_fields(self, state: FluidState) -> np.ndarray:
         """[u; omega] of ``state`` on the grid, (6, N, N, N) in the solver's real dtype: the
@@ -230,8 +225,7 @@ class FluidSolver:
         return view
 
     def _inverse(self, u_hat):
-        self._k.build_inverse_inputs(u_hat, self._kx, self._ky, self._kz, self._keep_x,
-                                     self._keep_y, self._nz_keep, self._nz_end, self._iu,
+        self._k.build_inverse_inputs(u_hat, self._modes, self._nz_end, self._iu,
                                      self._spec)
         self._executor.run(self._bwd_groups)
 
@@ -270,10 +264,8 @@ class FluidSolver:
             self._inverse(u_hat)
         k.cross_product(self._phys, self._lamb)
         self._executor.run(self._fwd_groups)
-        k.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first,
-                          self._kx, self._ky, self._kz, self._keep_x, self._keep_y,
-                          self._nz_keep, self._ex, self._ey, self._ez, self._scale,
-                          c_force, self._kf2, self._dt, self._dt_ab1, self._dt_ab2)
+        k.spectral_update(u_hat, self._fhat, state.rhs_prev, fp, has_fp, first, self._modes, self._factors,
+                          c_force, self._kf2)
         state.t = state.t + self.dt
         state.step += 1
         return state

@@ -55,22 +55,23 @@ def _within(x, p, q0, q1, q2, box, rr):
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, radius, box, t,
-                      obstacles, touched):
-    """For every boundary pair ``k = boundary[q]`` at time ``t`` since the start of the advance:
-    is the held partner within contact range of the advanced particle at its held position, or
-    at its free-flight position (module docstring)?  Returns the numbers of pairs found
-    (held, flight).  Sets ``touched[partner] = 1`` (uint8 (N,); concurrent writes store the same
-    value) for each partner found at its free-flight position, and, when the pair law sees the
-    held partners (``obstacles``, as in the pair loop), also for each found at its held one;
-    without obstacles the held position is not tested (held = 0: the law does not see it).
-    ``has_ext`` False: f_ext is not read (zero acceleration)."""
+def held_partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched):
+    """For every boundary pair ``k = boundary[q]`` of the PairList ``pl`` at time ``t`` since
+    the start of the advance: is the held partner within contact range of the advanced particle
+    at its held position, or at its free-flight position (module docstring)?  ``b`` and ``ld``
+    are the Bodies and Loads of :mod:`.records` (``ld.f_ext`` not read when ``ld.has_ext`` is
+    False: zero acceleration).  Returns the numbers of pairs found (held, flight).  Sets
+    ``touched[partner] = 1`` (uint8 (N,); concurrent writes store the same value) for each
+    partner found at its free-flight position, and, when the pair law sees the held partners
+    (``obstacles``, as in the pair loop), also for each found at its held one; without
+    obstacles the held position is not tested (held = 0: the law does not see it)."""
+    x, v, radius, inv_m, f_ext = b.x, b.v, b.radius, b.inv_m, ld.f_ext
     n_held = 0
     n_flight = 0
     for q in numba.prange(boundary.shape[0]):
         k = boundary[q]
-        i = pi[k]
-        j = pj[k]
+        i = pl.pi[k]
+        j = pl.pj[k]
         if active[i] != 0:
             p = i
             f = j
@@ -82,7 +83,7 @@ def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, rad
         if obstacles and _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
             h = 1
         a0 = a1 = a2 = 0.0
-        if has_ext:
+        if ld.has_ext:
             a0 = f_ext[f, 0] * inv_m[f]
             a1 = f_ext[f, 1] * inv_m[f]
             a2 = f_ext[f, 2] * inv_m[f]
@@ -99,16 +100,16 @@ def held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext, rad
     return n_held, n_flight
 
 
-def held_partner_hits_reference(boundary, pi, pj, active, x, v, f_ext, inv_m, radius, box, t,
-                                obstacles):
+def held_partner_hits_reference(boundary, pl, active, b, ld, box, t, obstacles):
     """NumPy twin of :func:`held_partner_hits`: returns (touched (N,) uint8, held, flight)."""
+    x, v, radius = b.x, b.v, b.radius
     k = np.asarray(boundary, dtype=np.int64)
-    i, j = pi[k], pj[k]
+    i, j = pl.pi[k], pl.pj[k]
     adv = active[i] != 0
     p = np.where(adv, i, j)
     f = np.where(adv, j, i)
     rr = radius[i] + radius[j]
-    a = f_ext[f] * inv_m[f][:, None]
+    a = ld.f_ext[f] * b.inv_m[f][:, None] if ld.has_ext else np.zeros((f.shape[0], 3))
 
     def within(y):
         d = y - x[p]

@@ -8,6 +8,7 @@ import numpy as np
 from .contact.compose import H_BONDED, HIST_SIZE, ContactLaw, gather, pair_scales, validate_setup
 from .history import carry_rows, empty_history, match_keys, merge_history
 from .neighbors import NeighborList, build_neighbor_list, lookahead, needs_rebuild
+from .records import bodies, pair_arrays, pair_list
 
 #: When a flight does not fit in the skin even right after a rebuild, :func:`cover_flight`
 #: widens the skin to this many times what is needed, so that the list then lasts a few steps
@@ -158,26 +159,17 @@ def update_list(cs, state, active):
     return False
 
 
-def evaluate(cs, state, active, dt_hist, mass=None, gather_and_kick=None):
+def evaluate(cs, state, active, dt_hist, mass=None):
     """Contact forces and torques on the active particles at the current state, written to
     cs.force / cs.torque (zero rows for inactive particles). Tangential histories advance by
     ``dt_hist`` (0 re-evaluates forces without integrating the springs). Pairs with neither
-    particle active keep their history untouched. ``gather_and_kick`` = (kernel, v, omega,
-    f_ext, m_ext, inv_m, inv_i, dt) replaces the gather by the integrator's fused gather + kick.
-    """
+    particle active keep their history untouched."""
     mass = state.mass if mass is None else mass
-    nl = cs.nlist
     check_scales(cs)
-    cs.law.pair_loop_cached(state.x, state.v, state.omega, state.radius, mass, state.box, nl.pi,
-                            nl.pj, active, cs.law.params, cs.hist, dt_hist, cs.f_pair,
-                            cs.ti_pair, cs.tj_pair, cs.scales)
-    if gather_and_kick is None:
-        gather(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
-               cs.force, cs.torque)
-    else:
-        kernel, *rest = gather_and_kick
-        kernel(nl.row_ptr, nl.col_ptr, nl.col_pair, active, cs.f_pair, cs.ti_pair, cs.tj_pair,
-               cs.force, cs.torque, *rest)
+    pl, pa = pair_list(cs.nlist), pair_arrays(cs)
+    b = bodies(state, mass, 1.0 / mass, 1.0 / state.inertia)
+    cs.law.pair_loop_cached(b, state.box, pl, active, pa, dt_hist)
+    gather(pl, pa, active)
     cs.n_evaluations += 1
     cs._since_rebuild += 1
     cs.current = False

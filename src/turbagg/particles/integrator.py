@@ -32,6 +32,7 @@ import numpy as np
 from .boundary import held_partner_hits, pairs_with_active
 from .contacts import check_scales, rebuild, update_list
 from .contact.compose import gather_one
+from .records import Loads, Stepping, bodies, pair_arrays, pair_list
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -51,83 +52,37 @@ def wrap_coordinate(xc, box):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext, inv_m, inv_i, h):
+def half_kick(p, f, t, ld, inv_m, inv_i, h):
     """Velocity and spin increments h (F + F_ext)/m, h (T + M_ext)/I of particle p for contact
-    force (f0, f1, f2) and torque (t0, t1, t2); ``has_ext`` False: no external load is read."""
-    if has_ext:
-        f0 += f_ext[p, 0]
-        f1 += f_ext[p, 1]
-        f2 += f_ext[p, 2]
-        t0 += m_ext[p, 0]
-        t1 += m_ext[p, 1]
-        t2 += m_ext[p, 2]
+    force f and torque t (3-tuples) and the Loads ``ld`` (not read when ``ld.has_ext`` is
+    False)."""
+    f0, f1, f2 = f
+    t0, t1, t2 = t
+    if ld.has_ext:
+        f0 += ld.f_ext[p, 0]
+        f1 += ld.f_ext[p, 1]
+        f2 += ld.f_ext[p, 2]
+        t0 += ld.m_ext[p, 0]
+        t1 += ld.m_ext[p, 1]
+        t2 += ld.m_ext[p, 2]
     return (h * f0 * inv_m[p], h * f1 * inv_m[p], h * f2 * inv_m[p],
             h * t0 * inv_i[p], h * t1 * inv_i[p], h * t2 * inv_i[p])
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def kick_drift(x, v, omega, image, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt, box):
-    h = 0.5 * dt
-    for p in numba.prange(x.shape[0]):
-        if active[p] == 0:
-            continue
-        for c in range(3):
-            v[p, c] += h * (force[p, c] + f_ext[p, c]) * inv_m[p]
-            omega[p, c] += h * (torque[p, c] + m_ext[p, c]) * inv_i[p]
-            xc, s = wrap_coordinate(x[p, c] + dt * v[p, c], box)
-            image[p, c] += s
-            x[p, c] = xc
-
-
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def kick(v, omega, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt):
-    h = 0.5 * dt
-    for p in numba.prange(v.shape[0]):
-        if active[p] == 0:
-            continue
-        for c in range(3):
-            v[p, c] += h * (force[p, c] + f_ext[p, c]) * inv_m[p]
-            omega[p, c] += h * (torque[p, c] + m_ext[p, c]) * inv_i[p]
-
-
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def gather_kick(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force, torque,
-                v, omega, f_ext, m_ext, inv_m, inv_i, dt):
-    """compose.gather followed by :func:`kick`, fused into one pass over the particles."""
-    h = 0.5 * dt
-    for p in numba.prange(force.shape[0]):
-        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
-        if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
-            v[p, 0] += h * (f0 + f_ext[p, 0]) * inv_m[p]
-            v[p, 1] += h * (f1 + f_ext[p, 1]) * inv_m[p]
-            v[p, 2] += h * (f2 + f_ext[p, 2]) * inv_m[p]
-            omega[p, 0] += h * (t0 + m_ext[p, 0]) * inv_i[p]
-            omega[p, 1] += h * (t1 + m_ext[p, 1]) * inv_i[p]
-            omega[p, 2] += h * (t2 + m_ext[p, 2]) * inv_i[p]
-        force[p, 0] = f0
-        force[p, 1] = f1
-        force[p, 2] = f2
-        torque[p, 0] = t0
-        torque[p, 1] = t1
-        torque[p, 2] = t2
-
-
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
-                      torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i, dt,
-                      box, close_kick, drift):
-    """One pass over the particles between two pair evaluations: the gather of compose.gather
-    into force/torque (zero rows for inactive particles); with ``close_kick`` the closing half
-    kick of the sub-step just evaluated (as gather_kick); with ``drift`` the opening half kick
-    and drift of the next sub-step (as kick_drift). ``has_ext`` False: f_ext and m_ext are zero
-    and not read. Returns the largest squared minimum-image displacement |x - x_ref|^2 of an
-    active particle after the drift (0 without drift)."""
+def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
+    """One pass over the particles between two pair evaluations (records of :mod:`.records`):
+    the gather of compose.gather into pa.force/pa.torque (zero rows for inactive particles);
+    with ``close_kick`` the closing half kick of the sub-step just evaluated; with ``drift`` the
+    opening half kick and drift of the next sub-step. Returns the largest squared minimum-image
+    displacement |x - x_ref|^2 of an active particle after the drift (0 without drift)."""
     h = 0.5 * dt
     m2 = 0.0
+    force, torque, x, v, omega, image, x_ref = pa.force, pa.torque, b.x, b.v, b.omega, b.image, pl.x_ref
     for p in numba.prange(force.shape[0]):
         if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+            f0, f1, f2, t0, t1, t2 = gather_one(p, pl.row_ptr, pl.col_ptr, pl.col_pair, pa.f_pair, pa.ti_pair,
+                                                pa.tj_pair)
         else:
             f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
@@ -138,8 +93,7 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
         torque[p, 2] = t2
         if active[p] == 0:
             continue
-        a0, a1, a2, b0, b1, b2 = half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext,
-                                           inv_m, inv_i, h)
+        a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), ld, b.inv_m, b.inv_i, h)
         v0 = v[p, 0]
         v1 = v[p, 1]
         v2 = v[p, 2]
@@ -180,18 +134,18 @@ def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pa
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def free_flight_kernel(x, v, omega, image, f_ext, m_ext, has_ext, inv_m, inv_i, active, dt, box):
+def free_flight_kernel(b, ld, active, dt, box):
     """One velocity-Verlet step of ``dt`` of the active particles under the external loads
     alone (no contact force): the operations, in the order, of ``advance(k=1)`` for particles
     with zero contact force before and after the step (opening half kick, drift, closing half
     kick with the same increment)."""
     h = 0.5 * dt
+    x, v, omega, image = b.x, b.v, b.omega, b.image
+    zero = (0.0, 0.0, 0.0)
     for p in numba.prange(x.shape[0]):
         if active[p] == 0:
             continue
-        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
-        a0, a1, a2, b0, b1, b2 = half_kick(p, f0, f1, f2, t0, t1, t2, f_ext, m_ext, has_ext,
-                                           inv_m, inv_i, h)
+        a0, a1, a2, b0, b1, b2 = half_kick(p, zero, zero, ld, b.inv_m, b.inv_i, h)
         v0 = v[p, 0] + a0
         v1 = v[p, 1] + a1
         v2 = v[p, 2] + a2
@@ -241,10 +195,8 @@ def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
     n = state.n
     _check_dt(dt)
     active = active_mask(n, subset)
-    has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
-    _, inv_m, inv_i = _mass_terms(state, masses)
-    free_flight_kernel(state.x, state.v, state.omega, state.image, f_ext, m_ext, has_ext,
-                       inv_m, inv_i, active, dt, state.box)
+    ld = _external_loads(f_ext, m_ext, n)
+    free_flight_kernel(bodies(state, *_mass_terms(state, masses)), ld, active, dt, state.box)
 
 
 #: Why the compiled sub-step loop returned to Python (:func:`make_substep_loop`).
@@ -252,7 +204,7 @@ DONE, REBUILD, JOIN = 0, 1, 2
 
 
 @numba.njit(cache=True, error_model="numpy")
-def join_in_flight(idx, x, v, omega, image, f_ext, m_ext, has_ext, inv_m, inv_i, t, dt, box):
+def join_in_flight(idx, b, ld, t, dt, box):
     """Bring the held particles ``idx`` to the state the sub-steps would have given them, at
     time t since the start of the call, in free flight under the fixed loads: positions
     x + t (v + t a / 2), and the half-step velocity and spin the loop holds after a drift,
@@ -260,62 +212,57 @@ def join_in_flight(idx, x, v, omega, image, f_ext, m_ext, has_ext, inv_m, inv_i,
     velocity Verlet integrates a constant acceleration exactly, so this is the sub-steps' own
     result up to round-off).  Positions are wrapped, crossings counted in ``image``."""
     h = t - 0.5 * dt
+    x, v, omega, image = b.x, b.v, b.omega, b.image
     for q in range(idx.shape[0]):
         p = idx[q]
         for c in range(3):
             a = 0.0
-            b = 0.0
-            if has_ext:
-                a = f_ext[p, c] * inv_m[p]
-                b = m_ext[p, c] * inv_i[p]
+            w = 0.0
+            if ld.has_ext:
+                a = ld.f_ext[p, c] * b.inv_m[p]
+                w = ld.m_ext[p, c] * b.inv_i[p]
             xc, sft = wrap_coordinate(x[p, c] + t * (v[p, c] + 0.5 * t * a), box)
             image[p, c] += sft
             x[p, c] = xc
             v[p, c] += h * a
-            omega[p, c] += h * b
+            omega[p, c] += h * w
 
 
 def make_substep_loop(pair_loop_cached):
     """Compiled loop of velocity-Verlet sub-steps around one law's pair loop.
 
-    ``run(s, k, ...)`` continues from sub-step ``s`` (its pair forces in f_pair) to ``k``: per
-    sub-step gather_kick_drift then the pair loop with the spring increments on. It stops early,
-    after a drift, when a particle moved more than skin / 2 since the list was built or the
-    rebuild schedule is due (stop = REBUILD), or, with held particles in free flight
-    (``obstacles`` False), when one of them came into contact range (stop = JOIN); it returns
-    (s, since, stop, held, flight) and the caller rebuilds or joins the particles, then
-    evaluates sub-step s. At s == k it closes with the last half kick (stop = DONE). Before each
-    pair evaluation the ``boundary`` pairs (empty: none) are checked against their held
-    partners (:func:`.boundary.held_partner_hits`, flags in ``touched``); held and flight are
-    the numbers found."""
+    ``run(s, k, since, b, pl, pa, ld, active, st, watched)`` (records of :mod:`.records`;
+    ``st`` a Stepping, ``watched`` = (boundary pairs, touched flags)) continues from sub-step
+    ``s`` (its pair forces in pa.f_pair) to ``k``: per sub-step gather_kick_drift then the pair
+    loop with the spring increments on. It stops early, after a drift, when a particle moved
+    more than skin / 2 since the list was built or the rebuild schedule is due (stop =
+    REBUILD), or, with held particles in free flight (``st.obstacles`` False), when one of them
+    came into contact range (stop = JOIN); it returns (s, since, stop, held, flight) and the
+    caller rebuilds or joins the particles, then evaluates sub-step s. At s == k it closes with
+    the last half kick (stop = DONE). Before each pair evaluation the boundary pairs (empty:
+    none) are checked against their held partners (:func:`.boundary.held_partner_hits`, flags
+    in ``touched``); held and flight are the numbers found."""
 
     @numba.njit(cache=True, error_model="numpy")
-    def run(s, k, x, v, omega, image, radius, mass, box, pi, pj, row_ptr, col_ptr, col_pair,
-            x_ref, active, params, hist, scales, f_pair, ti_pair, tj_pair, force, torque, f_ext,
-            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, rebuild_every, since, obstacles,
-            boundary, touched):
+    def run(s, k, since, b, pl, pa, ld, active, st, watched):
+        boundary, touched = watched
+        dt, box = st.dt, st.box
         held = 0
         flight = 0
         while s < k:
-            d2 = gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair,
-                                   force, torque, x, v, omega, image, x_ref, f_ext, m_ext,
-                                   has_ext, inv_m, inv_i, dt, box, s > 0, True)
-            if d2 > half_skin2 or (rebuild_every > 0 and since >= rebuild_every):
+            d2 = gather_kick_drift(pl, pa, b, ld, active, dt, box, s > 0, True)
+            if d2 > st.half_skin2 or (st.rebuild_every > 0 and since >= st.rebuild_every):
                 return s, since, REBUILD, held, flight
             if boundary.shape[0] > 0:
-                h, g = held_partner_hits(boundary, pi, pj, active, x, v, f_ext, inv_m, has_ext,
-                                         radius, box, (s + 1) * dt, obstacles, touched)
+                h, g = held_partner_hits(boundary, pl, active, b, ld, box, (s + 1) * dt, st.obstacles, touched)
                 held += h
                 flight += g
-                if g > 0 and not obstacles:
+                if g > 0 and not st.obstacles:
                     return s, since, JOIN, held, flight
-            pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                             f_pair, ti_pair, tj_pair, scales, obstacles)
+            pair_loop_cached(b, box, pl, active, pa, dt, st.obstacles)
             since += 1
             s += 1
-        gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
-                          torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i,
-                          dt, box, k > 0, False)
+        gather_kick_drift(pl, pa, b, ld, active, dt, box, k > 0, False)
         return s, since, DONE, held, flight
 
     return run
@@ -330,11 +277,8 @@ def _substep_loop(law):
     return _LOOPS[law.key]
 
 
-def _pair_eval(cs, state, mass, active, dt, obstacles):
-    nl = cs.nlist
-    cs.law.pair_loop_cached(state.x, state.v, state.omega, state.radius, mass, state.box,
-                            nl.pi, nl.pj, active, cs.law.params, cs.hist, dt, cs.f_pair,
-                            cs.ti_pair, cs.tj_pair, cs.scales, obstacles)
+def _pair_eval(cs, state, b, active, dt, obstacles):
+    cs.law.pair_loop_cached(b, state.box, pair_list(cs.nlist), active, pair_arrays(cs), dt, obstacles)
     cs.n_evaluations += 1
     cs._since_rebuild += 1
 
@@ -371,12 +315,11 @@ def _check_dt(dt):
 
 
 def _external_loads(f_ext, m_ext, n):
-    """(has_ext, f_ext, m_ext) for the kernels: checked (N, 3) arrays, a missing one as zeros;
-    both missing: has_ext False and empty placeholders the kernels do not read."""
-    has_ext = f_ext is not None or m_ext is not None
-    if not has_ext:
-        return False, np.zeros((0, 3)), np.zeros((0, 3))
-    return True, _load(f_ext, n, "f_ext"), _load(m_ext, n, "m_ext")
+    """The Loads record for the kernels: checked (N, 3) arrays, a missing one as zeros; both
+    missing: has_ext False and empty placeholders the kernels do not read."""
+    if f_ext is None and m_ext is None:
+        return Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
+    return Loads(_load(f_ext, n, "f_ext"), _load(m_ext, n, "m_ext"), True)
 
 
 def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
@@ -411,9 +354,9 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     caller that advances the same particles many times (the values computed here otherwise).
     ``reuse_forces``: skip the opening re-evaluation when the pair results of the previous
     ``advance`` still describe the present positions (``contacts.current``: no other evaluation
-    and no history restored since; a list rebuild carries the results).  The caller vouches that no particle with a nonzero pair
-    result was moved or given new velocities in between (the multiple-time-step loop moves only
-    contact-free particles between its calls).  The opening half kick then uses the forces of
+    and no history restored since; a list rebuild carries the results).  The caller vouches
+    that no particle with a nonzero pair result was moved or given new velocities in between
+    (the multiple-time-step loop moves only contact-free particles between its calls).  The opening half kick then uses the forces of
     the last sub-step, with half-step velocities in the dashpots, exactly as between the
     sub-steps of one call: k calls of one sub-step give one call of k sub-steps bit for bit.
     ``watch``: a :class:`.boundary.BoundaryWatch` (N particles): before every pair evaluation
@@ -437,28 +380,24 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
                          'that joined')
     cs = contacts
     active = active_mask(n, subset)
-    has_ext, f_ext, m_ext = _external_loads(f_ext, m_ext, n)
-    mass, inv_m, inv_i = _mass_terms(state, masses)
+    ld = _external_loads(f_ext, m_ext, n)
+    b = bodies(state, *_mass_terms(state, masses))
     rebuilds = int(update_list(cs, state, active))  # a rebuild keeps the pair results
     check_scales(cs)
     if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
-        _pair_eval(cs, state, mass, active, 0.0, obstacles)
+        _pair_eval(cs, state, b, active, 0.0, obstacles)
     cs.current = False
     run = _substep_loop(cs.law)
     touched = _NO_WATCH if watch is None else watch.touched
     boundary = _watched_pairs(cs, active, watch)
-    loads = (f_ext, m_ext, has_ext, inv_m, inv_i)
     s = 0
     while True:
         nl = cs.nlist
-        half_skin2 = (0.5 * nl.skin) ** 2  # the skin the list was built with (neighbors.py)
+        st = Stepping(dt, state.box, (0.5 * nl.skin) ** 2,  # the skin the list was built with (neighbors.py)
+                      cs.rebuild_every, obstacles)
         since0 = cs._since_rebuild
-        s, since, stop, n_held, n_flight = run(
-            s, k, state.x, state.v, state.omega, state.image, state.radius, mass, state.box,
-            nl.pi, nl.pj, nl.row_ptr, nl.col_ptr, nl.col_pair, nl.x_ref, active, cs.law.params,
-            cs.hist, cs.scales, cs.f_pair, cs.ti_pair, cs.tj_pair, cs.force, cs.torque, f_ext,
-            m_ext, has_ext, inv_m, inv_i, dt, half_skin2, cs.rebuild_every, since0, obstacles,
-            boundary, touched)
+        s, since, stop, n_held, n_flight = run(s, k, since0, b, pair_list(nl), pair_arrays(cs), ld, active, st,
+                                               (boundary, touched))
         cs.n_evaluations += since - since0
         cs._since_rebuild = since
         if watch is not None:
@@ -471,10 +410,10 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
             rebuild(cs, state)
             rebuilds += 1
             boundary = _watched_pairs(cs, active, watch)
-            _watch(cs, state, active, watch, boundary, t, obstacles, loads)
+            _watch(cs, state, active, watch, boundary, t, obstacles, b, ld)
         if not obstacles:
-            boundary = _join_flagged(cs, state, active, watch, boundary, t, dt, loads)
-        _pair_eval(cs, state, mass, active, dt, obstacles)
+            boundary = _join_flagged(cs, state, active, watch, boundary, t, dt, b, ld)
+        _pair_eval(cs, state, b, active, dt, obstacles)
         s += 1
     cs.current = True
     return rebuilds
@@ -489,32 +428,27 @@ _NO_WATCH = np.zeros(0, dtype=np.uint8)
 _NO_PAIRS = np.zeros(0, dtype=np.int64)
 
 
-def _watch(cs, state, active, watch, boundary, t, obstacles, loads):
+def _watch(cs, state, active, watch, boundary, t, obstacles, b, ld):
     """Check the boundary pairs at time t (:func:`.boundary.held_partner_hits`), counted."""
     if boundary.shape[0] == 0:
         return
-    f_ext, _, has_ext, inv_m, _ = loads
-    nl = cs.nlist
-    h, g = held_partner_hits(boundary, nl.pi, nl.pj, active, state.x, state.v, f_ext, inv_m,
-                             has_ext, state.radius, state.box, t, obstacles, watch.touched)
+    h, g = held_partner_hits(boundary, pair_list(cs.nlist), active, b, ld, state.box, t, obstacles, watch.touched)
     watch.held += h
     watch.flight += g
 
 
-def _join_flagged(cs, state, active, watch, boundary, t, dt, loads):
+def _join_flagged(cs, state, active, watch, boundary, t, dt, b, ld):
     """Join the flagged held particles at time t (:func:`join_in_flight`), then watch the
     pairs the joined ones bring to the boundary, until none is flagged; returns the boundary
     pairs of the grown subset."""
-    f_ext, m_ext, has_ext, inv_m, inv_i = loads
     while True:
         new = np.flatnonzero((watch.touched != 0) & (active == 0))
         if new.size == 0:
             return boundary
-        join_in_flight(new, state.x, state.v, state.omega, state.image, f_ext, m_ext, has_ext,
-                       inv_m, inv_i, t, dt, state.box)
+        join_in_flight(new, b, ld, t, dt, state.box)
         active[new] = 1
         boundary = pairs_with_active(cs.nlist, active, 1)
-        _watch(cs, state, active, watch, boundary, t, False, loads)
+        _watch(cs, state, active, watch, boundary, t, False, b, ld)
 
 
 def _watched_pairs(cs, active, watch):

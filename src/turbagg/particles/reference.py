@@ -140,10 +140,12 @@ TWISTING = {
 
 
 # -- composed pair --------------------------------------------------------------------------
-def pair(names, contact_point, dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt):
-    """Reference of compose.make_pair_function; names = dict axis -> model name."""
+def pair(law, dx, vi, vj, wi, wj, ri, rj, mi, mj, h, dt):
+    """Reference of compose.make_pair_function for the ContactLaw ``law`` (its model names,
+    lever arm and parameter record)."""
+    names, contact_point = law.names, law.lever_arm == "contact_point"
     dx, vi, vj, wi, wj = (np.asarray(a, float) for a in (dx, vi, vj, wi, wj))
-    p = dict(zip(PARAM_FIELDS, params))
+    p = dict(zip(PARAM_FIELDS, law.params))
     e_eff, g_eff, gamma = p["e_eff"], p["g_eff"], p["surface_energy"]
     mu, alpha, theta, brk = p["friction"], p["alpha"], p["rolling_angle_crit"], p["break_ratio"]
     d = np.linalg.norm(dx)
@@ -181,22 +183,23 @@ def pair(names, contact_point, dx, vi, vj, wi, wj, ri, rj, mi, mj, params, h, dt
     return f, ti, tj, row
 
 
-def contact_forces(law, x, v, omega, radius, mass, box, pi, pj, active, hist, dt):
-    """Reference of pair_loop + gather: returns (force (N,3), torque (N,3), new hist)."""
+def contact_forces(law, b, box, pl, active, hist, dt):
+    """Reference of pair_loop + gather on the Bodies ``b`` and PairList ``pl``: returns
+    (force (N,3), torque (N,3), new hist)."""
+    x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
     n = x.shape[0]
     force = np.zeros((n, 3))
     torque = np.zeros((n, 3))
     hist = hist.copy()
-    cp = law.lever_arm == "contact_point"
-    for k, (i, j) in enumerate(zip(pi, pj)):
+    for k, (i, j) in enumerate(zip(pl.pi, pl.pj)):
         if not (active[i] or active[j]):
             continue
         dx = x[j] - x[i]
         dx -= box * np.floor(dx / box + 0.5)
         if hist[k, H_BONDED] == 0.0 and np.dot(dx, dx) > (radius[i] + radius[j]) ** 2:
             continue
-        f, ti, tj, hn = pair(law.names, cp, dx, v[i], v[j], omega[i], omega[j], radius[i],
-                             radius[j], mass[i], mass[j], law.params, hist[k], dt)
+        f, ti, tj, hn = pair(law, dx, v[i], v[j], omega[i], omega[j], radius[i], radius[j], mass[i], mass[j],
+                             hist[k], dt)
         hist[k] = hn
         force[i] += f
         force[j] -= f
@@ -220,66 +223,60 @@ def neighbor_pairs(x, radius, box, reach):
 
 
 # -- integrator -----------------------------------------------------------------------------
-def kick_drift(x, v, omega, image, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt, box):
+def _wrap(xc, box):
+    """Coordinates wrapped into [0, L) as integrator.wrap_coordinate, and the image shifts."""
+    sh = np.floor(xc / box)
+    xc = xc - sh * box
+    return np.where(xc >= box, np.nextafter(box, 0.0), np.where(xc < 0.0, 0.0, xc)), sh.astype(np.int64)
+
+
+def kick(b, force, torque, ld, active, dt):
+    """Half kick h (F + F_ext)/m, h (T + M_ext)/I of the active particles of Bodies ``b``."""
     a = active != 0
     h = 0.5 * dt
-    v[a] += h * (force[a] + f_ext[a]) * inv_m[a, None]
-    omega[a] += h * (torque[a] + m_ext[a]) * inv_i[a, None]
-    xc = x[a] + dt * v[a]
-    s = np.floor(xc / box)
-    xc -= s * box
-    xc = np.where(xc >= box, np.nextafter(box, 0.0), np.where(xc < 0.0, 0.0, xc))
-    x[a] = xc
-    image[a] += s.astype(np.int64)
+    f = force + ld.f_ext if ld.has_ext else force
+    t = torque + ld.m_ext if ld.has_ext else torque
+    b.v[a] += h * f[a] * b.inv_m[a, None]
+    b.omega[a] += h * t[a] * b.inv_i[a, None]
 
 
-def kick(v, omega, force, torque, f_ext, m_ext, inv_m, inv_i, active, dt):
+def kick_drift(b, force, torque, ld, active, dt, box):
+    """:func:`kick`, then the drift x += dt v (wrapped, crossings counted in ``b.image``)."""
+    kick(b, force, torque, ld, active, dt)
     a = active != 0
-    h = 0.5 * dt
-    v[a] += h * (force[a] + f_ext[a]) * inv_m[a, None]
-    omega[a] += h * (torque[a] + m_ext[a]) * inv_i[a, None]
+    xc, sh = _wrap(b.x[a] + dt * b.v[a], box)
+    b.x[a] = xc
+    b.image[a] += sh
 
 
-def gather_kick_drift(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force,
-                      torque, x, v, omega, image, x_ref, f_ext, m_ext, has_ext, inv_m, inv_i, dt,
-                      box, close_kick, drift):
+def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
     """Reference of integrator.gather_kick_drift: gather, closing half kick, opening half kick
-    and drift; returns the largest squared displacement from x_ref of an active particle."""
-    n = force.shape[0]
-    pi = np.repeat(np.arange(n), np.diff(row_ptr))
+    and drift; returns the largest squared displacement from pl.x_ref of an active particle."""
+    n = pa.force.shape[0]
+    pi = np.repeat(np.arange(n), np.diff(pl.row_ptr))
     pj = np.empty_like(pi)
     for p in range(n):
-        pj[col_pair[col_ptr[p]:col_ptr[p + 1]]] = p
+        pj[pl.col_pair[pl.col_ptr[p]:pl.col_ptr[p + 1]]] = p
     f = np.zeros((n, 3))
     t = np.zeros((n, 3))
     for k in range(pi.shape[0]):
-        f[pi[k]] += f_pair[k]
-        f[pj[k]] -= f_pair[k]
-        t[pi[k]] += ti_pair[k]
-        t[pj[k]] += tj_pair[k]
+        f[pi[k]] += pa.f_pair[k]
+        f[pj[k]] -= pa.f_pair[k]
+        t[pi[k]] += pa.ti_pair[k]
+        t[pj[k]] += pa.tj_pair[k]
     a = active != 0
     f[~a] = 0.0
     t[~a] = 0.0
-    force[:] = f
-    torque[:] = t
-    if has_ext:
-        f = f + f_ext
-        t = t + m_ext
-    h = 0.5 * dt
-    dv = h * f * inv_m[:, None]
-    dw = h * t * inv_i[:, None]
+    pa.force[:] = f
+    pa.torque[:] = t
     for _ in range(int(close_kick) + int(drift)):
-        v[a] += dv[a]
-        omega[a] += dw[a]
+        kick(b, f, t, ld, active, dt)
     if not drift:
         return 0.0
-    xc = x[a] + dt * v[a]
-    s = np.floor(xc / box)
-    xc -= s * box
-    xc = np.where(xc >= box, np.nextafter(box, 0.0), np.where(xc < 0.0, 0.0, xc))
-    x[a] = xc
-    image[a] += s.astype(np.int64)
-    d = x[a] - x_ref[a]
+    xc, sh = _wrap(b.x[a] + dt * b.v[a], box)
+    b.x[a] = xc
+    b.image[a] += sh
+    d = b.x[a] - pl.x_ref[a]
     d -= box * np.floor(d / box + 0.5)
     return float(np.max(np.sum(d * d, axis=1), initial=0.0))
 

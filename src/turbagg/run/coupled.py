@@ -18,7 +18,7 @@ from turbagg.coupling.momentum import fluid_momentum
 from turbagg.coupling.stepper import TIMING_KEYS
 from turbagg.run.part import Part
 
-__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS"]
+__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "coupling_settings"]
 
 #: Step statistics averaged over each sampling interval (timeseries names): the hand-over counts
 #: (free particles that joined the sub-steps, contacts the look-ahead took late) are means per
@@ -30,6 +30,17 @@ STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "
 #: rgyr_weighted_all keep them; n_spanning counts them.
 COUPLED_SERIES = STEP_STATS + ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted",
                                "rgyr_weighted_all", "v_par", "v_rel", "penetration", "momentum_fluid")
+
+
+def coupling_settings(cfg: RunConfig):
+    """The :class:`turbagg.coupling.settings.CouplingSettings` of a config's ``[coupling]`` and
+    ``[time]`` sections (change a field with ``dataclasses.replace``)."""
+    from turbagg.coupling.settings import CouplingSettings
+
+    c, t = cfg.coupling, cfg.time
+    return CouplingSettings(mode=c.mode, particle_substeps=t.particle_substeps, collision_substeps=t.collision_substeps,
+                            interpolation=c.interpolation, kernel=c.kernel, lift=c.lift, drag_crowding=c.drag_crowding,
+                            phi_radius_factor=c.phi_radius, phi_update=c.phi_update)
 
 
 class CoupledPart(Part):
@@ -54,12 +65,7 @@ class CoupledPart(Part):
     def _build(self) -> None:
         from turbagg.coupling.stepper import CoupledStepper
 
-        c, t = self.cfg.coupling, self.cfg.time
-        self.stepper = CoupledStepper(
-            self.fluid.solver, self.particles.system, mode=c.mode, particle_substeps=t.particle_substeps,
-            collision_substeps=t.collision_substeps, interpolation=c.interpolation, kernel=c.kernel,
-            lift=c.lift, drag_crowding=c.drag_crowding, phi_radius_factor=c.phi_radius, phi_update=c.phi_update,
-        )
+        self.stepper = CoupledStepper(self.fluid.solver, self.particles.system, coupling_settings(self.cfg))
 
     def start(self, progress: bool | None) -> None:
         self.fluid.spin_up(self.fluid.spinup_time(), progress)

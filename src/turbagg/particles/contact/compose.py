@@ -115,9 +115,11 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
     (a cube root and three divisions); ``pair`` computes them and calls it."""
 
     @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
-    def pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params, h, dt):
-        """As ``pair`` with r_eff = r_i r_j/(r_i + r_j) and the JKR scales (F_c, a0, delta_c)
-        of :func:`.normal.jkr_scales` given."""
+    def pair_scaled(dx, vi, vj, wi, wj, sizes, jkr, params, h, dt):
+        """As ``pair`` with sizes = (r_i, r_j, m_i, m_j) and jkr = (r_eff, F_c, a0, delta_c):
+        r_eff = r_i r_j/(r_i + r_j) and the JKR scales of :func:`.normal.jkr_scales`."""
+        ri, rj, mi, mj = sizes
+        r_eff, f_c, a0, delta_c = jkr
         e_eff = params[P_E_EFF]
         g_eff = params[P_G_EFF]
         d = norm(dx)
@@ -168,8 +170,7 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
         torque on j, new history 9-tuple)."""
         r_eff = ri * rj / (ri + rj)
         f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
-        return pair_scaled(dx, vi, vj, wi, wj, ri, rj, mi, mj, r_eff, f_c, a0, delta_c, params,
-                           h, dt)
+        return pair_scaled(dx, vi, vj, wi, wj, (ri, rj, mi, mj), (r_eff, f_c, a0, delta_c), params, h, dt)
 
     return pair, pair_scaled
 
@@ -191,22 +192,26 @@ def pair_scales(radius, pi, pj, params, out):
 
 
 def make_pair_loop(pair_scaled, cached):
-    """Parallel loop over a pair list; each pair writes only its own rows of the output and
-    history arrays (no scatter, so no race). Pairs with neither particle active are skipped and
-    keep their history. A pair with one inactive particle is evaluated against it as a fixed
-    obstacle (``obstacles=True``, the default) or skipped like the first kind (False: the
-    inactive particles are absent for the active ones). A far, unbonded pair is rejected
-    before the law is called. A skipped or rejected pair gets zero results.
+    """Parallel loop over a pair list, ``loop(b, box, pl, active, pa, dt, obstacles=True)`` on
+    the records of :mod:`turbagg.particles.records` (Bodies b: x, v, omega, radius, mass;
+    PairList pl: pi, pj; PairArrays pa: params, hist, scales and the outputs f_pair, ti_pair,
+    tj_pair). Each pair writes only its own rows of the output and history arrays (no scatter,
+    so no race). Pairs with neither particle active are skipped and keep their history. A pair
+    with one inactive particle is evaluated against it as a fixed obstacle (``obstacles=True``,
+    the default) or skipped like the first kind (False: the inactive particles are absent for
+    the active ones). A far, unbonded pair is rejected before the law is called. A skipped or
+    rejected pair gets zero results.
 
-    ``cached`` (fixed at build): the loop takes a trailing (P, 4) array of :func:`pair_scales`
-    (the engine's path); otherwise it computes them per pair (the signature the point tests
-    use)."""
+    ``cached`` (fixed at build): the loop reads the radius-only constants from ``pa.scales``
+    (:func:`pair_scales`, the engine's path); otherwise it computes them per pair (the point
+    tests' path, where ``pa.scales`` is not read)."""
 
     @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
-    def one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-            f_out, ti_out, tj_out, scales, obstacles, k):
-        i = pi[k]
-        j = pj[k]
+    def one(b, box, pl, active, pa, dt, obstacles, k):
+        x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
+        hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
+        i = pl.pi[k]
+        j = pl.pj[k]
         for c in range(3):
             f_out[k, c] = 0.0
             ti_out[k, c] = 0.0
@@ -226,21 +231,18 @@ def make_pair_loop(pair_scaled, cached):
         if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
             return
         if cached:
-            r_eff = scales[k, 0]
-            f_c = scales[k, 1]
-            a0 = scales[k, 2]
-            delta_c = scales[k, 3]
+            jkr = (pa.scales[k, 0], pa.scales[k, 1], pa.scales[k, 2], pa.scales[k, 3])
         else:
             r_eff = ri * rj / (ri + rj)
-            f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
+            f_c, a0, delta_c = jkr_scales(r_eff, pa.params[P_E_EFF], pa.params[P_SURFACE_ENERGY])
+            jkr = (r_eff, f_c, a0, delta_c)
         h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
              hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
         f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
                                     (v[j, 0], v[j, 1], v[j, 2]),
                                     (omega[i, 0], omega[i, 1], omega[i, 2]),
                                     (omega[j, 0], omega[j, 1], omega[j, 2]),
-                                    ri, rj, mass[i], mass[j], r_eff, f_c, a0, delta_c, params,
-                                    h, dt)
+                                    (ri, rj, mass[i], mass[j]), jkr, pa.params, h, dt)
         for c in range(3):
             f_out[k, c] = f[c]
             ti_out[k, c] = ti[c]
@@ -248,23 +250,10 @@ def make_pair_loop(pair_scaled, cached):
         for c in range(HIST_SIZE):
             hist[k, c] = hn[c]
 
-    if cached:
-        @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
-        def pair_loop_cached(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                             f_out, ti_out, tj_out, scales, obstacles=True):
-            for k in numba.prange(pi.shape[0]):
-                one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                    f_out, ti_out, tj_out, scales, obstacles, k)
-
-        return pair_loop_cached
-
     @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
-    def pair_loop(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                  f_out, ti_out, tj_out, obstacles=True):
-        dummy = np.empty((0, 4))
-        for k in numba.prange(pi.shape[0]):
-            one(x, v, omega, radius, mass, box, pi, pj, active, params, hist, dt,
-                f_out, ti_out, tj_out, dummy, obstacles, k)
+    def pair_loop(b, box, pl, active, pa, dt, obstacles=True):
+        for k in numba.prange(pl.pi.shape[0]):
+            one(b, box, pl, active, pa, dt, obstacles, k)
 
     return pair_loop
 
@@ -299,14 +288,17 @@ def gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair):
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def gather(row_ptr, col_ptr, col_pair, active, f_pair, ti_pair, tj_pair, force, torque):
-    """Per-particle sum of the pair results (CSR gather, fixed order: bit-identical for any
-    thread count). Pairs are sorted by i, so particle p's pairs as i are
+def gather(pl, pa, active):
+    """Per-particle sum of the pair results ``pa.f_pair``, ``pa.ti_pair``, ``pa.tj_pair`` into
+    ``pa.force``, ``pa.torque`` (CSR gather over the PairList ``pl``, fixed order:
+    bit-identical for any thread count). Pairs are sorted by i, so particle p's pairs as i are
     row_ptr[p]:row_ptr[p+1]; its pairs as j are col_pair[col_ptr[p]:col_ptr[p+1]].
     Inactive particles get zero."""
+    force, torque = pa.force, pa.torque
     for p in numba.prange(force.shape[0]):
         if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+            f0, f1, f2, t0, t1, t2 = gather_one(p, pl.row_ptr, pl.col_ptr, pl.col_pair, pa.f_pair, pa.ti_pair,
+                                                pa.tj_pair)
         else:
             f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
