@@ -65,13 +65,14 @@ def held_partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched):
     partner found at its free-flight position, and, when the pair law sees the held partners
     (``obstacles``, as in the pair loop), also for each found at its held one; without
     obstacles the held position is not tested (held = 0: the law does not see it)."""
-    x, v, radius, inv_m, f_ext = b.x, b.v, b.radius, b.inv_m, ld.f_ext
+    x, v, radius, inv_m, f_ext, has_ext = b.x, b.v, b.radius, b.inv_m, ld.f_ext, ld.has_ext
+    pi, pj = pl.pi, pl.pj  # unpacked outside the parallel loop (see compose.make_pair_loop)
     n_held = 0
     n_flight = 0
     for q in numba.prange(boundary.shape[0]):
         k = boundary[q]
-        i = pl.pi[k]
-        j = pl.pj[k]
+        i = pi[k]
+        j = pj[k]
         if active[i] != 0:
             p = i
             f = j
@@ -83,7 +84,7 @@ def held_partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched):
         if obstacles and _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
             h = 1
         a0 = a1 = a2 = 0.0
-        if ld.has_ext:
+        if has_ext:
             a0 = f_ext[f, 0] * inv_m[f]
             a1 = f_ext[f, 1] * inv_m[f]
             a2 = f_ext[f, 2] * inv_m[f]

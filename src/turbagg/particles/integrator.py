@@ -52,19 +52,19 @@ def wrap_coordinate(xc, box):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def half_kick(p, f, t, ld, inv_m, inv_i, h):
+def half_kick(p, f, t, f_ext, m_ext, has_ext, inv_m, inv_i, h):
     """Velocity and spin increments h (F + F_ext)/m, h (T + M_ext)/I of particle p for contact
-    force f and torque t (3-tuples) and the Loads ``ld`` (not read when ``ld.has_ext`` is
+    force f and torque t (3-tuples) and the external loads (not read when ``has_ext`` is
     False)."""
     f0, f1, f2 = f
     t0, t1, t2 = t
-    if ld.has_ext:
-        f0 += ld.f_ext[p, 0]
-        f1 += ld.f_ext[p, 1]
-        f2 += ld.f_ext[p, 2]
-        t0 += ld.m_ext[p, 0]
-        t1 += ld.m_ext[p, 1]
-        t2 += ld.m_ext[p, 2]
+    if has_ext:
+        f0 += f_ext[p, 0]
+        f1 += f_ext[p, 1]
+        f2 += f_ext[p, 2]
+        t0 += m_ext[p, 0]
+        t1 += m_ext[p, 1]
+        t2 += m_ext[p, 2]
     return (h * f0 * inv_m[p], h * f1 * inv_m[p], h * f2 * inv_m[p],
             h * t0 * inv_i[p], h * t1 * inv_i[p], h * t2 * inv_i[p])
 
@@ -78,11 +78,15 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
     displacement |x - x_ref|^2 of an active particle after the drift (0 without drift)."""
     h = 0.5 * dt
     m2 = 0.0
-    force, torque, x, v, omega, image, x_ref = pa.force, pa.torque, b.x, b.v, b.omega, b.image, pl.x_ref
+    # the records are unpacked outside the parallel loop (a field read inside it costs a
+    # reference-count update per particle)
+    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
+    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
+    row_ptr, col_ptr, col_pair, x_ref = pl.row_ptr, pl.col_ptr, pl.col_pair, pl.x_ref
+    f_ext, m_ext, has_ext = ld
     for p in numba.prange(force.shape[0]):
         if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, pl.row_ptr, pl.col_ptr, pl.col_pair, pa.f_pair, pa.ti_pair,
-                                                pa.tj_pair)
+            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
         else:
             f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
@@ -93,7 +97,7 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
         torque[p, 2] = t2
         if active[p] == 0:
             continue
-        a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), ld, b.inv_m, b.inv_i, h)
+        a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), f_ext, m_ext, has_ext, inv_m, inv_i, h)
         v0 = v[p, 0]
         v1 = v[p, 1]
         v2 = v[p, 2]
@@ -140,12 +144,13 @@ def free_flight_kernel(b, ld, active, dt, box):
     with zero contact force before and after the step (opening half kick, drift, closing half
     kick with the same increment)."""
     h = 0.5 * dt
-    x, v, omega, image = b.x, b.v, b.omega, b.image
+    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
+    f_ext, m_ext, has_ext = ld
     zero = (0.0, 0.0, 0.0)
     for p in numba.prange(x.shape[0]):
         if active[p] == 0:
             continue
-        a0, a1, a2, b0, b1, b2 = half_kick(p, zero, zero, ld, b.inv_m, b.inv_i, h)
+        a0, a1, a2, b0, b1, b2 = half_kick(p, zero, zero, f_ext, m_ext, has_ext, inv_m, inv_i, h)
         v0 = v[p, 0] + a0
         v1 = v[p, 1] + a1
         v2 = v[p, 2] + a2
@@ -356,9 +361,10 @@ def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_for
     ``advance`` still describe the present positions (``contacts.current``: no other evaluation
     and no history restored since; a list rebuild carries the results).  The caller vouches
     that no particle with a nonzero pair result was moved or given new velocities in between
-    (the multiple-time-step loop moves only contact-free particles between its calls).  The opening half kick then uses the forces of
-    the last sub-step, with half-step velocities in the dashpots, exactly as between the
-    sub-steps of one call: k calls of one sub-step give one call of k sub-steps bit for bit.
+    (the multiple-time-step loop moves only contact-free particles between its calls).  The
+    opening half kick then uses the forces of the last sub-step, with half-step velocities in
+    the dashpots, exactly as between the sub-steps of one call: k calls of one sub-step give one
+    call of k sub-steps bit for bit.
     ``watch``: a :class:`.boundary.BoundaryWatch` (N particles): before every pair evaluation
     of a sub-step (time t since the call), each listed pair with one held endpoint is checked
     for contact range at the held particle's position and at its free-flight position under

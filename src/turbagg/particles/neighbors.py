@@ -126,19 +126,25 @@ def _transpose(n, pi, pj):
     return col_ptr, col_pair
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def displacement2(x, x_ref, p, box):
+    """Squared minimum-image displacement |x_p - x_ref_p|^2 of particle p."""
+    d0 = x[p, 0] - x_ref[p, 0]
+    d1 = x[p, 1] - x_ref[p, 1]
+    d2 = x[p, 2] - x_ref[p, 2]
+    d0 -= box * math.floor(d0 / box + 0.5)
+    d1 -= box * math.floor(d1 / box + 0.5)
+    d2 -= box * math.floor(d2 / box + 0.5)
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def max_displacement(x, x_ref, box, active):
     """Largest minimum-image displacement |x - x_ref| over active particles."""
     m = 0.0
     for p in numba.prange(x.shape[0]):
         if active[p] != 0:
-            d0 = x[p, 0] - x_ref[p, 0]
-            d1 = x[p, 1] - x_ref[p, 1]
-            d2 = x[p, 2] - x_ref[p, 2]
-            d0 -= box * math.floor(d0 / box + 0.5)
-            d1 -= box * math.floor(d1 / box + 0.5)
-            d2 -= box * math.floor(d2 / box + 0.5)
-            m = max(m, d0 * d0 + d1 * d1 + d2 * d2)
+            m = max(m, displacement2(x, x_ref, p, box))
     return math.sqrt(m)
 
 
@@ -150,18 +156,12 @@ def lookahead(x, x_ref, v, accel, box, dt_p, safety):
     tot = 0.0
     reach = 0.0
     for p in numba.prange(x.shape[0]):
-        d0 = x[p, 0] - x_ref[p, 0]
-        d1 = x[p, 1] - x_ref[p, 1]
-        d2 = x[p, 2] - x_ref[p, 2]
-        d0 -= box * math.floor(d0 / box + 0.5)
-        d1 -= box * math.floor(d1 / box + 0.5)
-        d2 -= box * math.floor(d2 / box + 0.5)
         vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
         am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
                        + accel[p, 2] * accel[p, 2])
         s = safety * (vm + 0.5 * am * dt_p) * dt_p
         reach = max(reach, s)
-        tot = max(tot, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + s)
+        tot = max(tot, math.sqrt(displacement2(x, x_ref, p, box)) + s)
     return tot, reach
 
 

@@ -206,54 +206,53 @@ def make_pair_loop(pair_scaled, cached):
     (:func:`pair_scales`, the engine's path); otherwise it computes them per pair (the point
     tests' path, where ``pa.scales`` is not read)."""
 
-    @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
-    def one(b, box, pl, active, pa, dt, obstacles, k):
-        x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
-        hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
-        i = pl.pi[k]
-        j = pl.pj[k]
-        for c in range(3):
-            f_out[k, c] = 0.0
-            ti_out[k, c] = 0.0
-            tj_out[k, c] = 0.0
-        if active[i] == 0 or active[j] == 0:
-            if not obstacles or (active[i] == 0 and active[j] == 0):
-                return
-        d0 = x[j, 0] - x[i, 0]
-        d1 = x[j, 1] - x[i, 1]
-        d2 = x[j, 2] - x[i, 2]
-        d0 -= box * math.floor(d0 / box + 0.5)
-        d1 -= box * math.floor(d1 / box + 0.5)
-        d2 -= box * math.floor(d2 / box + 0.5)
-        ri = radius[i]
-        rj = radius[j]
-        rr = ri + rj
-        if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
-            return
-        if cached:
-            jkr = (pa.scales[k, 0], pa.scales[k, 1], pa.scales[k, 2], pa.scales[k, 3])
-        else:
-            r_eff = ri * rj / (ri + rj)
-            f_c, a0, delta_c = jkr_scales(r_eff, pa.params[P_E_EFF], pa.params[P_SURFACE_ENERGY])
-            jkr = (r_eff, f_c, a0, delta_c)
-        h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
-             hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
-        f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
-                                    (v[j, 0], v[j, 1], v[j, 2]),
-                                    (omega[i, 0], omega[i, 1], omega[i, 2]),
-                                    (omega[j, 0], omega[j, 1], omega[j, 2]),
-                                    (ri, rj, mass[i], mass[j]), jkr, pa.params, h, dt)
-        for c in range(3):
-            f_out[k, c] = f[c]
-            ti_out[k, c] = ti[c]
-            tj_out[k, c] = tj[c]
-        for c in range(HIST_SIZE):
-            hist[k, c] = hn[c]
-
     @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
     def pair_loop(b, box, pl, active, pa, dt, obstacles=True):
-        for k in numba.prange(pl.pi.shape[0]):
-            one(b, box, pl, active, pa, dt, obstacles, k)
+        # the records are unpacked outside the parallel loop: a field read inside it costs a
+        # reference-count update per pair
+        x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
+        pi, pj, params, scales = pl.pi, pl.pj, pa.params, pa.scales
+        hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
+        for k in numba.prange(pi.shape[0]):
+            i = pi[k]
+            j = pj[k]
+            for c in range(3):
+                f_out[k, c] = 0.0
+                ti_out[k, c] = 0.0
+                tj_out[k, c] = 0.0
+            if active[i] == 0 or active[j] == 0:
+                if not obstacles or (active[i] == 0 and active[j] == 0):
+                    continue
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            d0 -= box * math.floor(d0 / box + 0.5)
+            d1 -= box * math.floor(d1 / box + 0.5)
+            d2 -= box * math.floor(d2 / box + 0.5)
+            ri = radius[i]
+            rj = radius[j]
+            rr = ri + rj
+            if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
+                continue
+            if cached:
+                jkr = (scales[k, 0], scales[k, 1], scales[k, 2], scales[k, 3])
+            else:
+                r_eff = ri * rj / (ri + rj)
+                f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
+                jkr = (r_eff, f_c, a0, delta_c)
+            h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
+                 hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
+            f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
+                                        (v[j, 0], v[j, 1], v[j, 2]),
+                                        (omega[i, 0], omega[i, 1], omega[i, 2]),
+                                        (omega[j, 0], omega[j, 1], omega[j, 2]),
+                                        (ri, rj, mass[i], mass[j]), jkr, params, h, dt)
+            for c in range(3):
+                f_out[k, c] = f[c]
+                ti_out[k, c] = ti[c]
+                tj_out[k, c] = tj[c]
+            for c in range(HIST_SIZE):
+                hist[k, c] = hn[c]
 
     return pair_loop
 
@@ -294,11 +293,11 @@ def gather(pl, pa, active):
     bit-identical for any thread count). Pairs are sorted by i, so particle p's pairs as i are
     row_ptr[p]:row_ptr[p+1]; its pairs as j are col_pair[col_ptr[p]:col_ptr[p+1]].
     Inactive particles get zero."""
-    force, torque = pa.force, pa.torque
+    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
+    row_ptr, col_ptr, col_pair = pl.row_ptr, pl.col_ptr, pl.col_pair
     for p in numba.prange(force.shape[0]):
         if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, pl.row_ptr, pl.col_ptr, pl.col_pair, pa.f_pair, pa.ti_pair,
-                                                pa.tj_pair)
+            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
         else:
             f0 = f1 = f2 = t0 = t1 = t2 = 0.0
         force[p, 0] = f0
