@@ -18,6 +18,7 @@ Which parts run is decided by the sections present:
 from __future__ import annotations
 
 import math
+import sys
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -354,13 +355,19 @@ def list_cases() -> list[tuple[str, str]]:
 
 
 def resolve_source(name_or_file: str | Path) -> Path:
-    """A preset name (``hit128``) or a path to a TOML file."""
+    """A preset name (``hit128``) or a path to a TOML file: a name ending in ``.toml`` or naming
+    an existing file (a folder is never a config file: a run folder named like a preset leaves
+    the preset usable). A name that is both a preset and a file is read as the file, and a
+    line on stderr says so."""
     p = Path(name_or_file)
-    if p.suffix == ".toml" or p.exists():
+    preset = cases_dir() / f"{name_or_file}.toml"
+    if p.suffix == ".toml" or p.is_file():
         if not p.is_file():
             raise ConfigError(f"no such config file: {p}")
+        if p.suffix != ".toml" and preset.is_file():
+            print(f"turbagg: {name_or_file!r} is both a preset and a file here; reading the file {p}",
+                  file=sys.stderr)
         return p
-    preset = cases_dir() / f"{name_or_file}.toml"
     if not preset.is_file():
         names = ", ".join(n for n, _ in list_cases())
         raise ConfigError(f"unknown case {name_or_file!r}; presets: {names}")

@@ -108,3 +108,37 @@ def test_initial_field_from_another_runs_checkpoint(tiny_case, tmp_path):
     with h5py.File(second / "run.h5", "r") as f:
         q_start = f["timeseries/q"][0]
     assert q_start == pytest.approx(q_end, rel=1e-12)
+
+
+def test_a_folder_named_like_a_preset_does_not_shadow_it(tmp_path, monkeypatch, capsys):
+    """After `turbagg run hit128 --out hit128`, the name hit128 in that folder is still the preset
+    (a folder is never a config file); a file of that name is read as the file, and it says so."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "hit128").mkdir()
+    (tmp_path / "hit128" / "run.h5").write_bytes(b"")
+    assert main(["show", "hit128"]) == 0
+    out = capsys.readouterr()
+    assert "n = 128" in out.out and "both a preset" not in out.err
+    (tmp_path / "tgv").write_text('[fluid]\nn = 16\ninit = "taylor-green"\n')
+    assert main(["show", "tgv"]) == 0
+    out = capsys.readouterr()
+    assert "n = 16" in out.out and "'tgv' is both a preset and a file here; reading the file" in out.err
+
+
+def test_show_into_a_closed_pipe_ends_quietly():
+    """`turbagg show hit128 | head`: a reader that has gone gives no BrokenPipeError traceback,
+    and the command exits with status 0 (here the pipe's read end is closed before anything is
+    written, so every write fails)."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "turbagg.cli", "show", "hit128"], stdout=w,
+                              stderr=subprocess.PIPE, text=True, check=False)
+    finally:
+        os.close(w)
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0

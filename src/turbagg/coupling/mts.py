@@ -45,6 +45,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from turbagg.particles.neighbors import separation
+
 
 # --- sub-step selection --------------------------------------------------------------------------
 @njit(cache=True)
@@ -66,12 +68,7 @@ def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safe
         j = pj[k]
         active = bonded[k] != 0.0
         if not active:
-            d0 = x[j, 0] - x[i, 0]
-            d1 = x[j, 1] - x[i, 1]
-            d2 = x[j, 2] - x[i, 2]
-            d0 -= box * math.floor(d0 / box + 0.5)
-            d1 -= box * math.floor(d1 / box + 0.5)
-            d2 -= box * math.floor(d2 / box + 0.5)
+            d0, d1, d2 = separation(x, i, x, j, box)
             gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[i] - radius[j]
             w0 = v[i, 0] - v[j, 0]
             w1 = v[i, 1] - v[j, 1]

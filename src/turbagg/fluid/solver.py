@@ -91,10 +91,11 @@ class FluidSolver:
     k_f : forcing band 0 < |k| < k_f (strict).
     fft : FFT backend name (``"auto"``, ``"pyfftw"``, ``"scipy"``, ``"numpy"``).
     threads : FFT threads of the step; default ``os.cpu_count()``.  The kernels run on the
-        backend's threads, set once per run (``Backend.set_threads``).  With pyFFTW and threads >= 2 the transforms of
-        different components run on 2 concurrent workers, each FFTW plan with threads // 2
-        threads (robust when a core is shared, see executor.py); the FFT plans, and so the
-        round-off, depend on threads // 2, so resume with the same thread count and wisdom.
+        backend's threads, set once per run (``Backend.set_threads``).  With pyFFTW and
+        threads >= 2 the transforms of different components run on 2 concurrent workers, each
+        FFTW plan with threads // 2 threads (robust when a core is shared, see executor.py);
+        the FFT plans, and so the round-off, depend on threads // 2, so resume with the same
+        thread count and wisdom.
     wisdom : FFTW wisdom from :meth:`export_wisdom` of an earlier run, imported before planning
         so a resumed run re-uses exactly the same FFT plans (bit-for-bit restarts).
     backend : the :class:`turbagg.backends.Backend` giving kernels and FFTs (default: CPU).

@@ -20,9 +20,10 @@ Implementation: the k sub-steps run inside one compiled loop (:func:`make_subste
 parallel passes per sub-step: the pair loop, then one particle pass (:func:`gather_kick_drift`)
 that gathers the pair forces, applies the closing half kick of this sub-step, the opening half
 kick and drift of the next, and measures the displacement for the neighbour-list check. The
-loop returns to Python only when the list must be rebuilt. Every floating-point operation is the
-one of the separate kernels (kick_drift, gather_kick, compose.gather) in the same order, so the
-trajectory is bit-identical to calling them one after the other (tested).
+loop returns to Python only when the list must be rebuilt (or a held particle joins). The loop
+gives bit for bit the trajectory of its kernels called one after the other from Python, with the
+list check after every drift (tested); :func:`free_flight` is the same arithmetic for particles
+without contacts. The kernels take the records of :mod:`.records`.
 """
 import math
 

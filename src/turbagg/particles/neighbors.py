@@ -127,14 +127,21 @@ def _transpose(n, pi, pj):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def displacement2(x, x_ref, p, box):
-    """Squared minimum-image displacement |x_p - x_ref_p|^2 of particle p."""
-    d0 = x[p, 0] - x_ref[p, 0]
-    d1 = x[p, 1] - x_ref[p, 1]
-    d2 = x[p, 2] - x_ref[p, 2]
+def separation(a, i, b, j, box):
+    """The minimum-image vector b_j - a_i (3-tuple) in the periodic box of side ``box``."""
+    d0 = b[j, 0] - a[i, 0]
+    d1 = b[j, 1] - a[i, 1]
+    d2 = b[j, 2] - a[i, 2]
     d0 -= box * math.floor(d0 / box + 0.5)
     d1 -= box * math.floor(d1 / box + 0.5)
     d2 -= box * math.floor(d2 / box + 0.5)
+    return d0, d1, d2
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def displacement2(x, x_ref, p, box):
+    """Squared minimum-image displacement |x_p - x_ref_p|^2 of particle p."""
+    d0, d1, d2 = separation(x_ref, p, x, p, box)
     return d0 * d0 + d1 * d1 + d2 * d2
 
 

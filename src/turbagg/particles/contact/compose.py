@@ -32,6 +32,7 @@ import numba
 import numpy as np
 
 from ..material import Material, check_collision_step, contact_scales, largest_separation_distance
+from ..neighbors import separation
 from ._vec import FASTMATH, cross, dot, norm, scale
 from . import damping, normal, rolling, sliding, twisting
 from .damping import DAMPING, tsuji_alpha
@@ -223,12 +224,7 @@ def make_pair_loop(pair_scaled, cached):
             if active[i] == 0 or active[j] == 0:
                 if not obstacles or (active[i] == 0 and active[j] == 0):
                     continue
-            d0 = x[j, 0] - x[i, 0]
-            d1 = x[j, 1] - x[i, 1]
-            d2 = x[j, 2] - x[i, 2]
-            d0 -= box * math.floor(d0 / box + 0.5)
-            d1 -= box * math.floor(d1 / box + 0.5)
-            d2 -= box * math.floor(d2 / box + 0.5)
+            d0, d1, d2 = separation(x, i, x, j, box)
             ri = radius[i]
             rj = radius[j]
             rr = ri + rj
