@@ -17,4 +17,19 @@ try:
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "Simulation", "config_from", "load_config"]
+
+
+def __getattr__(name):
+    """The Python API, imported on first use (``import turbagg`` stays light):
+    :class:`turbagg.run.Simulation`, :func:`turbagg.config.config_from`,
+    :func:`turbagg.config.load_config`."""
+    if name == "Simulation":
+        from turbagg.run.simulation import Simulation
+
+        return Simulation
+    if name in ("config_from", "load_config"):
+        from turbagg import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'turbagg' has no attribute {name!r}")

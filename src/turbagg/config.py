@@ -39,6 +39,7 @@ __all__ = [
     "TimeConfig",
     "OutputConfig",
     "load_config",
+    "config_from",
     "parse_overrides",
     "apply_overrides",
     "validate_config",
@@ -386,10 +387,17 @@ def load_raw(name_or_file: str | Path) -> tuple[dict[str, Any], str]:
 
 
 def load_config(name_or_file: str | Path, overrides: list[str] | None = None) -> RunConfig:
-    """Load a preset or TOML file, apply ``--set`` overrides, and validate the result."""
+    """Load a preset or TOML file, apply ``--set`` overrides (``"time.t_end=2"`` strings), and
+    validate the result."""
+    return config_from(name_or_file, dict(parse_overrides(overrides)))
+
+
+def config_from(name_or_file: str | Path, values: dict[str, Any] | None = None) -> RunConfig:
+    """Load a preset or TOML file, set the dotted keys of ``values`` (``{"time.t_end": 2.0}``),
+    and validate the result (the Python form of :func:`load_config`)."""
     data, source = load_raw(name_or_file)
     data.setdefault("name", Path(source).stem)
-    data = apply_overrides(data, parse_overrides(overrides))
+    data = apply_overrides(data, list((values or {}).items()))
     return validate_config(data, source)
 
 

@@ -27,7 +27,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -81,7 +81,13 @@ class _Clock:
 class Simulation:
     """One run: config → solver state → outputs in ``out_dir``.
 
-    Use :meth:`create` for a new run and :meth:`resume` to continue one; then :meth:`run`.
+    Use :meth:`from_case` or :meth:`create` for a new run and :meth:`resume` to continue one;
+    then :meth:`run`. :meth:`add_callback` calls a function of the simulation on a schedule of
+    simulated time; :meth:`part` gives the fluid, particle and coupling parts (their state)::
+
+        sim = turbagg.Simulation.from_case("demo", set={"time.t_end": 2})
+        sim.add_callback(lambda s: print(s.t, s.part("particles").system.n_bonded()), every=0.5)
+        sim.run()
     """
 
     def __init__(self, cfg: RunConfig, out_dir: Path, *, checkpoint: dict[str, np.ndarray] | None = None,
@@ -97,6 +103,8 @@ class Simulation:
         self.wall_before = wall_before
         self.progress = cfg.output.progress if progress is None else progress
         self._stop_requested = False
+        self._callbacks: list[tuple[StepSchedule, Callable[["Simulation"], None]]] = []
+        self._target = self.n_end
         run = compose(cfg, checkpoint)
         self.parts, self._driver = run.parts, run.driver
         for part in self.parts:
@@ -118,7 +126,29 @@ class Simulation:
         """Simulated time, step · dt (never accumulated)."""
         return self.step * self.dt
 
+    def add_callback(self, fn: Callable[["Simulation"], None], every: float) -> None:
+        """Call ``fn(simulation)`` at t = 0 and every ``every`` units of simulated time after
+        (rounded to whole fluid steps, like the output schedules), after that step's outputs.
+        An exception in ``fn`` stops the run (the last checkpoint stays)."""
+        if not (every > 0 and np.isfinite(every)):
+            raise ConfigError(f"add_callback: every must be a positive time, got {every!r}")
+        if not callable(fn):
+            raise ConfigError(f"add_callback: {fn!r} is not callable")
+        self._callbacks.append((StepSchedule(steps_for(every, self.dt)), fn))
+
     # -- construction -----------------------------------------------------------------------
+    @classmethod
+    def from_case(cls, name_or_file: str | Path, *, set: dict[str, Any] | None = None, out: str | Path | None = None,
+                  overwrite: bool = False, progress: bool | None = None) -> "Simulation":
+        """A new run of a preset or TOML file with the dotted keys of ``set`` changed
+        (``{"time.t_end": 2}``; what ``--set`` does on the command line), written to ``out``
+        (default ``runs/<name>``)."""
+        from turbagg.config import config_from
+
+        cfg = config_from(name_or_file, set)
+        return cls.create(cfg, Path("runs") / cfg.name if out is None else out, overwrite=overwrite,
+                          progress=progress)
+
     @classmethod
     def create(cls, cfg: RunConfig, out_dir: str | Path, *, overwrite: bool = False, **kw) -> "Simulation":
         """A new run in ``out_dir`` (refuses a folder that already holds a run unless
@@ -158,8 +188,33 @@ class Simulation:
                    wall_before=float(attrs.get("wall_s", 0.0)), resumed_from=good, **kw)
 
     # -- main loop --------------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        """Advance to ``time.t_end``, writing outputs on their schedules; returns the summary."""
+    def run(self, until: float | None = None, steps: int | None = None) -> dict[str, Any]:
+        """Advance to ``time.t_end``, or to the simulated time ``until``, or by ``steps`` fluid
+        steps (whichever is given; neither beyond ``time.t_end``), writing outputs on their
+        schedules, outputs and a checkpoint at the end; returns the summary. A later call
+        continues the same run in the same files."""
+        self._target = self._target_step(until, steps)
+        summary = self._run()
+        self.append = True  # what this call wrote is the run the next call continues
+        return summary
+
+    def _target_step(self, until: float | None, steps: int | None) -> int:
+        if until is not None and steps is not None:
+            raise ConfigError("run: give until or steps, not both")
+        if steps is not None:
+            if isinstance(steps, bool) or int(steps) != steps or steps < 0:
+                raise ConfigError(f"run: steps must be a whole number >= 0, got {steps!r}")
+            target = self.step + int(steps)
+        elif until is not None:
+            target = int(round(until / self.dt))
+        else:
+            target = self.n_end
+        if target > self.n_end:
+            raise ConfigError(f"run: t = {target * self.dt:.6g} is beyond time.t_end = {self.cfg.time.t_end:g}; "
+                              "set a later time.t_end")
+        return max(target, self.step)
+
+    def _run(self) -> dict[str, Any]:
         cfg = self.cfg
         text = to_toml(cfg)
         attrs = provenance_attrs(text)
@@ -206,16 +261,18 @@ class Simulation:
         if self.step == 0:
             self._checkpoint(attrs, clock)
             self._output(writer, every_ts, every_spec, every_snap, force=True)
+            self._call_back()
 
         bar = self._progress_bar()
         previous = signal.signal(signal.SIGINT, self._request_stop) if _main_thread() else None
         interrupted = False
         try:
-            while self.step < self.n_end:
+            while self.step < self._target:
                 self._advance()
                 clock.steps += 1
                 self._output(writer, every_ts, every_spec, every_snap)
-                if every_ckpt.due(self.step) or wall_ckpt.due() or self.step == self.n_end:
+                self._call_back()
+                if every_ckpt.due(self.step) or wall_ckpt.due() or self.step == self._target:
                     self._checkpoint(attrs, clock)
                     wall_ckpt.reset()
                 if bar is not None:
@@ -236,6 +293,11 @@ class Simulation:
             write_text_atomic(self.out / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
+    def _call_back(self) -> None:
+        for schedule, fn in self._callbacks:
+            if schedule.due(self.step):
+                fn(self)
+
     def _request_stop(self, signum, frame) -> None:
         if self._stop_requested:  # a second Ctrl-C: stop at once
             raise KeyboardInterrupt
@@ -243,11 +305,11 @@ class Simulation:
         print("\ninterrupt: finishing the current step and writing a checkpoint...", file=sys.stderr)
 
     def _progress_bar(self):
-        if not self.progress or self.step >= self.n_end:
+        if not self.progress or self.step >= self._target:
             return None
         from tqdm import tqdm
 
-        return tqdm(total=self.n_end, initial=self.step, unit="step", dynamic_ncols=True, mininterval=1.0,
+        return tqdm(total=self._target, initial=self.step, unit="step", dynamic_ncols=True, mininterval=1.0,
                     desc=f"t_end={self.cfg.time.t_end:g}", file=sys.stderr)
 
     # -- outputs ----------------------------------------------------------------------------
@@ -296,7 +358,7 @@ class Simulation:
 
     def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule,
                 every_snap: StepSchedule, force=False) -> None:
-        last = self.step == self.n_end
+        last = self.step == self._target
         if force or last or every_ts.due(self.step):
             row: dict[str, Any] = {"t": self.t}
             for part in self.parts:

@@ -1,0 +1,53 @@
+"""The Python API: build a run from a case with overrides, call a diagnostic on a schedule, run
+to a time or for a number of steps, and continue in the same files."""
+import h5py
+import numpy as np
+import pytest
+
+import turbagg
+from turbagg.config import ConfigError
+
+
+def test_from_case_overrides_and_default_folder(tiny_case, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    sim = turbagg.Simulation.from_case(tiny_case, set={"time.t_end": 0.05, "fluid.seed": 4}, progress=False)
+    assert sim.cfg.time.t_end == 0.05 and sim.cfg.fluid.seed == 4
+    assert sim.out.resolve() == tmp_path / "runs" / "tiny" and not sim.out.exists()  # nothing written yet
+    with pytest.raises(ConfigError, match="fluid.nx"):
+        turbagg.Simulation.from_case(tiny_case, set={"fluid.nx": 3})
+
+
+def test_callbacks_and_runs_in_pieces_equal_one_run(tiny_case, tmp_path):
+    """A run made in three calls (5 steps, to t = 0.1, to the end) ends in the same state, bit
+    for bit, with the same timeseries, as one call; a callback every 0.03 time units is called at
+    the start and at every third step (dt = 0.01)."""
+    whole = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "whole", progress=False)
+    whole.run()
+    pieces = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "pieces", progress=False)
+    seen = []
+    pieces.add_callback(lambda s: seen.append((s.step, s.part("fluid").sample()["q"])), every=0.03)
+    pieces.run(steps=5)
+    assert pieces.step == 5
+    pieces.run(until=0.1)
+    assert pieces.step == 10
+    summary = pieces.run()
+    assert summary["finished"] and pieces.step == whole.step
+    np.testing.assert_array_equal(pieces.part("fluid").state.u_hat, whole.part("fluid").state.u_hat)
+    steps = [s for s, _ in seen]
+    assert steps[0] == 0 and all(s % 3 == 0 for s in steps[1:]) and steps[1:] == sorted(set(steps[1:]))
+    assert steps == [0] + list(range(3, whole.step + 1, 3))
+    with h5py.File(tmp_path / "whole" / "run.h5") as a, h5py.File(tmp_path / "pieces" / "run.h5") as b:
+        np.testing.assert_array_equal(a["timeseries/t"][...], b["timeseries/t"][...])
+        np.testing.assert_array_equal(a["timeseries/q"][...], b["timeseries/q"][...])
+
+
+def test_run_refuses_bad_targets_and_callbacks(tiny_case, tmp_path):
+    sim = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "r", progress=False)
+    with pytest.raises(ConfigError, match="beyond time.t_end"):
+        sim.run(until=10.0)
+    with pytest.raises(ConfigError, match="until or steps"):
+        sim.run(until=0.1, steps=2)
+    with pytest.raises(ConfigError, match="every must be a positive time"):
+        sim.add_callback(print, every=0.0)
+    with pytest.raises(ConfigError, match="not callable"):
+        sim.add_callback(None, every=0.1)
