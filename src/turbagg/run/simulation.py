@@ -194,9 +194,7 @@ class Simulation:
         schedules, outputs and a checkpoint at the end; returns the summary. A later call
         continues the same run in the same files."""
         self._target = self._target_step(until, steps)
-        summary = self._run()
-        self.append = True  # what this call wrote is the run the next call continues
-        return summary
+        return self._run()
 
     def _target_step(self, until: float | None, steps: int | None) -> int:
         if until is not None and steps is not None:
@@ -233,6 +231,7 @@ class Simulation:
                 self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append)
         if self.append:
             self._prepare_append(writer)
+        self.append = True  # from here on the files hold this run: a later call continues them
         return self._loop(writer, attrs)
 
     def _prepare_append(self, writer: RunWriter) -> None:
