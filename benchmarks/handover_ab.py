@@ -19,14 +19,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from turbagg.bench.coupled import agglomerated_state, tree_agglomerates_state
+from turbagg.bench.coupled import bench_states
 from turbagg.config import load_config
 from turbagg.coupling.stepper import TIMING_KEYS, CoupledStepper
-from turbagg.fluid.grid import BOX_LENGTH
-from turbagg.particles.material import stiffest_pair_scales
-from turbagg.run.fluid import FluidPart
 from turbagg.run.coupled import coupling_settings
-from turbagg.run.particles import DEMPart, dem_system, material_from_config
+from turbagg.run.particles import dem_system
 
 SCHEMES = ("count", "join")
 
@@ -44,18 +41,8 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[])
     args = ap.parse_args(argv)
     cfg = load_config(args.case, args.set)
-    fluid = FluidPart(cfg)
-    fluid.start(progress=False)
+    fluid, states = bench_states(cfg)
     fs0 = fluid.state
-    p = cfg.particles
-    particles = DEMPart(cfg)
-    particles.start(progress=False)
-    dispersed = particles.system.state
-    sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
-    states = {"dispersed": dispersed,
-              "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),
-              "agglomerated_tree": tree_agglomerates_state(dispersed.n, p.radius, p.density, sc.delta_c,
-                                                           BOX_LENGTH)}
     col = TIMING_KEYS.index("collisions")
     out = {"case": args.case, "set": args.set, "steps": args.steps, "states": {}}
     for name, state in states.items():

@@ -188,34 +188,43 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
             "contacts": dem.n_bonded()}
 
 
+def bench_states(cfg):
+    """The fluid part of case ``cfg`` started (its initial field) and the three particle states
+    of the benchmark (module docstring): ``(fluid, {"dispersed", "agglomerated",
+    "agglomerated_tree": ParticleState})``."""
+    from turbagg.fluid.grid import BOX_LENGTH
+    from turbagg.particles.material import stiffest_pair_scales
+    from turbagg.run.fluid import FluidPart
+    from turbagg.run.particles import DEMPart, material_from_config
+
+    fluid = FluidPart(cfg)
+    fluid.start(progress=False)
+    p = cfg.particles
+    particles = DEMPart(cfg)
+    particles.start(progress=False)
+    dispersed = particles.system.state
+    sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
+    return fluid, {"dispersed": dispersed,
+                   "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),
+                   "agglomerated_tree": tree_agglomerates_state(dispersed.n, p.radius, p.density, sc.delta_c,
+                                                                BOX_LENGTH)}
+
+
 def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = None) -> dict:
     """Time ``steps`` coupled fluid steps (after ``warmup``) of case ``cfg`` per state and
     coupling; see the module docstring.  ``profile``: ``{"substepped_fraction": f,
     "bonded_per_substepped": c or None}`` for the projection (:func:`substep_profile`), None for
     f = 1/2 on the compact state.  Returns the JSON record of ``turbagg bench coupled``."""
     from turbagg.backends import get_backend
-    from turbagg.fluid.grid import BOX_LENGTH
-    from turbagg.particles.material import stiffest_pair_scales
-    from turbagg.run.fluid import FluidPart
-    from turbagg.run.particles import DEMPart, material_from_config
 
     profile = dict(profile or {})
     f = float(profile.get("substepped_fraction", 0.5))
     if not 0.0 <= f <= 1.0:
         raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
     get_backend("cpu").set_threads(cfg.fluid.threads)  # the kernels' threads, as a run sets them
-    fluid = FluidPart(cfg)
-    fluid.start(progress=False)
+    fluid, states = bench_states(cfg)
     fluid_state = fluid.state
-    p = cfg.particles
-    particles = DEMPart(cfg)
-    particles.start(progress=False)
-    dispersed = particles.system.state
-    sc = stiffest_pair_scales(material_from_config(cfg), np.array([p.radius]), np.array([p.density]))
-    states = {"dispersed": dispersed,
-              "agglomerated": agglomerated_state(dispersed.n, p.radius, p.density, sc.delta_c, BOX_LENGTH),
-              "agglomerated_tree": tree_agglomerates_state(dispersed.n, p.radius, p.density, sc.delta_c,
-                                                           BOX_LENGTH)}
+    dispersed = states["dispersed"]
     n_steps = int(round(cfg.time.t_end / cfg.fluid.dt))
     out: dict = {"n": cfg.fluid.n, "n_particles": int(dispersed.n), "fluid_steps_to_t_end": n_steps,
                  "t_end": cfg.time.t_end, "threads": fluid.solver.threads,
