@@ -46,9 +46,9 @@ def material_from_config(cfg: RunConfig):
 
 def contact_models(cfg: RunConfig) -> dict[str, str]:
     """The sub-model name per contact axis (design rule 2: the config keyword is the table key)."""
-    c = cfg.contact
-    return {"normal": c.normal, "damping": c.damping, "sliding": c.sliding, "rolling": c.rolling,
-            "twisting": c.twisting}
+    from turbagg.particles.contact.compose import FAMILIES
+
+    return {axis: getattr(cfg.contact, axis) for axis in FAMILIES}
 
 
 def dem_system(cfg: RunConfig, state, overlap_tol: float | None = None):
