@@ -95,9 +95,10 @@ State: the stepper keeps no state from one step to the next (fields, forces and 
 are rebuilt every step from the fluid state and the DEM system), so a checkpoint of the fluid
 state (u_hat, rhs_prev, t, step), the particle state and the DEM contact history continues
 bit-for-bit in a fresh stepper (tests/unit/test_coupling_stepper.py); there is no
-get_state/set_state.  The look-ahead check may rebuild the DEM neighbour list or widen its skin
-(``turbagg.particles.contacts.cover_flight``): neither changes any result (a listed pair out of reach contributes exact
-zeros to the contact sums), so a restarted run with the original skin stays bit-for-bit.
+get_state/set_state. The look-ahead check may rebuild the DEM neighbour list or widen its skin
+(``turbagg.particles.contacts.cover_flight``): neither changes any result (a listed pair out of
+reach contributes exact zeros to the contact sums), so a restarted run with the original skin
+stays bit-for-bit.
 
 Why 6 fields and not the 12 ``[u; grad u]`` of ``velocity_gradient_fields``: the fluid forces
 need u and omega only, so the step does half the transforms, gathers half the data and holds
@@ -116,10 +117,9 @@ import numpy as np
 
 from turbagg.fluid.grid import BOX_LENGTH
 
-
 from .forces import FluidForceParams
-from .settings import CouplingSettings
 from .momentum import Reaction
+from .settings import CouplingSettings
 
 __all__ = ["CoupledStepper", "CouplingSettings", "check_particle_size", "TIMING_KEYS", "HANDOVER_STATS",
            "PARTICLE_SIZE_LIMIT"]
