@@ -51,3 +51,30 @@ def test_run_refuses_bad_targets_and_callbacks(tiny_case, tmp_path):
         sim.add_callback(print, every=0.0)
     with pytest.raises(ConfigError, match="not callable"):
         sim.add_callback(None, every=0.1)
+
+
+def test_a_failed_call_leaves_a_run_that_the_next_call_continues(tiny_case, tmp_path):
+    """A callback that raises stops run(); the next run() continues the same files (the
+    checkpoint the first call wrote stays, the timeseries keeps its samples from t = 0) and
+    ends where one uninterrupted run ends."""
+    whole = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "whole", progress=False)
+    whole.run()
+    sim = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "r", progress=False)
+
+    failed = []
+
+    def fail_once_at_step_6(s):
+        if s.step == 6 and not failed:
+            failed.append(s.step)
+            raise RuntimeError("diagnostic failed")
+
+    sim.add_callback(fail_once_at_step_6, every=0.03)
+    with pytest.raises(RuntimeError, match="diagnostic failed"):
+        sim.run()
+    assert sim.step == 6
+    sim.run(steps=0)  # opens the files again and writes nothing new
+    assert (tmp_path / "r" / "checkpoint.h5").is_file()
+    sim.run()
+    np.testing.assert_array_equal(sim.part("fluid").state.u_hat, whole.part("fluid").state.u_hat)
+    with h5py.File(tmp_path / "whole" / "run.h5") as a, h5py.File(tmp_path / "r" / "run.h5") as b:
+        np.testing.assert_array_equal(a["timeseries/t"][...], b["timeseries/t"][...])
