@@ -1,11 +1,21 @@
-"""Stationary statistics of a forced-turbulence run beside the paper's Table 1.
+"""Stationary statistics of forced-turbulence runs beside the paper's Table 1.
 
     turbagg run hit128 --out runs/hit128
     python examples/fluid_validation.py runs/hit128 --out docs/validation
+    python examples/fluid_validation.py runs/hit128-s1 runs/hit128-s2 ... --out docs/validation
 
-Prints a Markdown table (time means over t >= output.average_from of the run, with the standard
-deviation of the samples) and writes ``fluid_spectrum.png``: the spectrum averaged over the same
-window with a k^(-5/3) guide, and ``fluid_stats.csv``.
+For one run: prints a Markdown table (time means over t >= output.average_from of the run, with
+the standard deviation of the samples) and writes ``fluid_spectrum.png``, the spectrum averaged
+over the same window with a k^(-5/3) guide, and ``fluid_stats.csv``.
+
+For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's window mean is
+one realisation, and the table gives their mean ± standard error (s/√K over the K runs) with the
+smallest and largest run mean, beside Table 1, and the difference in units of the SE; writes
+``fluid_stats_seeds.csv`` (one row per quantity: mean, se, min, max, Table 1, then each run's
+mean) and ``fluid_seeds.png``: per run (a) q and (b) ℓ0 as means over consecutive blocks of
+``--block`` time units, and (c) the energy of the |k| = 1 shell and of the forced band (shells
+1–4, the band 0 < |k| < k_f = 5) from the stored spectra, for the question whether the large scales
+settle or keep a long memory of their start.
 """
 from __future__ import annotations
 
@@ -39,12 +49,67 @@ def stats(run_dir: Path):
     return cfg, ts, w, rows, sp["k"], sp["e"][ws].mean(axis=0), int(ws.sum())
 
 
+def block_means(t, y, block: float):
+    """Means of y over consecutive blocks [t0, t0 + block) from t = 0: (block starts, means)."""
+    starts = np.arange(0.0, t.max() - block + 1e-9, block)
+    return starts, np.array([y[(t >= s - 1e-9) & (t < s + block - 1e-9)].mean() for s in starts])
+
+
+def seeds(runs, out: Path, block: float) -> None:
+    """Table 1 over several spin-up seeds: mean ± SE of the runs' window means (see the module)."""
+    from turbagg.analysis import estimate
+
+    per = [stats(r) for r in runs]
+    names = [r.name for r in runs]
+    print(f"{len(runs)} runs: {', '.join(names)}; each the mean over t >= output.average_from of that run")
+    print("| quantity | mean ± SE over the runs | smallest – largest run | Table 1 | difference | in SE |")
+    print("|---|---|---|---|---|---|")
+    table = []
+    for i, (name, ref) in enumerate(TABLE1.items()):
+        means = [p[3][i][1] for p in per]
+        e = estimate(means)
+        table.append([e.mean, e.se, min(means), max(means), ref, *means])
+        print(f"| {name} | {e.mean:.4g} ± {e.se:.2g} | {min(means):.4g} – {max(means):.4g} | {ref:.4g} | "
+              f"{100 * (e.mean / ref - 1):+.1f} % | {(e.mean - ref) / e.se:+.1f} |")
+    out.mkdir(parents=True, exist_ok=True)
+    np.savetxt(out / "fluid_stats_seeds.csv", np.array(table), delimiter=",", comments="",
+               header="mean,se,min,max,table1," + ",".join(names) + "  rows: " + " ".join(TABLE1))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=110)
+    for j, (name, (cfg, ts, _, _, _, _, _)) in enumerate(zip(names, per)):
+        for ax, q in zip(axes[:2], ("q", "l0")):
+            b, m = block_means(ts["t"], ts[q], block)
+            ax.hlines(m, b, b + block, color=f"C{j}", label=name)
+        with h5py.File(runs[j] / "run.h5", "r") as f:
+            st, k, e = f["spectra/t"][()], f["spectra/k"][()], f["spectra/e"][()].reshape(-1, len(f["spectra/k"]))
+        band = (k >= 1) & (k < cfg["forcing"]["k_f"])
+        axes[2].plot(st, e[:, np.flatnonzero(k == 1)[0]], color=f"C{j}", label=f"{name}: |k| = 1")
+        axes[2].plot(st, e[:, band].sum(axis=1), color=f"C{j}", ls="--", lw=0.8, label=f"{name}: 1 ≤ |k| < k_f")
+    for ax, lab, ref in ((axes[0], "q", TABLE1["q"]), (axes[1], "ℓ0", TABLE1["l0"])):
+        ax.axhline(ref, color="k", lw=0.6, ls=":", label="Table 1")
+        ax.set_xlabel("t"), ax.set_ylabel(f"{lab}, {block:g}-unit block means")
+    axes[2].set_xlabel("t"), axes[2].set_ylabel("energy of the shells")
+    axes[0].legend(fontsize=7), axes[2].legend(fontsize=6, ncol=2)
+    for ax, pid in zip(axes, "abc"):
+        ax.set_title(f"({pid})")
+    fig.tight_layout()
+    fig.savefig(out / "fluid_seeds.png")
+    print(f"wrote {out / 'fluid_seeds.png'} and {out / 'fluid_stats_seeds.csv'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run", type=Path)
+    ap.add_argument("run", type=Path, nargs="+")
     ap.add_argument("--out", type=Path, default=Path("."))
+    ap.add_argument("--block", type=float, default=10.0, help="block length of fluid_seeds.png (time units)")
     a = ap.parse_args(argv)
-    cfg, ts, w, rows, k, e, n_spec = stats(a.run)
+    if len(a.run) > 1:
+        return seeds(a.run, a.out, a.block)
+    cfg, ts, w, rows, k, e, n_spec = stats(a.run[0])
     t = ts["t"][w]
     print(f"window t = {t[0]:g} .. {t[-1]:g} ({w.sum()} samples, {(t[-1] - t[0]) / rows[6][1]:.1f} T_l)")
     print("| quantity | turbagg (mean ± std) | Table 1 | difference | within 15 % |")

@@ -30,6 +30,14 @@ weighted to high k) over 12.5 <= t <= 87.5 relative to the particle-free fluid's
 same except at the largest St_K, where adhesion attenuates a little more.
 
 Runs that are missing or unfinished are listed and left out.
+
+Realisations: given a study folder, every realisation of the study in it (the folder itself and
+its ``seed-<S>`` sub-folders, ``turbagg study … --realisations K``) is tabled, and each entry is
+the mean ± standard error over the realisations that have it (column k); the CSV gives the
+mean, ``<field>_se`` and ``<field>_n``. The paper's claims on the series are judged below the
+table on the paired differences (one-way and two-way share a realisation's spin-up), in units of
+their standard error: reproduced beyond +2 SE, contradicted beyond −2 SE, else not resolved
+(:mod:`turbagg.analysis.ensemble`).
 """
 from __future__ import annotations
 
@@ -171,28 +179,128 @@ def phi(folder: Path):
     return rows, missing
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("series", choices=["sweep", "spectra", "phi"])
-    ap.add_argument("root", type=Path, help="study folder (sweep, spectra) or figure folder (phi)")
-    ap.add_argument("--csv", type=Path)
-    args = ap.parse_args(argv)
-    rows, missing = {"sweep": sweep, "spectra": spectra, "phi": phi}[args.series](args.root)
-    if missing:
-        print(f"not finished (left out): {', '.join(missing)}")
-    if not rows:
-        return
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    fmt = lambda v: "–" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))  # noqa: E731
+def _per_run_phi(root: Path):
+    """``phi`` of one realisation from its runs' analysis.h5 (the last snapshot's d_f − 3, eq. 29
+    slope and the slope on the bin means)."""
+    from turbagg.analysis import read_analysis
+
+    rows, missing = [], []
+    for d in sorted(p for p in root.iterdir() if (p / "config.toml").is_file() and _has_particles(p)):
+        if not (d / "analysis.h5").is_file():
+            missing.append(f"{d.name} (not analysed)")
+            continue
+        ts = read_analysis(d / "analysis.h5")["timeseries"]
+        last = {k: float(ts[k][-1]) if k in ts and len(ts[k]) else None for k in ("d_f", "phi_slope", "phi_slope_binned")}
+        rows.append({"run": d.name, "d_f_minus_3": None if last["d_f"] is None else last["d_f"] - 3,
+                     "phi_slope": last["phi_slope"], "phi_slope_binned": last["phi_slope_binned"]})
+    return rows, missing
+
+
+def _has_particles(d: Path) -> bool:
+    import tomllib
+
+    return "particles" in tomllib.loads((d / "config.toml").read_text())
+
+
+def _field(tables, key, name, field):
+    """The value of ``field`` in the row ``key = name`` of each realisation's table (None where absent)."""
+    return [next((r.get(field) for r in t if r[key] == name), None) for t in tables]
+
+
+def _claim(text, a, b, sign):
+    """A claim on the paired difference a − b (one value per realisation) with its claimed sign."""
+    from turbagg.analysis import difference, verdict
+
+    d = difference(a, b)
+    return {"claim": text, "difference": d, "verdict": verdict(d, sign)}
+
+
+def claims(series: str, tables) -> list[dict]:
+    """The paper's claims on the series, each judged on the realisations' paired differences."""
+    out = []
+    if series == "sweep":
+        for c in SWEEP:
+            for q in ("mean_n", "rgyr_weighted"):
+                out.append(_claim(f"case {c}: {q} two-way − one-way > 0",
+                                  _field(tables, "run", f"case{c}-two-way", q), _field(tables, "run", f"case{c}-one-way", q), 1))
+        lo, hi = SWEEP[0], SWEEP[-1]
+        for m in ("one-way", "two-way"):
+            for q in ("mean_n", "rgyr_weighted"):
+                out.append(_claim(f"{m}: {q} case {hi} − case {lo} > 0 (grows with Ad_0)",
+                                  _field(tables, "run", f"case{hi}-{m}", q), _field(tables, "run", f"case{lo}-{m}", q), 1))
+    elif series == "spectra":
+        (a0, b0), (a1, b1) = STOKES_PAIRS[0], STOKES_PAIRS[-1]
+        for tag in ("adhesive", "no_adhesion"):
+            out.append(_claim(f"q_run_{tag}: largest − smallest St_K < 0 (attenuation grows with St_K)",
+                              _field(tables, "cases", f"{a1} / {b1}", f"q_run_{tag}"),
+                              _field(tables, "cases", f"{a0} / {b0}", f"q_run_{tag}"), -1))
+        out.append(_claim(f"cases {a1} / {b1}: q_run adhesive − without adhesion < 0 (adhesion attenuates more)",
+                          _field(tables, "cases", f"{a1} / {b1}", "q_run_adhesive"),
+                          _field(tables, "cases", f"{a1} / {b1}", "q_run_no_adhesion"), -1))
+    return out
+
+
+KEY = {"sweep": "run", "spectra": "cases", "phi": "run"}
+
+
+def tables_of(series: str, root: Path):
+    """One table per realisation of the study in ``root`` (turbagg.run.study.find_realisations),
+    or the one table of a figure folder (``phi`` on a ``turbagg plot`` output); and what is missing."""
+    from turbagg.run.study import find_realisations
+
+    if series == "phi" and (root / "fig05.csv").is_file():
+        rows, missing = phi(root)
+        return [rows], missing
+    fn = {"sweep": sweep, "spectra": spectra, "phi": _per_run_phi}[series]
+    tables, missing = [], []
+    for r in find_realisations(root):
+        rows, miss = fn(r)
+        tables.append(rows)
+        missing += [m if r == root else f"{r.name}/{m}" for m in miss]
+    return tables, missing
+
+
+def _markdown(rows, keys, fmt):
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:
         print("| " + " | ".join(fmt(r.get(k)) for k in keys) + " |")
+
+
+def main(argv=None):
+    from turbagg.analysis import Estimate, csv_fields, ensemble_rows
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("series", choices=["sweep", "spectra", "phi"])
+    ap.add_argument("root", type=Path, help="study folder (its realisations: the folder and its seed-S "
+                    "sub-folders), or for phi also a figure folder")
+    ap.add_argument("--csv", type=Path)
+    args = ap.parse_args(argv)
+    tables, missing = tables_of(args.series, args.root)
+    if missing:
+        print(f"not finished (left out): {', '.join(missing)}")
+    rows = ensemble_rows(tables, KEY[args.series])
+    if not rows:
+        return
+    print(f"{len(tables)} realisation(s); mean ± standard error over the k realisations that have each row")
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+
+    def fmt(v):
+        if isinstance(v, Estimate):
+            return v.format(4)
+        return "–" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
+
+    _markdown(rows, keys, fmt)
+    judged = claims(args.series, tables)
+    if judged:
+        print()
+        _markdown(judged, ["claim", "difference", "verdict"], fmt)
     if args.csv:
+        flat = [csv_fields(r) for r in rows]
         with open(args.csv, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys)
+            w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in flat for k in r)))
             w.writeheader()
-            w.writerows(rows)
+            w.writerows(flat)
 
 
 if __name__ == "__main__":

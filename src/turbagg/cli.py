@@ -172,7 +172,8 @@ def cmd_study(args) -> int:
     out = args.out or f"runs/{'demo' if args.name == 'demo' else 'study'}"
     args.out = out
     res = run_study(STUDIES[args.name], out, progress=False if args.quiet else None,
-                    figures=FIGURES.get(args.name, "figures"))
+                    figures=FIGURES.get(args.name, "figures"), realisations=getattr(args, "realisations", 1),
+                    seed=getattr(args, "seed", None), jobs=getattr(args, "jobs", 1))
     if res["interrupted"]:
         print(f"interrupted; run the same command again to continue ({args.out})")
         return 130
@@ -251,6 +252,13 @@ def cmd_bench(args) -> int:
 
 # -- parser -----------------------------------------------------------------------------------
 
+def _positive(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {v}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="turbagg", description="Turbulent agglomeration of adhesive particles.")
     p.add_argument("--version", action="version", version=f"turbagg {__version__}")
@@ -262,9 +270,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_demo)
 
     s = sub.add_parser("study", help="run a whole study (resumable): 'reduced' is the reduced-scale reproduction, "
-                       "'spectra' its Stokes-number series (Fig. 2b)")
-    s.add_argument("name", help="study name: demo | reduced | spectra")
+                       "'spectra' its Stokes-number series (Fig. 2b), 'case2' its case 2 alone, "
+                       "'collision-steps' the two-way case 2 at n_c = 10, 20, 40")
+    s.add_argument("name", help="study name: demo | reduced | spectra | case2 | collision-steps")
     s.add_argument("--out", default=None, help="output folder (default runs/study)")
+    s.add_argument("--realisations", type=_positive, default=1, metavar="K",
+                   help="realisations: the study with spin-up seeds S, S+1, ..., S+K-1 (default 1)")
+    s.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="first spin-up seed (default: the presets' own; other seeds go to OUT/seed-S)")
+    s.add_argument("--jobs", type=_positive, default=1, metavar="N",
+                   help="runs side by side, each in its own process at one thread (default 1: one after another)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_study)
 

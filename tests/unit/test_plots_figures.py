@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from turbagg.analysis import analyze_snapshot, write_analysis
-from turbagg.plots import DRAW, load_run, plot_all
+from turbagg.plots import DRAW, last_result, load_run, plot_all
 
 L = 2 * np.pi
 R_P = 0.02
@@ -443,3 +443,41 @@ def test_files_from_before_the_spanning_split_are_not_misread(two_runs, tmp_path
     rows3 = draw_and_check("fig03", runs_of(two_runs), tmp_path / "3")
     for mode, run in zip(("one-way", "two-way"), LABELS):
         assert rows3[(mode, "a", "mean_n")][0, 1] == pytest.approx(population(truth[run][-1])[0], rel=1e-9)
+
+
+def test_realisations_of_one_case_are_drawn_as_mean_and_standard_error(tmp_path):
+    """Two realisations of the two-way case (same config, other snapshots, q and e(k) scaled by
+    1.1 and 1.2 in the second): Figs. 1 and 2 draw the mean with a ±1 SE band, Fig. 3 the mean
+    Ad_0 and measures with SE error bars, the snapshot figures the first realisation, named."""
+    from turbagg.analysis import estimate
+    from turbagg.plots.load import group_realisations
+
+    a, b = tmp_path / "r1", tmp_path / "r2"
+    write_run(a, "two-way", 2, spectra_from=0.0)
+    write_run(b, "two-way", 3, spectra_from=0.0)
+    with h5py.File(b / "run.h5", "a") as f:
+        f["timeseries/q"][...] = 1.1 * f["timeseries/q"][()]
+        f["spectra/e"][...] = 1.2 * f["spectra/e"][()]
+    runs = [load_run(a), load_run(b)]
+    assert len(group_realisations(runs)) == 1
+    label = "case2 (two-way), mean of 2"
+    t = np.linspace(0, 2, 21)
+    q = 0.11 + 0.01 * np.sin(t)
+    rows = csv_groups(DRAW["fig01"](runs).save(tmp_path / "f") and tmp_path / "f" / "fig01.csv")
+    np.testing.assert_allclose(rows[(label, "a", "q")][:, 1], 1.05 * q, rtol=1e-14)
+    np.testing.assert_allclose(rows[(label, "a", "q_se")][:, 1], 0.05 * q, rtol=1e-12)  # |a − b| / 2
+    drawn = DRAW["fig02"](runs)
+    band = next(c for c in drawn.axes[1].collections if c.get_gid() == f"{label}|b|t=2_se")
+    lo, hi = band.get_paths()[0].vertices[:, 1].min(), band.get_paths()[0].vertices[:, 1].max()
+    e = 0.05 * np.arange(1, 9, dtype=float) ** (-5 / 3) * 0.8  # e(k) at t = 2
+    assert lo == pytest.approx(1.0 * e.min()) and hi == pytest.approx(1.2 * e.max())
+    drawn.save(tmp_path / "f")
+    rows = csv_groups(DRAW["fig03"](runs).save(tmp_path / "f") and tmp_path / "f" / "fig03.csv")
+    rgyr = estimate([last_result(r)["rgyr_weighted"] for r in runs])  # the chains' shapes differ
+    x = np.mean([ad_0(q), ad_0(1.1 * q)])
+    assert rows[("two-way", "b", "rgyr_weighted")] == pytest.approx(np.array([[x, rgyr.mean]]), rel=1e-12)
+    assert rows[("two-way", "b", "rgyr_weighted_se")] == pytest.approx(np.array([[x, rgyr.se]]), rel=1e-12)
+    assert rgyr.se > 0
+    rows = csv_groups(DRAW["fig05"](runs).save(tmp_path / "f") and tmp_path / "f" / "fig05.csv")
+    assert {k[0] for k in rows if k[1] == "a"} == {"case2 (two-way), realisation 1 of 2"}
+    assert (label, "b", "d_f_se") in rows

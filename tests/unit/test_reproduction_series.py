@@ -87,7 +87,7 @@ def test_phi_slopes_from_figure_csvs(tmp_path, capsys):
         assert r["phi_slope"] == pytest.approx(d_f - 3, abs=1e-12)
         assert r["phi_slope_binned"] == pytest.approx(s_bins, abs=1e-12) and r["bins"] == 8
     mod.main(["phi", str(tmp_path)])
-    assert "| a (one-way) | -0.9 |" in capsys.readouterr().out
+    assert "| a (one-way) | 1 | -0.9 |" in capsys.readouterr().out
 
 
 def test_sweep_reports_measures_with_and_without_spanning(tmp_path):
@@ -119,3 +119,45 @@ def test_sweep_reports_measures_with_and_without_spanning(tmp_path):
     # straight chains: R_gyr / r_p = ((N² − 1)/3)^½; weighted by N over the two chains
     assert row["rgyr_weighted"] == pytest.approx((2 * 1.0 + 4 * np.sqrt(5)) / 6, rel=1e-9)
     assert row["rgyr_weighted_all"] > row["rgyr_weighted"]
+
+
+def test_spectra_over_realisations_mean_standard_error_and_verdicts(tmp_path, capsys):
+    """Three realisations (the folder and seed-2, seed-3) with known q ratios: each entry is their
+    mean ± s/√3, the CSV carries mean, _se and _n, and the claims are judged in SE units."""
+    mod = _load()
+    ratios = {"1": (0.95, 0.96, 0.97), "4": (0.80, 0.84, 0.82), "8": (0.90, 0.86, 0.91)}
+    roots = [tmp_path, tmp_path / "seed-2", tmp_path / "seed-3"]
+    for i, root in enumerate(roots):
+        root.mkdir(exist_ok=True)
+        _run(root, "case2-one-way", lambda t: 0.1 + 0 * t, 1.0, mode="one-way")
+        for c, r in ratios.items():
+            _run(root, f"case{c}-two-way", lambda t, r=r[i]: 0.1 * r + 0 * t, 1.0, gamma=0.0 if c == "8" else 0.5)
+    tables, missing = mod.tables_of("spectra", tmp_path)
+    assert len(tables) == 3
+    from turbagg.analysis import ensemble_rows
+
+    rows = {r["cases"]: r for r in ensemble_rows(tables, "cases")}
+    for cases, c, tag in (("1 / 5", "1", "adhesive"), ("4 / 8", "4", "adhesive"), ("4 / 8", "8", "no_adhesion")):
+        e = rows[cases][f"q_run_{tag}"]
+        assert e.n == 3 and rows[cases]["k"] == 3
+        assert e.mean == pytest.approx(np.mean(ratios[c]), rel=1e-12)
+        assert e.se == pytest.approx(np.std(ratios[c], ddof=1) / np.sqrt(3), rel=1e-9)
+    judged = mod.claims("spectra", tables)
+    grows = next(j for j in judged if j["claim"].startswith("q_run_adhesive"))
+    d = np.subtract(ratios["4"], ratios["1"])  # paired: −0.15, −0.12, −0.15
+    assert grows["difference"].mean == pytest.approx(d.mean(), rel=1e-12)
+    assert grows["verdict"].word == "reproduced"
+    assert grows["verdict"].z == pytest.approx(-d.mean() / (np.std(d, ddof=1) / np.sqrt(3)), rel=1e-9)
+    more = next(j for j in judged if "adhesion attenuates more" in j["claim"])
+    d = np.subtract(ratios["4"], ratios["8"])  # −0.10, −0.02, −0.09: 2.8 SE
+    assert more["verdict"].z == pytest.approx(-d.mean() / (np.std(d, ddof=1) / np.sqrt(3)), rel=1e-9)
+    assert more["verdict"].word == "reproduced"
+    mod.main(["spectra", str(tmp_path), "--csv", str(tmp_path / "s.csv")])
+    out = capsys.readouterr().out
+    assert "3 realisation(s)" in out and "reproduced (+" in out
+    import csv
+
+    row = next(r for r in csv.DictReader(open(tmp_path / "s.csv")) if r["cases"] == "4 / 8")
+    assert float(row["q_run_adhesive"]) == pytest.approx(0.82)
+    assert float(row["q_run_adhesive_se"]) == pytest.approx(np.std(ratios["4"], ddof=1) / np.sqrt(3))
+    assert row["q_run_adhesive_n"] == "3"

@@ -34,3 +34,72 @@ def test_study_runs_analyses_plots_and_resumes(tmp_path, tiny_case, capsys):
     assert "finished earlier, kept" in capsys.readouterr().err
     assert (out / "two-way" / "summary.json").read_text() == before
     assert json.loads(before)["finished"]
+
+
+def _two_step_study(tmp_path, tiny_case):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_cli_coupled import TINY_COUPLED
+
+    coupled = tmp_path / "coupled.toml"
+    coupled.write_text(TINY_COUPLED)
+    return (
+        StudyRun("spinup", str(tiny_case)),
+        StudyRun("two-way", str(coupled), ("fluid.init='{out}/spinup/checkpoint.h5'",)),
+    )
+
+
+def test_realisations_are_planned_with_their_own_spinup_seed(tmp_path, tiny_case):
+    """Realisation i: spin-up seed S + i on the entry that starts from nothing, the case from its
+    own realisation's spin-up; the presets' own seed in the study folder itself."""
+    from turbagg.config import load_config
+    from turbagg.run.study import _plan, own_seed
+
+    study = _two_step_study(tmp_path, tiny_case)
+    own = own_seed(study)
+    assert own == load_config(str(tiny_case)).fluid.seed
+    plan = _plan(study, tmp_path / "s", 3, None)
+    assert [p.dir.relative_to(tmp_path / "s").as_posix() for p in plan] == [
+        "spinup", "two-way", f"seed-{own + 1}/spinup", f"seed-{own + 1}/two-way", f"seed-{own + 2}/spinup",
+        f"seed-{own + 2}/two-way"]
+    assert plan[0].overrides == () and plan[2].overrides == (f"fluid.seed={own + 1}",)
+    assert plan[3].overrides == (f"fluid.init='{tmp_path / 's' / f'seed-{own + 1}'}/spinup/checkpoint.h5'",)
+    assert plan[3].after == (tmp_path / "s" / f"seed-{own + 1}" / "spinup",)
+    assert [p.dir.parent.name for p in _plan(study, tmp_path / "s", 1, own + 5)] == [f"seed-{own + 5}"] * 2
+
+
+def test_realisations_side_by_side_then_ensemble_figures(tmp_path, tiny_case, capsys):
+    """Two realisations, two runs at a time in their own processes: each case starts from its own
+    spin-up, the spin-ups differ, and the figures draw the two-way case as the mean of 2 with a
+    band whose half-width is the standard error of the two runs."""
+    import csv
+
+    import h5py
+    import numpy as np
+    import pytest
+
+    from turbagg.run.study import find_realisations, own_seed
+
+    study = _two_step_study(tmp_path, tiny_case)
+    out = tmp_path / "study"
+    res = run_study(study, out, progress=False, realisations=2, jobs=2)
+    assert not res["interrupted"]
+    roots = find_realisations(out)
+    assert roots == [out, out / f"seed-{own_seed(study) + 1}"]
+    q = []
+    for root in roots:  # to round-off: each process plans its own FFTs
+        with h5py.File(root / "spinup" / "run.h5") as a, h5py.File(root / "two-way" / "run.h5") as b:
+            assert b["timeseries/q"][0] == pytest.approx(a["timeseries/q"][-1], rel=1e-13)
+            q.append(b["timeseries/q"][()])
+    assert q[0][0] != q[1][0]
+    rows = [r for r in csv.DictReader(open(out / "figures" / "fig01.csv")) if r["panel"] == "a"]
+    assert len({r["run"] for r in rows}) == 1 and rows[0]["run"].endswith("(two-way), mean of 2")
+    mean = np.array([float(r["y"]) for r in rows if r["series"] == "q"])
+    se = np.array([float(r["y"]) for r in rows if r["series"] == "q_se"])
+    np.testing.assert_allclose(mean, (q[0] + q[1]) / 2, rtol=1e-12)
+    np.testing.assert_allclose(se, np.abs(q[0] - q[1]) / 2, rtol=1e-9)  # s/√2 with s = |a − b|/√2
+    capsys.readouterr()
+    run_study(study, out, progress=False, realisations=2, jobs=2)
+    assert capsys.readouterr().err.count("finished earlier, kept") == 4

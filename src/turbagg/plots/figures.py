@@ -21,9 +21,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from turbagg.analysis import nearest_time_index  # noqa: E402
+from turbagg.analysis import estimate, estimate_series, nearest_time_index  # noqa: E402
 
-from .load import RunRecord, last_result, load_snapshot, series  # noqa: E402
+from .load import (  # noqa: E402
+    RunRecord,
+    ensemble_series,
+    group_realisations,
+    last_result,
+    load_snapshot,
+    representatives,
+    series,
+)
 
 #: Analysis time of the paper's Figures 2–9 (t = 87.5); runs shorter than that use their last snapshot.
 PAPER_T_END = 87.5
@@ -88,13 +96,27 @@ class _Figure:
         self.record(run, panel, series_name, x, y)
         return ln
 
+    def band(self, ax, run: str, panel: str, series_name: str, x, y, se, **kw):
+        """A band y ± se (where se is finite), recorded as series ``<series_name>_se`` (x, se)."""
+        ok = np.isfinite(se)
+        ax.fill_between(x[ok], (y - se)[ok], (y + se)[ok], alpha=0.25, lw=0,
+                        gid=artist_gid(run, panel, f"{series_name}_se"), **kw)
+        self.record(run, panel, f"{series_name}_se", x[ok], se[ok])
+
+    def errorbars(self, ax, run: str, panel: str, series_name: str, x, y, se, **kw):
+        """Error bars y ± se, recorded as series ``<series_name>_se`` (x, se)."""
+        ok = np.isfinite(se)
+        ax.errorbar(x[ok], y[ok], yerr=se[ok], fmt="none", capsize=3, lw=0.8,
+                    gid=artist_gid(run, panel, f"{series_name}_se"), **kw)
+        self.record(run, panel, f"{series_name}_se", x[ok], se[ok])
+
     def bars(self, ax, run: str, panel: str, series_name: str, x_drawn, x, height, width, **kw):
         """Bars of ``height`` drawn at ``x_drawn`` (bins side by side), recorded at the bin's ``x``."""
         ax.bar(x_drawn, height, width=width, gid=artist_gid(run, panel, series_name), **kw)
         self.record(run, panel, series_name, x, height)
 
-    def note(self, ax, run: str, panel: str, series_name: str, x, y, value: int, text: str):
-        """A text at (x, y) giving an integer ``value``, recorded as (x, value)."""
+    def note(self, ax, run: str, panel: str, series_name: str, x, y, value: float, text: str):
+        """A text at (x, y) giving a ``value``, recorded as (x, value)."""
         ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
                     gid=artist_gid(run, panel, series_name))
         self.record(run, panel, series_name, [x], [value])
@@ -123,23 +145,35 @@ def _save(drawn, out_dir):
     return drawn if isinstance(drawn, Skipped) else drawn.save(out_dir)
 
 
+def _group_label(group) -> str:
+    """A case's label, with the number of realisations when there are several."""
+    return group[0].label if len(group) == 1 else f"{group[0].label}, mean of {len(group)}"
+
+
 def _time_series_figure(name, runs, panels, xlabel="t"):
-    """panels: list of (panel id, y label, [(quantity, legend, extra style)], log-y)."""
+    """panels: list of (panel id, y label, [(quantity, legend, extra style)], log-y).
+
+    The realisations of one case (:func:`~turbagg.plots.load.group_realisations`) are drawn as
+    their mean with a band of ±1 standard error (CSV series ``<quantity>`` and ``<quantity>_se``)."""
     fig = _Figure(name, len(panels))
+    groups = group_realisations(runs)
     drawn = 0
     for ax, (pid, ylabel, quantities, logy) in zip(fig.axes, panels):
-        for run in runs:
+        for g, group in enumerate(groups):
+            label = _group_label(group)
             for q, legend, extra in quantities:
-                s = series(run, q)
+                s = ensemble_series(group, q)
                 if s is None:
                     continue
-                t, y = s
+                t, y, se, _ = s
                 ok = np.isfinite(y)
                 if not ok.any():
                     continue
-                lab = run.label if len(quantities) == 1 else f"{legend}, {run.label}"
-                style = {**_line_style(run, ok.sum()), **extra}
-                fig.line(ax, run.label, pid, q, t[ok], y[ok], label=lab, color=f"C{runs.index(run)}", **style)
+                lab = label if len(quantities) == 1 else f"{legend}, {label}"
+                style = {**_line_style(group[0], ok.sum()), **extra}
+                fig.line(ax, label, pid, q, t[ok], y[ok], label=lab, color=f"C{g}", **style)
+                if len(group) > 1:
+                    fig.band(ax, label, pid, q, t[ok], y[ok], se[ok], color=f"C{g}")
                 drawn += 1
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
@@ -175,46 +209,66 @@ def _spectrum_limits(ax, spectra):
     ax.set_ylim(peak * 1e-10, peak * 3)
 
 
+def _group_spectrum(group, t):
+    """(k, mean e, se of e, time) of the group's spectra stored nearest to ``t`` (the first run's
+    time; every run of a case stores its spectra at the same times)."""
+    ts = group[0].spectra["t"]
+    t_found = float(ts[int(np.argmin(np.abs(ts - t)))])
+    es = [r.spectra["e"][int(np.argmin(np.abs(r.spectra["t"] - t_found)))] for r in group]
+    _, e, se, _ = estimate_series([(group[0].spectra["k"], e) for e in es])
+    return group[0].spectra["k"], e, se, t_found
+
+
+def _spectrum_line(fig, ax, group, panel, t, **kw):
+    """The group's mean spectrum at ``t`` (series "t=<time>"), with its ±1 SE band for several
+    realisations; returns (mean spectrum, time)."""
+    k, e, se, t_found = _group_spectrum(group, t)
+    ok = (k > 0) & (e > 0)
+    fig.line(ax, _group_label(group), panel, f"t={t_found:g}", k[ok], e[ok], **kw)
+    if len(group) > 1:
+        fig.band(ax, _group_label(group), panel, f"t={t_found:g}", k[ok], e[ok], se[ok], color=kw.get("color"))
+    return e, t_found
+
+
 def draw_02(runs):
     """Figure 2: (a) spectrum of the two-way run at t = 0, mid-run (paper: 50) and end (87.5);
     (b) spectra of the two-way runs (all runs when none is two-way) at min(87.5, last stored time),
     coloured by particle radius (Stokes number), solid with adhesion (surface_energy > 0), dashed
-    without."""
+    without. Realisations of one case: their mean spectrum with a ±1 SE band."""
     with_spec = [r for r in runs if r.spectra is not None and len(r.spectra["t"])]
     if not with_spec:
         return Skipped("fig02", "no run has spectra")
-    two = [r for r in with_spec if r.coupling_mode == "two-way"] or with_spec
+    groups = group_realisations(with_spec)
+    two = [g for g in groups if g[0].coupling_mode == "two-way"] or groups
     ref = two[0]
-    ts = ref.spectra["t"]
+    ts = ref[0].spectra["t"]
     i0 = nearest_time_index(ts, 0.0)
     if i0 is None:
-        return Skipped("fig02", f"{ref.label}: no spectrum at t = 0 (first at t = {ts.min():g})")
+        return Skipped("fig02", f"{ref[0].label}: no spectrum at t = 0 (first at t = {ts.min():g})")
     fig = _Figure("fig02", 2)
     ax = fig.axes[0]
-    k = ref.spectra["k"]
     t_end = min(PAPER_T_END, ts.max())
-    picks = [i0, int(np.argmin(np.abs(ts - t_end * 50 / PAPER_T_END))), int(np.argmin(np.abs(ts - t_end)))]
-    for i, c in zip(dict.fromkeys(picks), ("k", "tab:blue", "tab:red")):
-        e = ref.spectra["e"][i]
-        ok = (k > 0) & (e > 0)
-        fig.line(ax, ref.label, "a", f"t={ts[i]:g}", k[ok], e[ok], color=c, label=f"t = {ts[i]:g}")
-    _kolmogorov_line(ax, k, ref.spectra["e"][picks[-1]])
-    _spectrum_limits(ax, [ref.spectra["e"][i] for i in picks])
+    picks = [float(ts[i]) for i in (i0, int(np.argmin(np.abs(ts - t_end * 50 / PAPER_T_END))),
+                                    int(np.argmin(np.abs(ts - t_end))))]
+    drawn = [_spectrum_line(fig, ax, ref, "a", t, color=c, label=f"t = {t:g}")[0]
+             for t, c in zip(dict.fromkeys(picks), ("k", "tab:blue", "tab:red"))]
+    _kolmogorov_line(ax, ref[0].spectra["k"], drawn[-1])
+    _spectrum_limits(ax, drawn)
     ax.set_xscale("log"), ax.set_yscale("log")
-    ax.set_xlabel("k"), ax.set_ylabel("e(k)"), ax.set_title(f"(a) {ref.label}")
+    ax.set_xlabel("k"), ax.set_ylabel("e(k)"), ax.set_title(f"(a) {_group_label(ref)}")
     ax = fig.axes[1]
-    radii = sorted({r.param("particles", "radius", 0.0) for r in two})
-    for run in two:
-        t2, k2 = run.spectra["t"], run.spectra["k"]
-        i = int(np.argmin(np.abs(t2 - min(PAPER_T_END, t2.max()))))
-        e = run.spectra["e"][i]
-        ok = (k2 > 0) & (e > 0)
+    radii = sorted({g[0].param("particles", "radius", 0.0) for g in two})
+    drawn = []
+    for group in two:
+        run = group[0]
         adhesive = float(run.param("contact", "surface_energy", 0.0) or 0.0) > 0
         colour = ("k", "tab:blue", "tab:red", "tab:green", "C4", "C5")[radii.index(run.param("particles", "radius", 0.0)) % 6]
         radius = run.param("particles", "radius")
-        fig.line(ax, run.label, "b", f"t={t2[i]:g}", k2[ok], e[ok], color=colour, ls="-" if adhesive else "--",
-                 label=f"{run.label}, " + (f"r_p={radius}, " if radius else "") + f"t={t2[i]:g}")
-    _spectrum_limits(ax, [run.spectra["e"][-1] for run in two])
+        t2 = run.spectra["t"]
+        t = float(t2[int(np.argmin(np.abs(t2 - min(PAPER_T_END, t2.max()))))])
+        label = f"{_group_label(group)}, " + (f"r_p={radius}, " if radius else "") + f"t={t:g}"
+        drawn.append(_spectrum_line(fig, ax, group, "b", t, color=colour, ls="-" if adhesive else "--", label=label)[0])
+    _spectrum_limits(ax, drawn)
     ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("k"), ax.set_ylabel("e(k)"), ax.set_title("(b)")
     return fig
@@ -236,14 +290,16 @@ def draw_03(runs):
     """Figure 3: (a) mean particles per agglomerate and (b) R̄_gyr/r_p (particle-weighted) at the
     last snapshot versus Ad_0, one line per coupling mode: without the box-spanning agglomerates
     (series mean_n, rgyr_weighted), and faint with them (mean_n_all, rgyr_weighted_all), each point
-    with box-spanning agglomerates labelled with their number (series n_spanning, y = the number)."""
+    with box-spanning agglomerates labelled with their number (series n_spanning, y = the number).
+    Realisations of one case: Ad_0 and each measure are their means, with ±1 SE error bars
+    (series ``<measure>_se``) and the mean number of spanning agglomerates."""
     pts = {}
-    for run in runs:
-        ad = _adhesion_parameter(run)
-        res = last_result(run)
-        if ad is None or res is None:
-            continue
-        pts.setdefault(run.coupling_mode, []).append((ad, res, run))
+    for group in group_realisations(runs):
+        found = [(ad, res) for ad, res in ((_adhesion_parameter(r), last_result(r)) for r in group)
+                 if ad is not None and res is not None]
+        if found:
+            pts.setdefault(group[0].coupling_mode, []).append((estimate([a for a, _ in found]).mean,
+                                                               [res for _, res in found], group[0]))
     if not pts:
         return Skipped("fig03", "no run has both the adhesion parameters (q, surface_energy, density, radius) and agglomerates")
     fig = _Figure("fig03", 2)
@@ -252,16 +308,22 @@ def draw_03(runs):
         ad = np.array([a[0] for a in p])
         proxy = p[0][2]
         col = _bar_colour(proxy, 0)
-        n_span = np.array([_num(a[1].get("n_spanning")) for a in p])
+
+        def of(key):  # mean and SE over the realisations of each point
+            e = [estimate([res.get(key) for res in a[1]]) for a in p]
+            return np.array([x.mean for x in e]), np.array([x.se for x in e])
+
+        n_span = of("n_spanning")[0]
         for ax, pid, q in ((fig.axes[0], "a", "mean_n"), (fig.axes[1], "b", "rgyr_weighted")):
-            y = np.array([_num(a[1].get(q)) for a in p])
-            y_all = np.array([_num(a[1].get(f"{q}_all")) for a in p])
+            (y, se), (y_all, _) = of(q), of(f"{q}_all")
             st = _line_style(proxy, len(ad))
             fig.line(ax, mode, pid, q, ad, y, label=f"{mode}, without box-spanning", color=col, **st)
+            if np.isfinite(se).any():
+                fig.errorbars(ax, mode, pid, q, ad, y, se, color=col)
             fig.line(ax, mode, pid, f"{q}_all", ad, y_all, label=f"{mode}, with box-spanning", color=col,
                      **{**st, **_FAINT})
             for k in np.flatnonzero(n_span > 0):
-                fig.note(ax, mode, pid, "n_spanning", ad[k], y_all[k], int(n_span[k]), f"{int(n_span[k])} spanning")
+                fig.note(ax, mode, pid, "n_spanning", ad[k], y_all[k], n_span[k], f"{n_span[k]:.3g} spanning")
     for ax, lbl, pid in zip(fig.axes, ("mean N per agglomerate", "R̄_gyr / r_p"), "ab"):
         ax.set_xlabel("Ad_0"), ax.set_ylabel(lbl), ax.set_title(f"({pid})")
     return fig
@@ -298,10 +360,12 @@ def _spanning(tab) -> np.ndarray:
 def draw_05(runs):
     """Figure 5: (a) N versus R_gyr/r_p at the last snapshot (series N; box-spanning agglomerates,
     which have no R_gyr and are not fitted, apart as N_spanning) with the eq. 28 fit (slope d_f);
-    (b) d_f(t)."""
-    lr = _last_results(runs)
-    ts = [(run, series(run, "d_f")) for run in runs]
-    ts = [(r, s) for r, s in ts if s is not None and np.isfinite(s[1]).any()]
+    (b) d_f(t) (realisations of one case: their mean with a ±1 SE band; panel (a) shows the
+    first realisation)."""
+    reps = representatives(runs)
+    lr = _last_results(reps)
+    ts = [(g, ensemble_series(g, "d_f")) for g in group_realisations(runs)]
+    ts = [(g, s) for g, s in ts if s is not None and np.isfinite(s[1]).any()]
     if not lr and not ts:
         return Skipped("fig05", "no run has agglomerates")
     fig = _Figure("fig05", 2)
@@ -310,7 +374,7 @@ def draw_05(runs):
         tab = res["agglomerates"]
         r, n, span = np.asarray(tab["r_gyr_over_rp"]), np.asarray(tab["n"]), _spanning(tab)
         mk = {"one-way": "x", "two-way": "o"}.get(run.coupling_mode, "s")
-        col = _point_colour(run, runs)
+        col = _point_colour(run, reps)
         fig.line(ax, run.label, "a", "N", r[~span], n[~span], mk, color=col, ms=4, mfc="none", label=run.label)
         if span.any():
             fig.line(ax, run.label, "a", "N_spanning", r[span], n[span], "*", color=col, ms=7,
@@ -322,10 +386,12 @@ def draw_05(runs):
     ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("R_gyr / r_p"), ax.set_ylabel("N"), ax.set_title("(a)")
     ax = fig.axes[1]
-    for run, (t, y) in ts:
+    for g, (group, (t, y, se, _)) in enumerate(ts):
         ok = np.isfinite(y)
-        fig.line(ax, run.label, "b", "d_f", t[ok], y[ok], color=f"C{runs.index(run)}", label=run.label,
-                 **_line_style(run, ok.sum()))
+        fig.line(ax, _group_label(group), "b", "d_f", t[ok], y[ok], color=f"C{g}", label=_group_label(group),
+                 **_line_style(group[0], ok.sum()))
+        if len(group) > 1:
+            fig.band(ax, _group_label(group), "b", "d_f", t[ok], y[ok], se[ok], color=f"C{g}")
     ax.set_xlabel("t"), ax.set_ylabel("d_f"), ax.set_title("(b)")
     return fig
 
@@ -354,7 +420,7 @@ def draw_06(runs):
     """Figure 6: number of agglomerates per (a) log₂ bin of N (at the bin's median N_B; all
     agglomerates), (b) linear bin of R_gyr/r_p (box-spanning agglomerates left out), at the last
     snapshot."""
-    lr = _last_results(runs)
+    lr = _last_results(representatives(runs))
     if not lr:
         return Skipped("fig06", "no run has agglomerates")
     fig = _Figure("fig06", 2)
@@ -371,6 +437,7 @@ def draw_07(runs):
     these bin means (fit_binned, as the figure shows them); (b) φ versus R_gyr/r_p (series phi;
     box-spanning agglomerates apart as phi_spanning) with the per-agglomerate eq. 29 fit, whose slope
     is d_f − 3 by construction (φ_i is N_i times a power of R_gyr,i; physics.md §4 [fix])."""
+    runs = representatives(runs)
     lr = _last_results(runs)
     if not lr:
         return Skipped("fig07", "no run has agglomerates")
@@ -420,7 +487,7 @@ def draw_08(runs):
 
 def draw_09(runs):
     """Figure 9: mean second moment μ (eq. 31) per log₂ bin of N for (a) F = |v − u|, (b) F = S."""
-    lr = _last_results(runs)
+    lr = _last_results(representatives(runs))
     slip = [(r, s["moment_slip_bins"]) for r, s in lr if s.get("moment_slip_bins") is not None]
     strain = [(r, s["moment_strain_bins"]) for r, s in lr if s.get("moment_strain_bins") is not None]
     if not slip and not strain:
@@ -441,7 +508,7 @@ def draw_10(runs, n_largest: int = 5):
     snapshot, unwrapped, each about its centroid and set side by side along x (largest first),
     coloured by (a) |v − u| and (b) S. The CSV gives, per particle, each coordinate against F
     (series "<field>:x", ":y", ":z"; the scatter's gid names series "<field>")."""
-    cands = [r for r in runs if r.snapshots]
+    cands = [r for r in representatives(runs) if r.snapshots]
     if not cands:
         return Skipped("fig10", "no run has snapshots")
     run = ([r for r in cands if r.coupling_mode == "two-way"] or cands)[-1]

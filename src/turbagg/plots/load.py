@@ -45,11 +45,14 @@ class RunRecord:
     spectra: dict | None
     snapshots: list
     analysis: dict | None
+    #: Realisations of the case this record stands for in a figure (:func:`representatives`).
+    realisations: int = 1
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def label(self) -> str:
-        return f"{self.case_name} ({self.coupling_mode})"
+        own = f"{self.case_name} ({self.coupling_mode})"
+        return own if self.realisations == 1 else f"{own}, realisation 1 of {self.realisations}"
 
     def param(self, section: str, key: str, default=None):
         sec = self.config.get(section, {})
@@ -189,3 +192,48 @@ def series(record: RunRecord, name: str):
     t = np.array([r["t"] for r in results])
     y = np.array([np.nan if r[name] is None else float(r[name]) for r in results])
     return t, y
+
+
+#: Config fields in which realisations of one case differ (their turbulence: the spin-up seed and
+#: the checkpoint a case starts from; the particles' seed), or that change how a run executes but
+#: not its physics. Runs whose configs agree in everything else are realisations of one case.
+REALISATION_FIELDS = (("fluid", "seed"), ("fluid", "init"), ("particles", "seed"), ("fluid", "threads"),
+                      ("fluid", "fft"), ("output", "progress"), ("output", "checkpoint_wall"))
+
+
+def realisation_key(record: RunRecord) -> str:
+    """The run's config without :data:`REALISATION_FIELDS`, as a canonical string."""
+    import json
+
+    cfg = {s: dict(v) if isinstance(v, dict) else v for s, v in record.config.items()}
+    for section, key in REALISATION_FIELDS:
+        if isinstance(cfg.get(section), dict):
+            cfg[section].pop(key, None)
+    return json.dumps(cfg, sort_keys=True, default=str)
+
+
+def group_realisations(records) -> list[list[RunRecord]]:
+    """The runs grouped into realisations of one case (:func:`realisation_key`), in the order each
+    case first appears."""
+    groups: dict[str, list[RunRecord]] = {}
+    for r in records:
+        groups.setdefault(realisation_key(r), []).append(r)
+    return list(groups.values())
+
+
+def representatives(records) -> list[RunRecord]:
+    """The first run of each case (:func:`group_realisations`), labelled with the case's number of
+    realisations: what figures of one snapshot's agglomerates draw."""
+    from dataclasses import replace
+
+    return [g[0] if len(g) == 1 else replace(g[0], realisations=len(g), _cache=g[0]._cache)
+            for g in group_realisations(records)]
+
+
+def ensemble_series(group, name: str):
+    """(t, mean, se, K) of quantity ``name`` over the runs of ``group`` (:func:`series` of each;
+    :func:`turbagg.analysis.estimate_series`), or None when no run has it."""
+    from turbagg.analysis import estimate_series
+
+    found = [s for s in (series(r, name) for r in group) if s is not None]
+    return estimate_series(found) if found else None
