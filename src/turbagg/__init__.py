@@ -17,19 +17,27 @@ try:
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__", "Simulation", "config_from", "load_config"]
+__all__ = ["__version__", "Simulation", "config_from", "load_config", "analyze_run", "analyze_file", "load_run",
+           "plot_all", "run_study", "STUDIES"]
+
+#: Where each name of the Python API lives (imported on first use: ``import turbagg`` stays light).
+_API = {
+    "Simulation": "turbagg.run.simulation",
+    "config_from": "turbagg.config",
+    "load_config": "turbagg.config",
+    "analyze_run": "turbagg.run.postprocess",
+    "analyze_file": "turbagg.run.postprocess",
+    "load_run": "turbagg.plots",
+    "plot_all": "turbagg.plots",
+    "run_study": "turbagg.run.study",
+    "STUDIES": "turbagg.run.study",
+}
 
 
 def __getattr__(name):
-    """The Python API, imported on first use (``import turbagg`` stays light):
-    :class:`turbagg.run.Simulation`, :func:`turbagg.config.config_from`,
-    :func:`turbagg.config.load_config`."""
-    if name == "Simulation":
-        from turbagg.run.simulation import Simulation
+    """The Python API (docs/api.md): the names of :data:`_API`, imported on first use."""
+    if name in _API:
+        from importlib import import_module
 
-        return Simulation
-    if name in ("config_from", "load_config"):
-        from turbagg import config
-
-        return getattr(config, name)
+        return getattr(import_module(_API[name]), name)
     raise AttributeError(f"module 'turbagg' has no attribute {name!r}")

@@ -78,3 +78,55 @@ def test_a_failed_call_leaves_a_run_that_the_next_call_continues(tiny_case, tmp_
     np.testing.assert_array_equal(sim.part("fluid").state.u_hat, whole.part("fluid").state.u_hat)
     with h5py.File(tmp_path / "whole" / "run.h5") as a, h5py.File(tmp_path / "r" / "run.h5") as b:
         np.testing.assert_array_equal(a["timeseries/t"][...], b["timeseries/t"][...])
+
+
+def test_state_accessors_agree_with_what_the_run_writes(tmp_path):
+    """At the end of a tiny coupled run, the accessors give what run.h5 holds for that time: the
+    timeseries' q and ε, the last spectrum and snapshot, and the agglomerate measures that
+    analysis of that snapshot gives; reading them does not change the run (the outputs of a run
+    whose callback reads everything are bit for bit those of one that reads nothing)."""
+    import sys
+    from pathlib import Path
+
+    from turbagg.analysis import analyze_snapshot
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_cli_coupled import TINY_COUPLED
+
+    case = tmp_path / "coupled.toml"
+    case.write_text(TINY_COUPLED)
+    dense = {"particles.radius": 0.38, "particles.n_per_side": 8}  # 0.025 apart: agglomerates by t = 0.2
+    plain = turbagg.Simulation.from_case(case, set=dense, out=tmp_path / "plain", progress=False)
+    plain.run()
+    sim = turbagg.Simulation.from_case(case, set=dense, out=tmp_path / "read", progress=False)
+    sim.add_callback(lambda s: (s.fluid_statistics(), s.fluid_velocity(), s.spectrum(), s.particles(),
+                                s.agglomerates()), every=0.05)
+    sim.run()
+    with h5py.File(tmp_path / "read" / "run.h5") as f, h5py.File(tmp_path / "plain" / "run.h5") as g:
+        for name in f["timeseries"]:
+            np.testing.assert_array_equal(f["timeseries"][name][()], g["timeseries"][name][()], err_msg=name)
+        stats = sim.fluid_statistics()
+        assert stats["q"] == f["timeseries/q"][-1] and stats["epsilon"] == f["timeseries/epsilon"][-1]
+        k, e = sim.spectrum()
+        np.testing.assert_array_equal(e, f["spectra/e"][()].reshape(-1, len(k))[-1])
+        last = sorted(f["snapshots"], key=lambda n: f["snapshots"][n].attrs["t"])[-1]
+        snap = {n: d[()] for n, d in f["snapshots"][last].items()}
+    p = sim.particles()
+    for name in ("x", "v", "omega", "radius", "contacts", "u_fluid", "strain_rate", "agglomerate_id"):
+        np.testing.assert_array_equal(p[name], snap[name], err_msg=name)
+    u = sim.fluid_velocity()
+    assert u.shape == (3, 16, 16, 16) and 0.5 * np.mean(np.sum(u**2, axis=0)) == pytest.approx(stats["q"], rel=1e-12)
+    res = sim.agglomerates()
+    ref = analyze_snapshot(snap["x"], snap["radius"], snap["contacts"], 2 * np.pi, v=snap["v"], u=snap["u_fluid"],
+                           strain_rate=snap["strain_rate"])
+    assert res["n_agglomerates"] == ref["n_agglomerates"] > 0 and res["t"] == pytest.approx(0.2)
+    assert res["mean_n_all"] == ref["mean_n_all"] and res["v_rel"] == ref["v_rel"]
+    p["x"][:] = 0.0  # a copy
+    assert sim.particles()["x"].any()
+
+
+def test_a_fluid_run_has_no_particles(tiny_case, tmp_path):
+    sim = turbagg.Simulation.from_case(tiny_case, out=tmp_path / "f", progress=False)
+    assert sim.fluid_statistics()["q"] > 0
+    with pytest.raises(KeyError, match="no particles"):
+        sim.particles()

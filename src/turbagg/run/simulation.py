@@ -83,10 +83,12 @@ class Simulation:
 
     Use :meth:`from_case` or :meth:`create` for a new run and :meth:`resume` to continue one;
     then :meth:`run`. :meth:`add_callback` calls a function of the simulation on a schedule of
-    simulated time; :meth:`part` gives the fluid, particle and coupling parts (their state)::
+    simulated time. :meth:`fluid_statistics`, :meth:`fluid_velocity`, :meth:`spectrum`,
+    :meth:`particles` and :meth:`agglomerates` read the state (copies); :meth:`part` gives the
+    fluid, particle and coupling parts themselves::
 
         sim = turbagg.Simulation.from_case("demo", set={"time.t_end": 2})
-        sim.add_callback(lambda s: print(s.t, s.part("particles").system.n_bonded()), every=0.5)
+        sim.add_callback(lambda s: print(s.t, s.agglomerates()["n_agglomerates"]), every=0.5)
         sim.run()
     """
 
@@ -125,6 +127,44 @@ class Simulation:
     def t(self) -> float:
         """Simulated time, step · dt (never accumulated)."""
         return self.step * self.dt
+
+    # -- state, for scripts and callbacks (copies; reading never changes the run) -------------
+    def fluid_statistics(self) -> dict[str, float]:
+        """The fluid's diagnostics now, as in ``run.h5`` timeseries (q = ½⟨|u|²⟩, ε = 2ν⟨s_ij s_ij⟩,
+        u0, ℓ0, λ, η, Re_λ, T_ℓ, …; docs/output.md), plus the CFL number."""
+        return {k: float(v) for k, v in self.part("fluid").sample().items() if np.ndim(v) == 0}
+
+    def fluid_velocity(self) -> np.ndarray:
+        """The fluid velocity u(x) on the grid now, shape (3, n, n, n), in box units (x_j = j·2π/n)."""
+        return np.array(self.part("fluid").velocity_field())
+
+    def spectrum(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k, e(k)): the shell spectrum now, k = 0 … round(√3 n/2), with Σ_k e(k) = q."""
+        k, e = self.part("fluid").spectrum()
+        return np.array(k), np.array(e)
+
+    def particles(self) -> dict[str, np.ndarray]:
+        """The particles now, as a snapshot of ``run.h5`` stores them: x (N, 3) centres, v, omega,
+        radius, contacts (M, 2) bonded pairs, and in a coupled run u_fluid and strain_rate at the
+        particles and agglomerate_id."""
+        out: dict[str, np.ndarray] = {}
+        for name in ("particles", "coupling"):
+            if any(p.name == name for p in self.parts):
+                out.update({k: np.array(v) for k, v in self.part(name).snapshot().items()})
+        if not out:
+            raise KeyError("this run has no particles")
+        return out
+
+    def agglomerates(self, options=None) -> dict:
+        """The agglomerate measures now: :func:`turbagg.analysis.analyze_snapshot` of
+        :meth:`particles` (what ``turbagg analyze`` gives for a snapshot at this time), with
+        :class:`turbagg.analysis.AnalysisOptions` ``options``."""
+        from turbagg.analysis import analyze_snapshot
+
+        p = self.particles()
+        return analyze_snapshot(p["x"], p["radius"], p["contacts"], self.part("particles").system.state.box,
+                                v=p.get("v"), u=p.get("u_fluid"), strain_rate=p.get("strain_rate"), t=self.t,
+                                options=options)
 
     def add_callback(self, fn: Callable[["Simulation"], None], every: float) -> None:
         """Call ``fn(simulation)`` at t = 0 and every ``every`` units of simulated time after
