@@ -83,7 +83,8 @@ class _Figure:
         self.name = name
         self.rows: list = []
         kw = {"subplot_kw": {"projection": "3d"}} if three_d else {}
-        self.fig, axes = plt.subplots(1, n_panels, figsize=(width * n_panels, 4.2), squeeze=False, **kw)
+        self.fig, axes = plt.subplots(1, n_panels, figsize=(width * n_panels, 4.8 if three_d else 4.2), squeeze=False,
+                                      **kw)
         self.axes = list(axes[0])
 
     def record(self, run: str, panel: str, series_name: str, x, y):
@@ -544,10 +545,13 @@ def draw_10(runs, n_largest: int = 5):
         sc = ax.scatter(xs[:, 0], xs[:, 1], xs[:, 2], c=f, cmap="jet", s=12, depthshade=False,
                         gid=artist_gid(run.label, pid, q))
         ax.set_box_aspect((max(np.ptp(xs[:, 0]), 1e-12), max(np.ptp(xs[:, 1]), 1e-12), max(np.ptp(xs[:, 2]), 1e-12)))
-        fig.fig.colorbar(sc, ax=ax, shrink=0.7, label=lbl)
-        ax.set_title(f"({pid}) {run.label}, t = {snap['t']:g}")
-        ax.set_xlabel("x − x̄ + offset"), ax.set_ylabel("y − ȳ"), ax.set_zlabel("z − z̄")
-        ax.set_yticklabels([]), ax.set_zticklabels([])
+        # the colour bar below the axes, where no axis label can reach it; the offsets along x
+        # carry no meaning, so no axis has tick labels (the title gives the scale instead)
+        fig.fig.colorbar(sc, ax=ax, orientation="horizontal", shrink=0.6, pad=0.02, aspect=30, label=lbl)
+        ax.set_title(f"({pid}) {run.label}, t = {snap['t']:g}\n{len(ids)} largest, side by side; "
+                     f"largest extent {2 * half.max():.2g}", fontsize=9)
+        ax.set_xlabel("x", labelpad=-8), ax.set_ylabel("y", labelpad=-8), ax.set_zlabel("z", labelpad=-8)
+        ax.set_xticklabels([]), ax.set_yticklabels([]), ax.set_zticklabels([])
         for j, axis in enumerate("xyz"):
             fig.record(run.label, pid, f"{q}:{axis}", xs[:, j], f)
     return fig
