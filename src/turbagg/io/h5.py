@@ -169,10 +169,16 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
         return {k: ds[...] for k, ds in f["timeseries"].items()}
 
 
+#: Axis order of the fields of ``fields.h5`` (attribute ``layout`` of each ``u``).
+FIELD_LAYOUT = "z, y, x, component"
+
+
 class FieldWriter:
     """``fields.h5``: the fluid velocity on the grid at chosen times, for visualisation
-    (``fields/<index>/u`` as (N, N, N, 3) float32, node (i, j, k) at (i, j, k)·2π/N; attribute
-    ``t``), opened per write like :class:`RunWriter`. Described for ParaView by ``run.xdmf``."""
+    (``fields/<index>/u`` as (N, N, N, 3) float32 in the order of XDMF and VTK, x fastest:
+    ``u[k, j, i, c]`` is component c of the velocity at the node (x, y, z) = (i, j, k)·2π/N;
+    attribute ``t``), opened per write like :class:`RunWriter`. Described for ParaView by
+    ``run.xdmf``."""
 
     def __init__(self, path: str | Path, attrs: Mapping[str, str], append: bool = False):
         self.path = Path(path)
@@ -189,7 +195,9 @@ class FieldWriter:
             try:
                 s = g.create_group(name)
                 s.attrs["t"] = float(t)
-                s.create_dataset("u", data=np.ascontiguousarray(np.moveaxis(u, 0, -1), dtype=np.float32))
+                # (3, N_x, N_y, N_z) → (N_z, N_y, N_x, 3): the slowest axis of an XDMF 3DCoRectMesh is z
+                ds = s.create_dataset("u", data=np.ascontiguousarray(np.transpose(u, (3, 2, 1, 0)), dtype=np.float32))
+                ds.attrs["layout"] = FIELD_LAYOUT
             except BaseException:
                 _undo(lambda: _delete(g, name))
                 raise

@@ -8,7 +8,8 @@ temporal collections:
   attribute (v, omega, radius, u_fluid, vorticity_fluid, strain_rate, slip, agglomerate_id);
 * ``fluid``: one 3DCoRectMesh per field snapshot of ``fields.h5`` (``fields/<index>/u``, the
   velocity on the N³ nodes as (N, N, N, 3) float32, written every ``output.field_interval``),
-  origin 0 and spacing 2π/N, the node (i, j, k) at (x, y, z) = (i, j, k)·Δx.
+  origin 0 and spacing 2π/N. XDMF reads the slowest axis as z and the fastest as x, so ``u`` is
+  stored as ``u[k, j, i]`` for the node (x, y, z) = (i, j, k)·Δx (:class:`turbagg.io.h5.FieldWriter`).
 
 The sidecar is rewritten from the HDF5 contents after every snapshot, so it always matches them.
 """
