@@ -51,7 +51,7 @@ XVFB = shutil.which("xvfb-run")
 @pytest.mark.skipif(PVPYTHON is None or XVFB is None, reason="ParaView (pvpython) and xvfb-run are not installed")
 def test_paraview_reads_every_time_as_written(coupled_run, tmp_path):
     out = tmp_path / "pv"
-    for attempt in range(2):  # the virtual display occasionally fails to start: one retry
+    for attempt in range(3):  # pvpython under xvfb-run now and then aborts at start-up: retry
         res = subprocess.run([XVFB, "-a", PVPYTHON, str(ROOT / "tools" / "paraview_check.py"), str(coupled_run.out),
                               str(out)], capture_output=True, text=True, timeout=300)
         if res.returncode == 0:
