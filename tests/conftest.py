@@ -69,3 +69,15 @@ def dem_case(tmp_path):
     p = tmp_path / "dem.toml"
     p.write_text(TINY_DEM)
     return p
+
+
+def load_example(name: str):
+    """The script ``examples/<name>.py`` as a module (the examples are scripts, not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

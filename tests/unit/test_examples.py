@@ -1,25 +1,17 @@
 """The example scripts run at a small size, and what they report holds: the spectrum sums to q,
 the capture count covers every bond formed, Table 1 over several runs is their mean ± s/√K."""
 import csv
-import importlib.util
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from conftest import load_example
 
 
 def test_fluid_spectrum_example(tmp_path):
-    mod = _load("fluid_spectrum")
+    mod = load_example("fluid_spectrum")
     res = mod.main(["--out", str(tmp_path), "--set", "fluid.n=32", "--set", "time.t_end=2", "--average-from", "1"])
     sim = res["sim"]
     assert res["count"] == 3  # t = 1, 1.5, 2
@@ -32,7 +24,7 @@ def test_fluid_spectrum_example(tmp_path):
 
 
 def test_collision_rate_example(tmp_path):
-    mod = _load("collision_rate")
+    mod = load_example("collision_rate")
     res = mod.main(["--out", str(tmp_path), "--set", "time.t_end=0.6", "--set", "coupling.mode=one-way",
                     "--set", "fluid.spinup=2", "--early", "0.6"])
     c = res["captures"]
@@ -64,7 +56,7 @@ def _fluid_run(d: Path, q_level: float):
 
 
 def test_fluid_validation_over_seeds(tmp_path, capsys):
-    mod = _load("fluid_validation")
+    mod = load_example("fluid_validation")
     levels = (1.0, 1.1, 0.95, 1.2)
     runs = [tmp_path / f"s{i}" for i in range(len(levels))]
     for d, lv in zip(runs, levels):

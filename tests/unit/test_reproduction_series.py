@@ -1,5 +1,4 @@
 """examples/reproduction_series.py on hand-made run folders with known q(t) and e(k)."""
-import importlib.util
 import json
 from pathlib import Path
 
@@ -7,14 +6,11 @@ import h5py
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "reproduction_series.py"
+from conftest import load_example
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("reproduction_series", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_example("reproduction_series")
 
 
 def _run(root, name, q, e_scale, radius=0.05, gamma=0.5, mode="two-way", finished=True):

@@ -1,6 +1,5 @@
 """examples/reproduction_table.py on hand-made analysed runs of three realisations with known
 values: mean ± standard error per coupling, the paired difference and the verdict in SE units."""
-import importlib.util
 import json
 from pathlib import Path
 
@@ -9,14 +8,11 @@ import pytest
 
 from turbagg.analysis import write_analysis
 
-SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "reproduction_table.py"
+from conftest import load_example
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("reproduction_table", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_example("reproduction_table")
 
 
 def _analysed(d: Path, d_f: float, v_rel_last: float, mu_s: float):
