@@ -71,6 +71,14 @@ def seeds(runs, out: Path, block: float) -> None:
         table.append([e.mean, e.se, min(means), max(means), ref, *means])
         print(f"| {name} | {e.mean:.4g} ± {e.se:.2g} | {min(means):.4g} – {max(means):.4g} | {ref:.4g} | "
               f"{100 * (e.mean / ref - 1):+.1f} % | {(e.mean - ref) / e.se:+.1f} |")
+    shells = []
+    for r, p in zip(runs, per):
+        k, e_mean = p[4], p[5]
+        shells.append((float(e_mean[k == 1][0]), float(e_mean[(k >= 1) & (k < p[0]["forcing"]["k_f"])].sum())))
+    for j, what in enumerate(("|k| = 1 shell", "forced band 1 <= |k| < k_f")):
+        e = estimate([s[j] for s in shells])
+        print(f"energy of the {what} over the window: {e.mean:.4g} ± {e.se:.2g} "
+              f"(runs: {', '.join(f'{s[j]:.4g}' for s in shells)})")
     out.mkdir(parents=True, exist_ok=True)
     np.savetxt(out / "fluid_stats_seeds.csv", np.array(table), delimiter=",", comments="",
                header="mean,se,min,max,table1," + ",".join(names) + "  rows: " + " ".join(TABLE1))
