@@ -11,15 +11,17 @@ over the same window with a k^(-5/3) guide, and ``fluid_stats.csv``.
 For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's window mean is
 one realisation, and the table gives their mean ± standard error (s/√K over the K runs) with the
 smallest and largest run mean, beside Table 1, and the difference in units of the SE; writes
-``fluid_stats_seeds.csv`` (one row per quantity: mean, se, min, max, Table 1, then each run's
+``fluid_stats_seeds.csv`` (one row per quantity: its name, mean, se, min, max, Table 1, then each run's
 mean) and ``fluid_seeds.png``: per run (a) q and (b) ℓ0 as means over consecutive blocks of
-``--block`` time units, and (c) the energy of the |k| = 1 shell and of the forced band (shells
-1–4, the band 0 < |k| < k_f = 5) from the stored spectra, for the question whether the large scales
+``--block`` time units, and (c) the energy of the |k| = 1 shell and of the shells 1 ≤ k < k_f
+(which hold the forced band 0 < |k| < k_f = 5 but for its modes with 4.5 ≤ |k| < 5) from the
+stored spectra, for the question whether the large scales
 settle or keep a long memory of their start.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import tomllib
 from pathlib import Path
 
@@ -55,12 +57,20 @@ def block_means(t, y, block: float):
     return starts, np.array([y[(t >= s - 1e-9) & (t < s + block - 1e-9)].mean() for s in starts])
 
 
+def _labels(runs) -> list[str]:
+    """Each run's folder relative to the folders' common parent (``hit48`` and ``seed-2/hit48``)."""
+    import os
+
+    common = Path(os.path.commonpath([r.resolve() for r in runs])) if len(runs) > 1 else runs[0].parent
+    return [r.resolve().relative_to(common).as_posix() or r.name for r in runs]
+
+
 def seeds(runs, out: Path, block: float) -> None:
     """Table 1 over several spin-up seeds: mean ± SE of the runs' window means (see the module)."""
     from turbagg.analysis import estimate
 
     per = [stats(r) for r in runs]
-    names = [r.name for r in runs]
+    names = _labels(runs)
     print(f"{len(runs)} runs: {', '.join(names)}; each the mean over t >= output.average_from of that run")
     print("| quantity | mean ± SE over the runs | smallest – largest run | Table 1 | difference | in SE |")
     print("|---|---|---|---|---|---|")
@@ -68,9 +78,10 @@ def seeds(runs, out: Path, block: float) -> None:
     for i, (name, ref) in enumerate(TABLE1.items()):
         means = [p[3][i][1] for p in per]
         e = estimate(means)
-        table.append([e.mean, e.se, min(means), max(means), ref, *means])
+        table.append([name, e.mean, e.se, min(means), max(means), ref, *means])
+        z = f"{(e.mean - ref) / e.se:+.1f}" if e.se > 0 else "–"
         print(f"| {name} | {e.mean:.4g} ± {e.se:.2g} | {min(means):.4g} – {max(means):.4g} | {ref:.4g} | "
-              f"{100 * (e.mean / ref - 1):+.1f} % | {(e.mean - ref) / e.se:+.1f} |")
+              f"{100 * (e.mean / ref - 1):+.1f} % | {z} |")
     shells = []
     for r, p in zip(runs, per):
         k, e_mean = p[4], p[5]
@@ -80,8 +91,10 @@ def seeds(runs, out: Path, block: float) -> None:
         print(f"energy of the {what} over the window: {e.mean:.4g} ± {e.se:.2g} "
               f"(runs: {', '.join(f'{s[j]:.4g}' for s in shells)})")
     out.mkdir(parents=True, exist_ok=True)
-    np.savetxt(out / "fluid_stats_seeds.csv", np.array(table), delimiter=",", comments="",
-               header="mean,se,min,max,table1," + ",".join(names) + "  rows: " + " ".join(TABLE1))
+    with open(out / "fluid_stats_seeds.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["quantity", "mean", "se", "min", "max", "table1", *names])
+        w.writerows(table)
     import matplotlib
 
     matplotlib.use("Agg")

@@ -211,7 +211,7 @@ def _claim(text, a, b, sign):
     """A claim on the paired difference a − b (one value per realisation) with its claimed sign."""
     from turbagg.analysis import difference, verdict
 
-    d = difference(a, b)
+    d = difference(a, b, paired=True)
     return {"claim": text, "difference": d, "verdict": verdict(d, sign)}
 
 

@@ -53,7 +53,7 @@ ROWS = (
     ("rgyr_weighted", "R̄_gyr/r_p at the end (without box-spanning)", "two-way larger (Fig. 3b)", 1),
     ("mean_n_all", "mean N at the end, with box-spanning", "–", None),
     ("n_spanning", "box-spanning agglomerates at the end", "–", None),
-    ("max_n", "largest N at the end", "several hundred", 1),
+    ("max_n", "largest N at the end", "several hundred", None),
 )
 
 
@@ -116,9 +116,10 @@ def table(pairs) -> list[dict]:
     for field, quantity, paper, claim in ROWS:
         one, two = [p[0][field] for p in pairs], [p[1][field] for p in pairs]
         if claim == "two-way > 1":
-            d, v = difference(two, [1.0] * len(two)), verdict(difference(two, [1.0] * len(two)), 1)
+            d = difference(two, [1.0] * len(two), paired=True)
+            v = verdict(d, 1)
         else:
-            d = difference(two, one)
+            d = difference(two, one, paired=True)
             v = verdict(d, claim) if claim is not None else None
         rows.append({"field": field, "quantity": quantity, "paper": paper, "one_way": estimate(one),
                      "two_way": estimate(two), "difference": d, "verdict": v})

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 import sys
 
 __all__ = ["render"]
@@ -25,9 +26,18 @@ def _doc(obj) -> str:
     return inspect.cleandoc(obj.__doc__ or "(no docstring)")
 
 
+_NUMPY_SCALAR = re.compile(r"np\.(?:float|int)\d+\(([^()]*)\)")
+
+
+def _plain(text: str) -> str:
+    """Numpy scalars written as plain numbers (``np.float64(0.5)`` → ``0.5``, NumPy ≥ 2's repr,
+    so that the reference reads the same under every NumPy the package supports)."""
+    return _NUMPY_SCALAR.sub(r"\1", text)
+
+
 def _signature(name: str, obj) -> str:
     try:
-        return f"{name}{inspect.signature(obj)}"
+        return _plain(f"{name}{inspect.signature(obj)}")
     except (TypeError, ValueError):
         return name
 
@@ -40,7 +50,7 @@ def _entry(qualname: str, obj, level: int = 3) -> list[str]:
         lines = [f"{head} `{_signature(qualname, obj)}`", "", _doc(obj), ""]
     else:
         lines = [f"{head} `{qualname}`", "", f"A {type(obj).__name__}: {', '.join(map(str, obj))}."
-                 if isinstance(obj, dict) else repr(obj), ""]
+                 if isinstance(obj, dict) else _plain(repr(obj)), ""]
     if inspect.isclass(obj):
         for name, member in obj.__dict__.items():
             if name.startswith("_"):

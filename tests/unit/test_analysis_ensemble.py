@@ -20,22 +20,25 @@ def test_estimate_is_the_mean_and_the_standard_error_of_the_finite_values():
 
 def test_paired_and_unpaired_differences():
     a, b = [1.0, 2.0, 3.0], [0.5, 1.6, 2.4]
-    d = difference(a, b)  # paired: 0.5, 0.4, 0.6
+    d = difference(a, b, paired=True)  # 0.5, 0.4, 0.6
     assert d.mean == pytest.approx(0.5) and d.se == pytest.approx(0.1 / math.sqrt(3))
-    u = difference(a, [0.0, 1.0])  # unequal lengths: means differenced, SEs in quadrature
+    u = difference(a, [0.0, 1.0], paired=False)  # means differenced, SEs in quadrature
     assert u.mean == pytest.approx(2.0 - 0.5)
     assert u.se == pytest.approx(math.hypot(estimate(a).se, estimate([0.0, 1.0]).se))
-    assert difference([1.0, None], [0.0, 5.0]).n == 1  # a pair with a missing member is left out
+    assert difference([1.0, None], [0.0, 5.0], paired=True).n == 1  # a pair with a missing member is left out
+    with pytest.raises(ValueError, match="paired"):
+        difference(a, [0.0, 1.0], paired=True)
 
 
 def test_verdicts_at_two_standard_errors():
-    d = difference([1.0, 2.0, 3.0], [0.5, 1.6, 2.4])  # +8.7 SE
+    d = difference([1.0, 2.0, 3.0], [0.5, 1.6, 2.4], paired=True)  # +8.7 SE
     assert verdict(d, 1).word == "reproduced" and verdict(d, 1).z == pytest.approx(0.5 / d.se)
     assert verdict(d, -1).word == "contradicted" and verdict(d, -1).z < -2
     small = estimate([0.1, -0.2, 0.15])  # 0.2 SE
     assert verdict(small, 1).word == "not resolved"
     assert verdict(estimate([0.3]), 1).word == "not resolved"  # one realisation: no SE
-    assert verdict(estimate([0.3, 0.3]), 1).word == "reproduced"  # no scatter at all
+    assert verdict(estimate([0.3, 0.3]), 1).word == "not resolved"  # no scatter: not independent
+    assert verdict(difference([101, 205], [100, 204], paired=True), 1).word == "not resolved"
     assert str(verdict(d, 1)) == f"reproduced (+{0.5 / d.se:.1f} SE)"
     with pytest.raises(ValueError):
         verdict(d, 0)

@@ -62,7 +62,10 @@ def test_fluid_validation_over_seeds(tmp_path, capsys):
     for d, lv in zip(runs, levels):
         _fluid_run(d, lv)
     mod.main([*map(str, runs), "--out", str(tmp_path / "out")])
-    table = np.loadtxt(tmp_path / "out" / "fluid_stats_seeds.csv", delimiter=",", skiprows=1)
+    rows = list(csv.reader(open(tmp_path / "out" / "fluid_stats_seeds.csv")))
+    assert rows[0][:6] == ["quantity", "mean", "se", "min", "max", "table1"] and rows[0][6:] == ["s0", "s1", "s2", "s3"]
+    assert rows[1][0] == "q"
+    table = np.array([[float(v) for v in r[1:]] for r in rows[1:]])
     ref = mod.TABLE1["q"]
     t = np.round(np.arange(0, 70.01, 0.1), 10)
     t = t[t >= 40 - 1e-12]

@@ -78,3 +78,23 @@ def test_paraview_reads_every_time_as_written(coupled_run, tmp_path):
     phys = coupled_run.fluid_velocity()
     np.testing.assert_array_equal(pv[f"fluid/{len(times) - 1}/u"], phys[:, idx[:, 0], idx[:, 1], idx[:, 2]].T.astype(np.float32))
     assert (out / "particles.png").stat().st_size > 20_000
+
+
+def test_a_run_resumed_into_an_older_fields_file_holds_one_layout(tmp_path):
+    """fields.h5 written before the layout attribute (u[i, j, k, c]) is rewritten in the current
+    layout when a resumed run appends to it."""
+    from turbagg.io.h5 import FIELD_LAYOUT, FieldWriter
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(3, 4, 5, 6))  # (c, x, y, z): distinct sizes catch a wrong axis order
+    path = tmp_path / "fields.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("fields/000000/u", data=np.moveaxis(u, 0, -1).astype(np.float32))
+        f["fields/000000"].attrs["t"] = 0.0
+    w = FieldWriter(path, {}, append=True)
+    w.write(1.0, u)
+    with h5py.File(path) as f:
+        for name in ("000000", "000001"):
+            ds = f["fields"][name]["u"]
+            assert ds.attrs["layout"] == FIELD_LAYOUT and ds.shape == (6, 5, 4, 3)
+            np.testing.assert_array_equal(ds[()], np.transpose(u, (3, 2, 1, 0)).astype(np.float32))

@@ -481,3 +481,26 @@ def test_realisations_of_one_case_are_drawn_as_mean_and_standard_error(tmp_path)
     rows = csv_groups(DRAW["fig05"](runs).save(tmp_path / "f") and tmp_path / "f" / "fig05.csv")
     assert {k[0] for k in rows if k[1] == "a"} == {"case2 (two-way), realisation 1 of 2"}
     assert (label, "b", "d_f_se") in rows
+
+
+def test_realisations_are_told_apart_by_physics_only(tmp_path):
+    """A realisation resumed to a later t_end, with other output intervals, from another
+    spin-up checkpoint and seed, is still a realisation of its case; a run from a random field
+    or with another radius is another case."""
+    from turbagg.plots.load import group_realisations
+
+    def rec(extra_fluid="", extra=""):
+        d = tmp_path / f"r{len(list(tmp_path.iterdir()))}"
+        d.mkdir()
+        text = config_text("two-way").replace("[fluid]\n", f"[fluid]\n{extra_fluid}") + extra
+        with h5py.File(d / "run.h5", "w") as f:
+            f.attrs["config"] = text
+        return load_run(d)
+
+    a = rec('init = "runs/a/checkpoint.h5"\nseed = 1\n', "[time]\nt_end = 87.5\n[output]\ninterval = 0.5\n")
+    b = rec('init = "runs/seed-2/a/checkpoint.h5"\nseed = 2\n', "[time]\nt_end = 100.0\n[output]\ninterval = 0.1\n")
+    c = rec('init = "random"\nseed = 3\n', "[time]\nt_end = 87.5\n")
+    d = rec('init = "runs/a/checkpoint.h5"\n', "[time]\nt_end = 87.5\n")
+    d.config["particles"]["radius"] = 2 * R_P
+    groups = group_realisations([a, b, c, d])
+    assert [len(g) for g in groups] == [2, 1, 1] and groups[0] == [a, b]

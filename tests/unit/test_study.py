@@ -103,3 +103,48 @@ def test_realisations_side_by_side_then_ensemble_figures(tmp_path, tiny_case, ca
     capsys.readouterr()
     run_study(study, out, progress=False, realisations=2, jobs=2)
     assert capsys.readouterr().err.count("finished earlier, kept") == 4
+
+
+def test_a_run_with_only_the_previous_checkpoint_is_resumed_not_overwritten(tmp_path):
+    """A crash between the two renames of a checkpoint write leaves checkpoint.prev.h5 alone;
+    the study must resume from it (``turbagg run --resume`` falls back to it), not start over."""
+    from turbagg.run.study import _command, _Planned, _resumable
+
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.toml").write_text("")
+    planned = _Planned(d, StudyRun("run", "tiny"), (), ())
+    assert not _resumable(d) and "--overwrite" in _command(planned)
+    (d / "checkpoint.prev.h5").write_bytes(b"")
+    assert _resumable(d) and _command(planned)[-2:] == ["--resume", str(d)]
+
+
+def test_a_terminated_side_by_side_study_stops_its_runs_with_checkpoints(tmp_path, tiny_case):
+    """SIGTERM to a study running two runs side by side: each run gets SIGINT, writes its
+    checkpoint and ends before the study does (no run outlives it to meet a second writer when
+    the study is started again)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    long = tmp_path / "long.toml"
+    long.write_text(tiny_case.read_text().replace("t_end = 0.2", "t_end = 50.0"))
+    out = tmp_path / "study"
+    script = (f"from turbagg.run.study import StudyRun, run_study\n"
+              f"run_study((StudyRun('a', {str(long)!r}), StudyRun('b', {str(long)!r}, ('fluid.seed=9',))), "
+              f"{str(out)!r}, progress=False, jobs=2)\n")
+    parent = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    # checkpoint.prev.h5 appears with a run's second checkpoint: both are in their time loops
+    while time.time() < deadline and not all((out / n / "checkpoint.prev.h5").is_file() for n in "ab"):
+        time.sleep(0.2)
+    parent.send_signal(signal.SIGTERM)
+    parent.wait(timeout=120)
+    alive = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+    assert alive == [], f"runs outlived the study: {alive}"
+    import json
+
+    for n in "ab":
+        summary = json.loads((out / n / "summary.json").read_text())
+        assert summary["interrupted"] and not summary["finished"] and summary["t"] < 50.0

@@ -10,7 +10,11 @@ A and B share their realisation (a one-way and a two-way run from the same spin-
 difference, which removes the turbulence both share), and otherwise as x̄_A − x̄_B with
 SE² = SE_A² + SE_B². With z = d̄ / SE and the sign the paper claims, the verdict is
 *reproduced* when z·sign > 2, *contradicted* when z·sign < −2 and *not resolved* otherwise
-(:data:`Z_VERDICT`; about the 95 % two-sided level for a normal mean).
+(:data:`Z_VERDICT`), and *not resolved* whenever SE is undefined or zero (K < 2, or realisations
+without scatter, which are not independent). The 2 SE rule is a fixed yardstick, not a fixed
+confidence level: for K realisations z follows Student's t with K − 1 degrees of freedom, so a
+difference that is zero in truth passes |z| > 2 by chance with probability 0.30 for K = 2, 0.18
+for K = 3, 0.14 for K = 4 and 0.10 for K = 6.
 """
 from __future__ import annotations
 
@@ -55,12 +59,15 @@ def estimate(values) -> Estimate:
     return Estimate(float(np.mean(x)), se, k)
 
 
-def difference(a, b) -> Estimate:
-    """Estimate of A − B. ``a`` and ``b`` of equal length are paired realisation by realisation
-    (pairs with a missing member are left out); otherwise the two means are differenced with
-    SE² = SE_A² + SE_B²."""
+def difference(a, b, *, paired: bool) -> Estimate:
+    """Estimate of A − B. ``paired``: ``a`` and ``b`` hold one value per realisation, in the same
+    order, and the difference is taken realisation by realisation (pairs with a missing member
+    are left out); otherwise the two means are differenced with SE² = SE_A² + SE_B² and K is the
+    smaller of the two counts."""
     a, b = list(a), list(b)
-    if len(a) == len(b):
+    if paired:
+        if len(a) != len(b):
+            raise ValueError(f"paired difference of {len(a)} and {len(b)} values")
         return estimate([None if x is None or y is None else float(x) - float(y) for x, y in zip(a, b)])
     ea, eb = estimate(a), estimate(b)
     return Estimate(ea.mean - eb.mean, math.hypot(ea.se, eb.se), min(ea.n, eb.n))
@@ -85,9 +92,8 @@ def verdict(d: Estimate, sign: int) -> Verdict:
     if sign not in (1, -1):
         raise ValueError(f"sign must be +1 or -1, not {sign!r}")
     z = sign * d.mean / d.se if d.n > 1 and d.se > 0 else math.nan
-    if not math.isfinite(z):  # K < 2, or every realisation gives the same difference (SE = 0)
-        s = sign * d.mean if d.n > 1 else 0.0
-        return Verdict("reproduced" if s > 0 else "contradicted" if s < 0 else "not resolved", z)
+    if not math.isfinite(z):  # K < 2, or no scatter at all (SE = 0: realisations that are not independent)
+        return Verdict("not resolved", z)
     word = "reproduced" if z > Z_VERDICT else "contradicted" if z < -Z_VERDICT else "not resolved"
     return Verdict(word, z)
 

@@ -173,6 +173,18 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
 FIELD_LAYOUT = "z, y, x, component"
 
 
+def _relayout(fields) -> None:
+    """Rewrite the fields of a file written before :data:`FIELD_LAYOUT` (no ``layout`` attribute:
+    ``u[i, j, k, c]``) in that layout, so that a run resumed into an older file holds one layout."""
+    for g in fields.values():
+        u = g.get("u")
+        if u is None or "layout" in u.attrs:
+            continue
+        data = np.ascontiguousarray(np.transpose(u[()], (2, 1, 0, 3)))
+        del g["u"]
+        g.create_dataset("u", data=data).attrs["layout"] = FIELD_LAYOUT
+
+
 class FieldWriter:
     """``fields.h5``: the fluid velocity on the grid at chosen times, for visualisation
     (``fields/<index>/u`` as (N, N, N, 3) float32 in the order of XDMF and VTK, x fastest:
@@ -185,7 +197,8 @@ class FieldWriter:
         with h5py.File(self.path, "a" if append and self.path.is_file() else "w", track_order=True) as f:
             for k, v in attrs.items():
                 f.attrs[k] = v
-            _group(f, "fields")
+            _relayout(_group(f, "fields"))
+
 
     def write(self, t: float, u: np.ndarray) -> str:
         """Store the physical velocity ``u`` (3, N, N, N) at time ``t``."""

@@ -194,21 +194,30 @@ def series(record: RunRecord, name: str):
     return t, y
 
 
-#: Config fields in which realisations of one case differ (their turbulence: the spin-up seed and
-#: the checkpoint a case starts from; the particles' seed), or that change how a run executes but
-#: not its physics. Runs whose configs agree in everything else are realisations of one case.
-REALISATION_FIELDS = (("fluid", "seed"), ("fluid", "init"), ("particles", "seed"), ("fluid", "threads"),
-                      ("fluid", "fft"), ("output", "progress"), ("output", "checkpoint_wall"))
+#: Config fields in which realisations of one case differ (their turbulence: the spin-up seed;
+#: the particles' seed), or that change how a run executes and what it writes but not its physics
+#: (a resume may change ``time.t_end`` and ``[output]``). Runs whose configs agree in everything
+#: else are realisations of one case; ``fluid.init`` counts by its kind only (a checkpoint file,
+#: whichever it is, or the name of an initial field).
+REALISATION_FIELDS = (("fluid", "seed"), ("particles", "seed"), ("fluid", "threads"), ("fluid", "fft"),
+                      ("time", "t_end"))
+#: Config sections left out of the realisation key as a whole.
+REALISATION_SECTIONS = ("output",)
 
 
 def realisation_key(record: RunRecord) -> str:
-    """The run's config without :data:`REALISATION_FIELDS`, as a canonical string."""
+    """The run's config without :data:`REALISATION_FIELDS` and :data:`REALISATION_SECTIONS`, with a
+    checkpoint ``fluid.init`` replaced by ``"<checkpoint>"``, as a canonical string."""
     import json
 
-    cfg = {s: dict(v) if isinstance(v, dict) else v for s, v in record.config.items()}
+    cfg = {s: dict(v) if isinstance(v, dict) else v for s, v in record.config.items()
+           if s not in REALISATION_SECTIONS}
     for section, key in REALISATION_FIELDS:
         if isinstance(cfg.get(section), dict):
             cfg[section].pop(key, None)
+    init = cfg.get("fluid", {}).get("init") if isinstance(cfg.get("fluid"), dict) else None
+    if isinstance(init, str) and init.endswith(".h5"):
+        cfg["fluid"]["init"] = "<checkpoint>"
     return json.dumps(cfg, sort_keys=True, default=str)
 
 

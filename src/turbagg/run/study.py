@@ -9,10 +9,9 @@ wrote); such an entry waits for that run to finish.
 Realisations (``realisations=K``, first seed ``seed``): realisation i is the whole study again
 with the spin-up seed ``fluid.seed = seed + i`` on every entry that starts from its own random
 field (the spin-ups; the entries that start from a spin-up inherit its turbulence). Seeds give
-independent realisations because the random initial field is drawn afresh from each seed and the
-spin-up runs many large-eddy times (T_ℓ) before any case starts from it, so that the turbulence
-the particles meet is decorrelated from one realisation to the next (docs/reproduction.md,
-"Realisations"). The realisation with the preset's own seed lives in the output folder itself
+independent realisations because the random initial field is drawn from each seed independently
+and nothing else in a run is random; a bias that the common start (model spectrum, spin-up
+length) gives every realisation is not removed by them (docs/reproduction.md, "Realisations"). The realisation with the preset's own seed lives in the output folder itself
 (the layout of a single-realisation study), every other in ``<out>/seed-<S>``
 (:func:`realisation_dirs`); the one-way and two-way runs of one realisation share its spin-up,
 so their difference is paired.
@@ -167,6 +166,15 @@ def _plan(runs, out: Path, realisations: int, seed: int | None) -> list[_Planned
     return plan
 
 
+def _resumable(run_dir: Path) -> bool:
+    """A started run: its config and a checkpoint (the newest, or the one before it when a crash
+    came between the two renames of a checkpoint write; the resume picks the sound one)."""
+    from turbagg.io.checkpoint import previous_path
+
+    ck = run_dir / "checkpoint.h5"
+    return (run_dir / "config.toml").is_file() and (ck.is_file() or previous_path(ck).is_file())
+
+
 def _say(i: int, n: int, p: _Planned, what: str) -> None:
     print(f"[{i}/{n}] {p.dir}: {what}", file=sys.stderr)
 
@@ -180,7 +188,7 @@ def _run_here(plan: list[_Planned], progress) -> bool:
         if _finished(p.dir):
             _say(i, len(plan), p, "finished earlier, kept")
             continue
-        if (p.dir / "checkpoint.h5").is_file() and (p.dir / "config.toml").is_file():
+        if _resumable(p.dir):
             _say(i, len(plan), p, "resuming from its checkpoint")
             sim = Simulation.resume(p.dir, progress=progress)
         else:
@@ -195,7 +203,7 @@ def _run_here(plan: list[_Planned], progress) -> bool:
 def _command(p: _Planned) -> list[str]:
     """The ``turbagg run`` command line of a planned run, at one thread, without progress bar."""
     base = [sys.executable, "-m", "turbagg", "run", "--quiet"]
-    if (p.dir / "checkpoint.h5").is_file() and (p.dir / "config.toml").is_file():
+    if _resumable(p.dir):
         return base + ["--resume", str(p.dir)]
     sets = [a for o in (*p.overrides, "fluid.threads=1") for a in ("--set", o)]
     return base + [p.entry.case, "--out", str(p.dir), "--overwrite", *sets]
@@ -204,7 +212,13 @@ def _command(p: _Planned) -> list[str]:
 def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
     """Run the planned runs in up to ``jobs`` processes at a time, each waiting for the runs it
     starts from; each process writes its log to ``<run>/study.log``. False when one was
-    interrupted; a run that fails stops the study (RuntimeError) after the others end."""
+    interrupted; a run that fails stops the study (RunError) after the others end. However this
+    function ends (Ctrl-C, SIGTERM, SIGHUP, an error), every run still going gets one SIGINT,
+    writes its checkpoint and is waited for: no run outlives the study to meet a second writer
+    when the study is started again."""
+    from turbagg.config import ConfigError
+    from turbagg.run.simulation import RunError
+
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     todo = [p for p in plan if not _finished(p.dir)]
     for i, p in enumerate(plan, 1):
@@ -212,6 +226,7 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
             _say(i, len(plan), p, "finished earlier, kept")
     running: dict = {}
     failed, interrupted = [], False
+    handlers = _interrupt_on_termination()
     try:
         while todo or running:
             for p, proc in list(running.items()):
@@ -236,18 +251,36 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
                     running[p] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
                                                   start_new_session=True)
             if todo and not running and not ready:
-                raise RuntimeError("study: runs wait for runs that are not in it: "
-                                   + ", ".join(f"{p.dir} after {[str(a) for a in p.after]}" for p in todo))
+                raise ConfigError("study: runs wait for runs that are not in it: "
+                                  + ", ".join(f"{p.dir} after {[str(a) for a in p.after]}" for p in todo))
             time.sleep(0.5)
-    except KeyboardInterrupt:  # each run writes a checkpoint on SIGINT
-        for proc in running.values():
-            proc.send_signal(signal.SIGINT)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        for proc in running.values():  # each run writes a checkpoint on SIGINT
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
         for proc in running.values():
             proc.wait()
-        return False
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     if failed:
-        raise RuntimeError("study: runs failed: " + "; ".join(failed))
+        raise RunError("study: runs failed: " + "; ".join(failed))
     return not interrupted
+
+
+def _interrupt_on_termination() -> dict:
+    """Make SIGTERM and SIGHUP raise KeyboardInterrupt in this (main) thread; returns the
+    handlers they had, to put back."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    return {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGHUP)}
 
 
 def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | None = None,
