@@ -8,8 +8,9 @@ For one run: prints a Markdown table (time means over t >= output.average_from o
 the standard deviation of the samples) and writes ``fluid_spectrum.png``, the spectrum averaged
 over the same window with a k^(-5/3) guide, and ``fluid_stats.csv``.
 
-For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's window mean is
-one realisation, and the table gives their mean ± standard error (s/√K over the K runs) with the
+``--until T`` ends the averaging window at t = T (runs of different lengths compared over one
+window). For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's
+window mean is one realisation, and the table gives their mean ± standard error (s/√K over the K runs) with the
 smallest and largest run mean, beside Table 1, and the difference in units of the SE; writes
 ``fluid_stats_seeds.csv`` (one row per quantity: its name, mean, se, min, max, Table 1, then each run's
 mean) and ``fluid_seeds.png``: per run (a) q and (b) ℓ0 as means over consecutive blocks of
@@ -36,18 +37,19 @@ TABLE1 = {**TABLE1_PUBLISHED, **table1_re_lambda()}
 TOLERANCE = 0.15
 
 
-def stats(run_dir: Path):
+def stats(run_dir: Path, until: float = np.inf):
+    """Window means over output.average_from <= t <= until of one run."""
     with h5py.File(run_dir / "run.h5", "r") as f:
         cfg = tomllib.loads(f.attrs["config"])
         ts = {k: v[...] for k, v in f["timeseries"].items()}
         sp = {k: v[...] for k, v in f["spectra"].items()}
     t0 = cfg["output"]["average_from"]
-    w = ts["t"] >= t0 - 1e-12
+    w = (ts["t"] >= t0 - 1e-12) & (ts["t"] <= until + 1e-12)
     rows = []
     for k, ref in TABLE1.items():
         m, s = float(ts[k][w].mean()), float(ts[k][w].std())
         rows.append((k, m, s, ref, m / ref - 1))
-    ws = sp["t"] >= t0 - 1e-12
+    ws = (sp["t"] >= t0 - 1e-12) & (sp["t"] <= until + 1e-12)
     return cfg, ts, w, rows, sp["k"], sp["e"][ws].mean(axis=0), int(ws.sum())
 
 
@@ -65,13 +67,13 @@ def _labels(runs) -> list[str]:
     return [r.resolve().relative_to(common).as_posix() or r.name for r in runs]
 
 
-def seeds(runs, out: Path, block: float) -> None:
+def seeds(runs, out: Path, block: float, until: float = np.inf) -> None:
     """Table 1 over several spin-up seeds: mean ± SE of the runs' window means (see the module)."""
     from turbagg.analysis import estimate
 
-    per = [stats(r) for r in runs]
+    per = [stats(r, until) for r in runs]
     names = _labels(runs)
-    print(f"{len(runs)} runs: {', '.join(names)}; each the mean over t >= output.average_from of that run")
+    print(f"{len(runs)} runs: {', '.join(names)}; each the mean over output.average_from <= t <= {until:g} of that run")
     print("| quantity | mean ± SE over the runs | smallest – largest run | Table 1 | difference | in SE |")
     print("|---|---|---|---|---|---|")
     table = []
@@ -108,15 +110,16 @@ def seeds(runs, out: Path, block: float) -> None:
         with h5py.File(runs[j] / "run.h5", "r") as f:
             st, k, e = f["spectra/t"][()], f["spectra/k"][()], f["spectra/e"][()].reshape(-1, len(f["spectra/k"]))
         band = (k >= 1) & (k < cfg["forcing"]["k_f"])
-        axes[2].plot(st, e[:, np.flatnonzero(k == 1)[0]], color=f"C{j}", label=f"{name}: |k| = 1")
-        axes[2].plot(st, e[:, band].sum(axis=1), color=f"C{j}", ls="--", lw=0.8, label=f"{name}: 1 ≤ |k| < k_f")
+        axes[2].plot(st, e[:, np.flatnonzero(k == 1)[0]], color=f"C{j}")
+        axes[2].plot(st, e[:, band].sum(axis=1), color=f"C{j}", ls="--", lw=0.8)
     for ax, lab, ref in ((axes[0], "q", TABLE1["q"]), (axes[1], "ℓ0", TABLE1["l0"])):
         ax.axhline(ref, color="k", lw=0.6, ls=":", label="Table 1")
         ax.set_xlabel("t"), ax.set_ylabel(f"{lab}, {block:g}-unit block means")
     axes[2].set_xlabel("t"), axes[2].set_ylabel("energy of the shells")
-    axes[0].legend(fontsize=7), axes[2].legend(fontsize=6, ncol=2)
+    axes[0].legend(fontsize=7)
     for ax, pid in zip(axes, "abc"):
         ax.set_title(f"({pid})")
+    axes[2].set_title("(c) solid: shell |k| = 1; dashed: shells 1 ≤ k < k_f", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "fluid_seeds.png")
     print(f"wrote {out / 'fluid_seeds.png'} and {out / 'fluid_stats_seeds.csv'}")
@@ -127,10 +130,11 @@ def main(argv=None):
     ap.add_argument("run", type=Path, nargs="+")
     ap.add_argument("--out", type=Path, default=Path("."))
     ap.add_argument("--block", type=float, default=10.0, help="block length of fluid_seeds.png (time units)")
+    ap.add_argument("--until", type=float, default=np.inf, help="end of the averaging window (default: the run's end)")
     a = ap.parse_args(argv)
     if len(a.run) > 1:
-        return seeds(a.run, a.out, a.block)
-    cfg, ts, w, rows, k, e, n_spec = stats(a.run[0])
+        return seeds(a.run, a.out, a.block, a.until)
+    cfg, ts, w, rows, k, e, n_spec = stats(a.run[0], a.until)
     t = ts["t"][w]
     print(f"window t = {t[0]:g} .. {t[-1]:g} ({w.sum()} samples, {(t[-1] - t[0]) / rows[6][1]:.1f} T_l)")
     print("| quantity | turbagg (mean ± std) | Table 1 | difference | within 15 % |")
