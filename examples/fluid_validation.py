@@ -17,7 +17,10 @@ mean) and ``fluid_seeds.png``: per run (a) q and (b) ℓ0 as means over consecut
 ``--block`` time units, and (c) the energy of the |k| = 1 shell and of the shells 1 ≤ k < k_f
 (which hold the forced band 0 < |k| < k_f = 5 but for its modes with 4.5 ≤ |k| < 5) from the
 stored spectra, for the question whether the large scales
-settle or keep a long memory of their start.
+settle or keep a long memory of their start. It prints, too, the standard deviation of the runs'
+window means of q beside what the fluctuations inside each window imply for it,
+std(q)·(2τ/T)^½ with τ the integral time of q within the window of length T: a spread well
+above that comes from variations slower than the window.
 """
 from __future__ import annotations
 
@@ -59,6 +62,16 @@ def block_means(t, y, block: float):
     return starts, np.array([y[(t >= s - 1e-9) & (t < s + block - 1e-9)].mean() for s in starts])
 
 
+def integral_time(t, y) -> float:
+    """Integral time of y(t) on a uniform grid: ∫ ρ(τ) dτ of the sample autocorrelation ρ up to
+    its first zero (trapezoidal), the time over which y remembers itself."""
+    y = np.asarray(y, float) - np.mean(y)
+    n = len(y)
+    rho = np.correlate(y, y, "full")[n - 1:] / np.arange(n, 0, -1) / np.var(y)
+    end = int(np.argmax(rho <= 0)) if (rho <= 0).any() else n
+    return float((t[1] - t[0]) * (0.5 * rho[0] + rho[1:end].sum()))
+
+
 def _labels(runs) -> list[str]:
     """Each run's folder relative to the folders' common parent (``hit48`` and ``seed-2/hit48``)."""
     import os
@@ -92,6 +105,17 @@ def seeds(runs, out: Path, block: float, until: float = np.inf) -> None:
         e = estimate([s[j] for s in shells])
         print(f"energy of the {what} over the window: {e.mean:.4g} ± {e.se:.2g} "
               f"(runs: {', '.join(f'{s[j]:.4g}' for s in shells)})")
+    # how far apart the runs' window means should be if each window held the run's whole memory:
+    # SE of one window mean ≈ std · (2 τ / T)^½ with τ the integral time within the window
+    taus, implied = [], []
+    for p in per:
+        t, q = p[1]["t"][p[2]], p[1]["q"][p[2]]
+        taus.append(integral_time(t, q))
+        implied.append(np.std(q) * np.sqrt(2 * taus[-1] / (t[-1] - t[0])))
+    spread = np.std([p[3][0][1] for p in per], ddof=1)
+    print(f"q: standard deviation of the runs' window means {spread:.2g}; integral times within the "
+          f"windows {', '.join(f'{x:.1f}' for x in taus)}, which make {np.mean(implied):.2g} expected "
+          "from the fluctuations inside the windows alone")
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "fluid_stats_seeds.csv", "w", newline="") as f:
         w = csv.writer(f)
