@@ -10,7 +10,11 @@ and the dissipation ε (:meth:`Simulation.fluid_statistics`). It writes ``spectr
 Kolmogorov constant of the three-dimensional spectrum; Pope 2000, Turbulent Flows, §6.5.3), and
 (b) the compensated spectrum e(k) ε^{−2/3} k^{5/3}, flat at C_K where the range is inertial;
 and ``spectrum.csv`` (k, mean e, compensated). Prints the least-squares slope of ln e on ln k
-over 3 ≤ k ≤ k_max/2, which approaches −5/3 only at the Reynolds numbers of ``hit128``.
+over 3 ≤ k ≤ k_max/2, which approaches −5/3 only at the Reynolds numbers of ``hit128``: the
+default ``hit64`` (ν = 0.01, k_max η ≈ 1) has no inertial range (slope −4.3 over 3 ≤ k ≤ 10.5,
+its 21 spectra of t = 10–20), while the spectra of ``hit128`` (seed 2, t = 40–70) give −1.9
+over 3 ≤ k ≤ 21, with the compensated spectrum at 2.0–2.5 for 4 ≤ k ≤ 11 (``--case hit128``,
+hours on two cores).
 """
 from __future__ import annotations
 
