@@ -43,12 +43,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from turbagg.plots.load import last_result, load_run
+from turbagg.run.study import finished, has_particles
 
 SWEEP = (9, 2, 10, 11, 12)
 STOKES_PAIRS = ((1, 5), (2, 6), (3, 7), (4, 8))
@@ -56,16 +56,12 @@ LATE = (62.5, 87.5)
 RUN = (12.5, 87.5)
 
 
-def _finished(d: Path) -> bool:
-    s = d / "summary.json"
-    return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
-
 
 def _runs(root: Path, names):
     out, missing = {}, []
     for name in names:
         d = root / name
-        if _finished(d):
+        if finished(d):
             out[name] = load_run(d)
         else:
             missing.append(name)
@@ -185,7 +181,7 @@ def _per_run_phi(root: Path):
     from turbagg.analysis import read_analysis
 
     rows, missing = [], []
-    for d in sorted(p for p in root.iterdir() if (p / "config.toml").is_file() and _has_particles(p)):
+    for d in sorted(p for p in root.iterdir() if (p / "config.toml").is_file() and has_particles(p)):
         if not (d / "analysis.h5").is_file():
             missing.append(f"{d.name} (not analysed)")
             continue
@@ -195,11 +191,6 @@ def _per_run_phi(root: Path):
                      "phi_slope": last["phi_slope"], "phi_slope_binned": last["phi_slope_binned"]})
     return rows, missing
 
-
-def _has_particles(d: Path) -> bool:
-    import tomllib
-
-    return "particles" in tomllib.loads((d / "config.toml").read_text())
 
 
 def _field(tables, key, name, field):

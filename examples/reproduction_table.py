@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from turbagg.analysis import difference, estimate, read_analysis, verdict
-from turbagg.run.study import find_realisations
+from turbagg.run.study import find_realisations, finished
 
 #: (field, quantity, paper, claimed sign of two-way − one-way or None, or "two-way > 1")
 ROWS = (
@@ -56,10 +55,6 @@ ROWS = (
     ("max_n", "largest N at the end", "several hundred", None),
 )
 
-
-def _finished(d: Path) -> bool:
-    s = d / "summary.json"
-    return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
 
 
 def claims(run: Path) -> dict:
@@ -103,7 +98,7 @@ def realisations(root: Path, case: int = 2):
     pairs, left_out = [], []
     for r in find_realisations(root):
         runs = [r / f"case{case}-{m}" for m in ("one-way", "two-way")]
-        if all(_finished(d) and (d / "analysis.h5").is_file() for d in runs):
+        if all(finished(d) and (d / "analysis.h5").is_file() for d in runs):
             pairs.append(tuple(claims(d) for d in runs))
         else:
             left_out.append(str(r))

@@ -32,7 +32,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["StudyRun", "run_study", "realisation_dirs", "find_realisations", "DEMO", "REDUCED", "SPECTRA", "CASE2",
+__all__ = ["StudyRun", "run_study", "realisation_dirs", "find_realisations", "finished", "has_particles", "DEMO", "REDUCED", "SPECTRA", "CASE2",
            "COLLISION_STEPS", "STUDIES", "FIGURES"]
 
 
@@ -94,7 +94,8 @@ STUDIES = {"demo": DEMO, "reduced": REDUCED, "spectra": SPECTRA, "case2": CASE2,
 FIGURES = {"spectra": "figures-spectra", "case2": "figures-case2", "collision-steps": "figures-collision-steps"}
 
 
-def _finished(run_dir: Path) -> bool:
+def finished(run_dir: Path) -> bool:
+    """The run in ``run_dir`` ran to its end (its summary.json says so)."""
     s = run_dir / "summary.json"
     return s.is_file() and bool(json.loads(s.read_text()).get("finished"))
 
@@ -106,7 +107,8 @@ def _analysed(run_dir: Path) -> bool:
     return a.is_file() and a.stat().st_mtime > r.stat().st_mtime
 
 
-def _has_particles(run_dir: Path) -> bool:
+def has_particles(run_dir: Path) -> bool:
+    """The run in ``run_dir`` has particles (a ``[particles]`` section in its config.toml)."""
     import tomllib
 
     return "particles" in tomllib.loads((run_dir / "config.toml").read_text())
@@ -185,7 +187,7 @@ def _run_here(plan: list[_Planned], progress) -> bool:
     from turbagg.run.simulation import Simulation
 
     for i, p in enumerate(plan, 1):
-        if _finished(p.dir):
+        if finished(p.dir):
             _say(i, len(plan), p, "finished earlier, kept")
             continue
         if _resumable(p.dir):
@@ -220,7 +222,7 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
     from turbagg.run.simulation import RunError
 
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    todo = [p for p in plan if not _finished(p.dir)]
+    todo = [p for p in plan if not finished(p.dir)]
     for i, p in enumerate(plan, 1):
         if p not in todo:
             _say(i, len(plan), p, "finished earlier, kept")
@@ -236,11 +238,11 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
                 del running[p]
                 if rc == 130:
                     interrupted = True
-                elif rc != 0 or not _finished(p.dir):
+                elif rc != 0 or not finished(p.dir):
                     failed.append(f"{p.dir} (exit {rc}; see {p.dir / 'study.log'})")
             if failed or interrupted:
                 todo = []
-            ready = [p for p in todo if all(_finished(a) for a in p.after)]
+            ready = [p for p in todo if all(finished(a) for a in p.after)]
             for p in ready[: max(0, jobs - len(running))]:
                 todo.remove(p)
                 cmd = _command(p)
@@ -300,7 +302,7 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
     done = _run_here(plan, progress) if jobs <= 1 else _run_side_by_side(plan, jobs)
     if not done:
         return {"runs": dirs, "interrupted": True}
-    particle_runs = [d for d in dirs if _has_particles(d)]
+    particle_runs = [d for d in dirs if has_particles(d)]
     for d in particle_runs:
         if not _analysed(d):
             analyze_run(d)
