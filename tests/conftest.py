@@ -4,6 +4,9 @@ import os
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# CUDA kernels run in numba's CUDA simulator unless the caller asks for the device
+# (NUMBA_ENABLE_CUDASIM=0, as benchmarks/gpu/check.sh does); set before numba is imported.
+os.environ.setdefault("NUMBA_ENABLE_CUDASIM", "1")
 
 TINY_FORCED = """
 description = "tiny forced run for tests"
@@ -81,3 +84,27 @@ def load_example(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+@pytest.fixture(scope="session")
+def cuda_backend():
+    """The cuda backend: on NumPy arrays and numpy.fft standing in for CuPy in numba's CUDA
+    simulator, on CuPy and the device otherwise."""
+    import numpy as np
+    from numba import config
+
+    from turbagg.backends import Backend, get_backend
+    from turbagg.backends.cuda import CudaEntry
+
+    if config.ENABLE_CUDASIM:
+        return Backend("cuda", CudaEntry(np, np.fft))
+    return get_backend("cuda")
+
+
+@pytest.fixture(scope="session")
+def on_simulator():
+    """True where the CUDA kernels run in the simulator (the same arithmetic as the CPU,
+    so the same bits); False on a device (round-off, see turbagg.backends.cuda_fluid)."""
+    from numba import config
+
+    return bool(config.ENABLE_CUDASIM)

@@ -3,7 +3,8 @@
 Exit status (docs/output.md):
 
 * 0 success;
-* 2 invalid input (config, files), also a ``--resume`` that finds no sound checkpoint;
+* 2 invalid input (config, files), also a ``--resume`` that finds no sound checkpoint, and a
+  backend (``run.backend``) that cannot run here or lacks a part the run needs;
 * 3 a run stopped on a numerical failure (the last good checkpoint is kept);
 * 74 an output could not be written (full disk, any OSError; sysexits' EX_IOERR): the partial
   write is removed, the last good checkpoint and every earlier output are kept;
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 
 from turbagg import __version__
+from turbagg.backends import BACKENDS
 from turbagg.config import ConfigError
 
 __all__ = ["main"]
@@ -190,8 +192,9 @@ def cmd_bench(args) -> int:
         from turbagg.bench.fluid import bench_fluid
 
         res = bench_fluid(n=args.n, dtype=args.dtype, threads=args.threads or None, fft=args.fft,
-                          repeats=args.repeats or 20)
-        print(f"fluid step at N={res['n']} {res['dtype']} threads={res['threads']} fft={res['backend']}:")
+                          repeats=args.repeats or 20, backend=args.backend)
+        print(f"fluid step at N={res['n']} {res['dtype']} threads={res['threads']} fft={res['backend']} on "
+              f"{res['run_backend']} ({res['device']}):")
         print(f"  step_s      {res['step_s'] * 1e3:9.2f} ms (median)")
         print(f"  fft_floor_s {res['fft_floor_s'] * 1e3:9.2f} ms (9 transforms, median)")
         print(f"  ratio       {res['ratio']:9.2f}")
@@ -336,6 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     s.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
     s.add_argument("--fft", default="auto", choices=["auto", "pyfftw", "scipy", "numpy"])
+    s.add_argument("--backend", default="cpu", choices=list(BACKENDS),
+                   help="fluid: where the step runs (run.backend; cuda needs a GPU and the [cuda] extra)")
     s.add_argument("--repeats", type=int, default=None, help="timed steps (fluid: 20, coupled: 3)")
     s.add_argument("--json", metavar="FILE", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
@@ -347,6 +352,7 @@ EXIT_OUTPUT = 74
 
 
 def main(argv: list[str] | None = None) -> int:
+    from turbagg.backends import BackendError
     from turbagg.run.simulation import OutputError, RunError
 
     args = build_parser().parse_args(argv)
@@ -356,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush must not fail again
         return 0
-    except ConfigError as err:
+    except (ConfigError, BackendError) as err:
         print(f"turbagg: error: {err}", file=sys.stderr)
         return 2
     except RunError as err:

@@ -1,7 +1,8 @@
 """Typed, validated run configuration.
 
 A run is described by one TOML file whose sections mirror the parts of the code: ``[fluid]``,
-``[forcing]``, ``[particles]``, ``[contact]``, ``[coupling]``, ``[time]`` and ``[output]``.
+``[forcing]``, ``[particles]``, ``[contact]``, ``[coupling]``, ``[time]`` and ``[output]``, and
+``[run]`` says where it runs (the backend).
 Every field, its unit and its default is defined exactly once, here. Unknown keys, wrong types
 and out-of-range values are all reported together in one :class:`ConfigError` that names each
 offending field by its dotted path (``fluid.nu``).
@@ -25,6 +26,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from turbagg.backends import BACKENDS
 from turbagg.particles.contact.compose import FAMILIES, LEVER_ARMS, combination_problems
 from turbagg.particles.contact.normal import BREAK_RATIOS
 
@@ -38,6 +40,7 @@ __all__ = [
     "CouplingConfig",
     "TimeConfig",
     "OutputConfig",
+    "ExecutionConfig",
     "load_config",
     "config_from",
     "parse_overrides",
@@ -91,7 +94,8 @@ class FluidConfig(_Section):
     amplitude: float = Field(1.0, gt=0, description='Velocity amplitude of the "taylor-green"/"abc" initial fields.')
     dtype: Literal["float64", "float32"] = Field("float64", description="Floating-point precision of the fields.")
     fft: Literal["auto", "pyfftw", "scipy", "numpy"] = Field(
-        "auto", description="FFT backend; a backend that is asked for and missing raises."
+        "auto", description="FFT library; one that is asked for and missing raises. With run.backend = \"cuda\" "
+        "only \"auto\" (cuFFT)."
     )
     threads: int = Field(0, ge=0, description="Threads for FFTs and kernels; 0 = all cores.")
     cfl_max: float = Field(1.0, gt=0, description="The run stops with an error when the CFL number exceeds this.")
@@ -242,6 +246,16 @@ class OutputConfig(_Section):
     progress: bool = Field(True, description="Show a progress bar (simulated time, steps/s, ETA).")
 
 
+class ExecutionConfig(_Section):
+    """Where the run executes; it does not change what is simulated."""
+
+    backend: Literal[tuple(BACKENDS)] = Field(
+        "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW) or "cuda" (one GPU: '
+        "CuPy, cuFFT, numba-cuda; install the [cuda] extra; fluid-only runs so far). A backend that is asked "
+        "for and missing is an error."
+    )
+
+
 class RunConfig(_Section):
     """A whole run. Sections absent from the file take their defaults; ``particles`` and
     ``contact`` are absent for a fluid-only run."""
@@ -255,11 +269,15 @@ class RunConfig(_Section):
     coupling: CouplingConfig = Field(default_factory=CouplingConfig)
     time: TimeConfig = Field(default_factory=TimeConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    run: ExecutionConfig = Field(default_factory=ExecutionConfig)
 
     @model_validator(mode="after")
     def _consistent(self) -> "RunConfig":
         if self.particles is not None and self.contact is None:
             self.contact = ContactConfig()
+        if self.run.backend != "cpu" and self.fluid.fft != "auto":
+            raise ValueError(f'fluid.fft = "{self.fluid.fft}" is a CPU FFT library; with run.backend = '
+                             f'"{self.run.backend}" leave fluid.fft = "auto"')
         return self
 
     @property
@@ -457,6 +475,7 @@ def config_reference_markdown() -> str:
         ("coupling", CouplingConfig),
         ("time", TimeConfig),
         ("output", OutputConfig),
+        ("run", ExecutionConfig),
     ]
     out = []
     for name, model in sections:

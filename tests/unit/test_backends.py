@@ -37,9 +37,7 @@ def test_fluid_and_particles_must_share_a_backend():
     from turbagg.particles.material import Material
     from turbagg.particles.system import DEMSystem
 
-    other = Backend("cpu-copy", SimpleNamespace(set_threads=cpu.set_threads, xp=cpu.xp, fluid=cpu.fluid,
-                                                make_fft=cpu.make_fft, coupling=cpu.coupling,
-                                                particles=cpu.particles))
+    other = Backend("cpu-copy", SimpleNamespace(**{name: getattr(cpu, name) for name in cpu.__all__}))
     solver = FluidSolver(16, 0.01, 0.005, threads=1, backend=other)
     dem = DEMSystem(lattice(2, 2 * np.pi, 0.05, 10.0), Material(young_modulus=1e6, surface_energy=0.2))
     with pytest.raises(ValueError, match="same one"):
@@ -55,3 +53,33 @@ def test_a_run_sets_the_kernel_threads_once(tmp_path):
         assert numba.get_num_threads() == 1
     finally:
         numba.set_num_threads(before)
+
+
+def test_a_backend_runs_only_the_parts_it_has(cuda_backend):
+    from turbagg.run.compose import compose
+
+    with pytest.raises(BackendError, match="'cuda' has no particles or coupling kernels yet"):
+        compose(load_config("demo"), backend=cuda_backend)
+    with pytest.raises(BackendError, match="has no particles kernels yet"):
+        compose(load_config("dem-gas"), backend=cuda_backend)
+
+
+def test_asking_for_a_missing_gpu_stack_is_a_clear_error(tmp_path, capsys):
+    """Without CuPy (CI, this machine) ``run.backend = "cuda"`` exits with status 2, names what
+    to install and writes nothing; a CPU FFT library named with it is a config error."""
+    import importlib.util
+
+    from turbagg.cli import main
+    from turbagg.config import ConfigError
+
+    if importlib.util.find_spec("cupy") is not None:
+        pytest.skip("CuPy is installed here: the cuda backend may run")
+    assert main(["run", "tgv", "--out", str(tmp_path / "r"), "--set", "run.backend=cuda"]) == 2
+    err = capsys.readouterr().err
+    assert "backend 'cuda' cannot run here" in err and "pip install -e '.[cuda]'" in err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(ConfigError, match='fluid.fft = "pyfftw" is a CPU FFT library'):
+        load_config("tgv", ["run.backend=cuda", "fluid.fft=pyfftw"])
+    with pytest.raises(ConfigError, match="run.backend"):
+        load_config("tgv", ["run.backend=opencl"])
+

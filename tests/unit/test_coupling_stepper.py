@@ -405,10 +405,9 @@ def _counting_backend(calls):
     from turbagg.backends import cpu
 
     real = cpu.coupling().local_volume_fraction
-    entry = SimpleNamespace(
-        set_threads=cpu.set_threads, xp=cpu.xp, fluid=cpu.fluid, make_fft=cpu.make_fft, particles=cpu.particles,
-        coupling=lambda: replace(cpu.coupling(), local_volume_fraction=lambda x, *a: calls.append(x.copy())
-                                 or real(x, *a)))
+    entry = SimpleNamespace(**{name: getattr(cpu, name) for name in cpu.__all__})
+    entry.coupling = lambda: replace(cpu.coupling(), local_volume_fraction=lambda x, *a: calls.append(x.copy())
+                                     or real(x, *a))
     return Backend("cpu-counting", entry)
 
 

@@ -26,7 +26,7 @@ from turbagg.fluid.solver import FluidSolver
 
 #: documented keys of bench_fluid (docstring; docs/output.md lists the CLI's JSON)
 KEYS = {"n", "dtype", "threads", "backend", "repeats", "step_s", "fft_floor_s", "ratio",
-        "fft_step_s", "ratio_step_ffts", "fft_floor_internal_s", "peak_rss_mb", "setup_s"}
+        "fft_step_s", "ratio_step_ffts", "fft_floor_internal_s", "peak_rss_mb", "setup_s", "run_backend", "device"}
 
 
 class _Ledger:

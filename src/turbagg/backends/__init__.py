@@ -15,7 +15,6 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from functools import cached_property
-from types import ModuleType
 from typing import Callable
 
 __all__ = ["Backend", "BackendError", "BACKENDS", "CouplingKernels", "ParticleKernels", "get_backend"]
@@ -79,22 +78,43 @@ class Backend:
     set_threads : ``set_threads(n)`` sets the threads of the backend's kernels for the process
         (n = 0: all cores) and returns the count set; a run calls it once
         (:func:`turbagg.run.compose.compose`).
+    to_host, to_device : ``to_host(a)`` → a NumPy array of the backend array ``a`` (the same
+        object on the CPU), ``to_device(a)`` → the backend array of a NumPy array (the same
+        object on the CPU); outputs and checkpoints cross the seam through them only.
+    synchronize : ``synchronize()`` waits for the work queued on the device (benchmarks call it
+        before reading a clock).    device : ``device()`` → the processor's or card's name.
+    parts : the parts this entry provides, of ("fluid", "particles", "coupling"); a run that
+        needs another one is refused before it starts (:meth:`require`).
 
-    The entry module (:data:`BACKENDS`) defines one function per part (``xp()``, ``fluid()``,
-    ``make_fft()``, ``coupling()``, ``particles()``) and ``set_threads(n)``.
+    The entry (:data:`BACKENDS`) is a module, or the object its ``load()`` returns, that
+    defines one function per part (``xp()``, ``fluid()``, ``make_fft()``, ``coupling()``,
+    ``particles()``), ``set_threads(n)``, ``to_host(a)``, ``to_device(a)``, ``synchronize()``,
+    ``device()`` and ``PARTS``.
     """
 
-    def __init__(self, name: str, entry: ModuleType):
+    def __init__(self, name: str, entry):
         self.name = name
         self._entry = entry
         self.set_threads: Callable[[int], int] = entry.set_threads
+        self.to_host: Callable = entry.to_host
+        self.to_device: Callable = entry.to_device
+        self.synchronize: Callable[[], None] = entry.synchronize
+        self.device: Callable[[], str] = entry.device
+        self.parts: tuple[str, ...] = tuple(entry.PARTS)
+
+    def require(self, parts) -> None:
+        """BackendError unless this entry provides every one of ``parts``."""
+        missing = [p for p in parts if p not in self.parts]
+        if missing:
+            raise BackendError(f"backend {self.name!r} has no {' or '.join(missing)} kernels yet (it runs "
+                               f"{', '.join(self.parts)}); run this case with run.backend = \"cpu\"")
 
     @cached_property
-    def xp(self) -> ModuleType:
+    def xp(self):
         return self._entry.xp()
 
     @cached_property
-    def fluid(self) -> ModuleType:
+    def fluid(self):
         return self._entry.fluid()
 
     @cached_property
@@ -114,7 +134,7 @@ class Backend:
 
 
 #: Backend name → the module of that entry (see :class:`Backend`).
-BACKENDS = {"cpu": "turbagg.backends.cpu"}
+BACKENDS = {"cpu": "turbagg.backends.cpu", "cuda": "turbagg.backends.cuda"}
 
 
 _LOADED: dict[str, Backend] = {}
@@ -128,6 +148,8 @@ def get_backend(name: str = "cpu") -> Backend:
     if name not in _LOADED:
         try:
             entry = importlib.import_module(BACKENDS[name])
+            if hasattr(entry, "load"):
+                entry = entry.load()
         except ImportError as err:
             raise BackendError(f"backend {name!r} cannot run here: {err}") from err
         _LOADED[name] = Backend(name, entry)

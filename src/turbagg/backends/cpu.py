@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["set_threads", "xp", "fluid", "make_fft", "coupling", "particles"]
+__all__ = ["PARTS", "set_threads", "to_host", "to_device", "synchronize", "device", "xp", "fluid", "make_fft", "coupling", "particles"]
+
+#: Every part of a run runs here.
+PARTS = ("fluid", "particles", "coupling")
 
 
 def set_threads(n: int) -> int:
@@ -20,6 +23,27 @@ def set_threads(n: int) -> int:
     n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(n)
     return n
+
+
+def to_host(a):
+    """The array itself (CPU arrays are NumPy arrays)."""
+    return a
+
+
+def to_device(a):
+    """The array itself."""
+    return a
+
+
+def synchronize():
+    """Nothing to wait for: CPU kernels return when done."""
+
+
+def device() -> str:
+    """The processor: its name and core count."""
+    import platform
+
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
 def xp():

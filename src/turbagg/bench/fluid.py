@@ -18,18 +18,20 @@ def _peak_rss_mb() -> float:
     return r / 1024.0 ** 2 if sys.platform == "darwin" else r / 1024.0  # bytes on macOS, KiB else
 
 
-def _time_transforms(run_phases, refill, repeats):
+def _time_transforms(run_phases, refill, repeats, sync):
     out = []
     for _ in range(repeats):
         refill()  # the c2r inputs are overwritten by the transforms; not timed
+        sync()
         t = time.perf_counter()
         run_phases()
+        sync()
         out.append(time.perf_counter() - t)
     return out
 
 
 def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None,
-                fft: str = "auto", repeats: int = 20) -> dict:
+                fft: str = "auto", repeats: int = 20, backend: str = "cpu") -> dict:
     """Time a forced-turbulence step (nu = 0.001, dt = 0.005, P = 0.015, k_f = 5, as the paper).
 
     Returns a dict with ``step_s`` (median wall time of one full step after 3 warm-up steps),
@@ -42,28 +44,34 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     step uses one worker, see turbagg.fluid.executor), ``peak_rss_mb`` (peak resident
     memory of the process so far, from getrusage, taken after the timed steps), ``setup_s``
     (solver construction including FFTW planning), and ``n``, ``dtype``, ``threads``,
-    ``backend``, ``repeats``.
+    ``backend`` (the FFT library), ``repeats``, ``run_backend`` (``run.backend``: where the
+    step ran) and ``device`` (its processor or card). On a GPU every timed interval ends by
+    waiting for the device (:attr:`turbagg.backends.Backend.synchronize`).
     """
     from turbagg.backends import get_backend
     from turbagg.fluid import initial
     from turbagg.fluid.executor import split
-    from turbagg.fluid.solver import FluidSolver, FluidState
+    from turbagg.fluid.solver import FluidSolver
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
-    get_backend("cpu").set_threads(threads or 0)  # the kernels' threads, as a run sets them
+    be = get_backend(backend)
+    be.set_threads(threads or 0)  # the kernels' threads, as a run sets them
+    sync = be.synchronize
     t0 = time.perf_counter()
     solver = FluidSolver(n, 0.001, 0.005, dtype=dtype, forcing_power=0.015, k_f=5.0, fft=fft,
-                         threads=threads)
+                         threads=threads, backend=be)
     setup_s = time.perf_counter() - t0
-    state = FluidState(u_hat=initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0))
+    state = solver.make_state(initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0))
     for _ in range(3):
         solver.step(state)
 
     step_t = []
     for _ in range(repeats):
+        sync()
         t = time.perf_counter()
         solver.step(state)
+        sync()
         step_t.append(time.perf_counter() - t)
     solver.check_finite(state)
     peak_rss_mb = _peak_rss_mb()  # before the extra floor plans below
@@ -79,7 +87,7 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
         s._executor.run(s._bwd_groups)
         s._executor.run(s._fwd_groups)
 
-    ffts_t = _time_transforms(step_phases, refill_step, repeats)
+    ffts_t = _time_transforms(step_phases, refill_step, repeats, sync)
 
     # the floor: the same 9 transforms unpruned (full 3-D plans), planned by the same backend
     # with the same per-plan threads and dtype, run on the same workers as the step, on
@@ -102,7 +110,7 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
         s._executor.run(bwd_g)
         s._executor.run(fwd_g)
 
-    floor_t = _time_transforms(floor_phases, refill, repeats)
+    floor_t = _time_transforms(floor_phases, refill, repeats, sync)
 
     # for reference: the 9 full transforms one after the other, each plan using all threads
     # internally (the usual arrangement; it stalls when a core is busy, see executor.py)
@@ -113,7 +121,7 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
             for run in bwd_i + fwd_i:
                 run()
 
-        internal_t = _time_transforms(internal_phases, refill_i, repeats)
+        internal_t = _time_transforms(internal_phases, refill_i, repeats, sync)
     else:
         internal_t = floor_t
 
@@ -135,6 +143,8 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
         "fft_floor_internal_s": internal_s,
         "peak_rss_mb": peak_rss_mb,
         "setup_s": setup_s,
+        "run_backend": be.name,
+        "device": be.device(),
     }
 
 

@@ -45,6 +45,9 @@ Backends (table ``BACKENDS``; ``"auto"`` = ``"pyfftw"``)
 A backend that is asked for (including through ``"auto"``) and cannot be imported raises
 ImportError; nothing falls back silently.
 
+On the GPU (``run.backend = "cuda"``) the transforms are :class:`ArrayFFT` on ``cupy.fft``
+(cuFFT), built by the cuda backend entry, not by this table.
+
 Bit-for-bit restarts
 --------------------
 FFTW_MEASURE times candidate algorithms, so two processes may pick different plans, and two
@@ -295,6 +298,48 @@ class NumpyBackend(_Backend):
 
         def run():
             fft.irfftn(x_hat, s=s, axes=(0, 1, 2), norm="forward", out=out)
+        return run
+
+
+class ArrayFFT(_Backend):
+    """The FFTs of an array library on its own arrays: ``cupy.fft`` (cuFFT, plans cached by
+    CuPy) on the GPU backend, with ``numpy.fft`` standing in for it in tests. Full transforms
+    for the truncated plans too (same values to round-off); each plan writes its output
+    buffer from the library's result (one device copy).
+
+    xp : the array namespace of the buffers.    fft : its FFT module (``rfftn``, ``irfftn``).
+    """
+
+    name = "cufft"
+
+    def __init__(self, n, dtype="float64", threads=None, wisdom=None, *, xp, fft):
+        super().__init__(n, dtype, threads)
+        if wisdom is not None:
+            raise ValueError("FFT wisdom was given but cuFFT has no planner state to import")
+        self.xp, self._fft = xp, fft
+
+    def empty_real(self, *lead):
+        return self.xp.empty(tuple(lead) + self.real_shape, dtype=self.real_dtype)
+
+    def empty_spectral(self, *lead):
+        return self.xp.empty(tuple(lead) + self.spectral_shape, dtype=self.complex_dtype)
+
+    def plan_forward(self, x, out):
+        self._check(x, self.real_shape, self.real_dtype, "forward input")
+        self._check(out, self.spectral_shape, self.complex_dtype, "forward output")
+        fft = self._fft
+
+        def run():
+            out[...] = fft.rfftn(x, axes=(0, 1, 2), norm="backward")
+        return run
+
+    def plan_backward(self, x_hat, out):
+        self._check(x_hat, self.spectral_shape, self.complex_dtype, "backward input")
+        self._check(out, self.real_shape, self.real_dtype, "backward output")
+        fft, s = self._fft, self.real_shape
+
+        def run():
+            out[...] = fft.irfftn(x_hat, s=s, axes=(0, 1, 2), norm="forward")
         return run
 
 

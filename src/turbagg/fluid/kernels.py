@@ -1,4 +1,6 @@
-"""Fused numba kernels for the hot path of one fluid step (one memory pass each).
+"""Fused numba kernels for the hot path of one fluid step (one memory pass each): the CPU
+lowering of the point functions of :mod:`turbagg.fluid.points` (the CUDA lowering of the same
+functions is :mod:`turbagg.backends.cuda_fluid`).
 
 Each kernel has a plain NumPy twin of the same expressions in :mod:`turbagg.fluid.reference`
 (tests/unit/test_fluid_kernels.py checks they agree for both dtypes).  All kernels are
@@ -20,6 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+
+from .points import (abs_sum_point, advance_mode, curl_mode, lamb_point, mode_energy2,
+                     particle_force_mode, project_mode, rhs_mode)
 
 
 @njit(parallel=True, cache=True)
@@ -47,9 +52,10 @@ def build_inverse_inputs(u_hat, md, nz_end, iu, out):
                     out[0, i, j, l] = ux
                     out[1, i, j, l] = uy
                     out[2, i, j, l] = uz
-                    out[3, i, j, l] = iu * (kyj * uz - kzl * uy)
-                    out[4, i, j, l] = iu * (kzl * ux - kxi * uz)
-                    out[5, i, j, l] = iu * (kxi * uy - kyj * ux)
+                    wx, wy, wz = curl_mode(kxi, kyj, kzl, iu, ux, uy, uz)
+                    out[3, i, j, l] = wx
+                    out[4, i, j, l] = wy
+                    out[5, i, j, l] = wz
                 for c in range(6):
                     for l in range(nz_keep, nz_end):
                         out[c, i, j, l] = 0
@@ -70,15 +76,11 @@ def cross_product(uw, out):
     for i in prange(n0):
         for j in range(n1):
             for l in range(n2):
-                ux = uw[0, i, j, l]
-                uy = uw[1, i, j, l]
-                uz = uw[2, i, j, l]
-                wx = uw[3, i, j, l]
-                wy = uw[4, i, j, l]
-                wz = uw[5, i, j, l]
-                out[0, i, j, l] = uy * wz - uz * wy
-                out[1, i, j, l] = uz * wx - ux * wz
-                out[2, i, j, l] = ux * wy - uy * wx
+                lx, ly, lz = lamb_point(uw[0, i, j, l], uw[1, i, j, l], uw[2, i, j, l], uw[3, i, j, l],
+                                        uw[4, i, j, l], uw[5, i, j, l])
+                out[0, i, j, l] = lx
+                out[1, i, j, l] = ly
+                out[2, i, j, l] = lz
 
 
 @njit(parallel=True, cache=True)
@@ -116,46 +118,17 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_fo
                     ux = u_hat[0, i, j, l]
                     uy = u_hat[1, i, j, l]
                     uz = u_hat[2, i, j, l]
-                    fx = scale * f_raw[0, i, j, l]
-                    fy = scale * f_raw[1, i, j, l]
-                    fz = scale * f_raw[2, i, j, l]
-                    if k2 == 0:
-                        fx = 0 * fx
-                        fy = 0 * fy
-                        fz = 0 * fz
-                    else:
-                        if k2 < kf2:
-                            fx = fx + c_force * ux
-                            fy = fy + c_force * uy
-                            fz = fz + c_force * uz
-                        s = (kxi * fx + kyj * fy + kzl * fz) / k2
-                        fx = fx - kxi * s
-                        fy = fy - kyj * s
-                        fz = fz - kzl * s
-                    if first:
-                        a = dt * e
-                        nx = e * ux + a * fx
-                        ny = e * uy + a * fy
-                        nz = e * uz + a * fz
-                    else:
-                        a = dt_ab1 * e
-                        b = dt_ab2 * e * e
-                        nx = e * ux + a * fx - b * rhs_prev[0, i, j, l]
-                        ny = e * uy + a * fy - b * rhs_prev[1, i, j, l]
-                        nz = e * uz + a * fz - b * rhs_prev[2, i, j, l]
+                    fx, fy, fz = rhs_mode(kxi, kyj, kzl, k2, scale * f_raw[0, i, j, l], scale * f_raw[1, i, j, l],
+                                          scale * f_raw[2, i, j, l], ux, uy, uz, c_force, kf2)
+                    nx = advance_mode(e, ux, fx, rhs_prev[0, i, j, l], first, dt, dt_ab1, dt_ab2)
+                    ny = advance_mode(e, uy, fy, rhs_prev[1, i, j, l], first, dt, dt_ab1, dt_ab2)
+                    nz = advance_mode(e, uz, fz, rhs_prev[2, i, j, l], first, dt, dt_ab1, dt_ab2)
                     if has_fp:
-                        px = fp_hat[0, i, j, l]
-                        py = fp_hat[1, i, j, l]
-                        pz = fp_hat[2, i, j, l]
-                        if k2 != 0:
-                            s = (kxi * px + kyj * py + kzl * pz) / k2
-                            px = px - kxi * s
-                            py = py - kyj * s
-                            pz = pz - kzl * s
-                        a = dt * e
-                        nx = nx + a * px
-                        ny = ny + a * py
-                        nz = nz + a * pz
+                        px, py, pz = project_mode(kxi, kyj, kzl, k2, fp_hat[0, i, j, l], fp_hat[1, i, j, l],
+                                                  fp_hat[2, i, j, l])
+                        nx = particle_force_mode(e, dt, nx, px)
+                        ny = particle_force_mode(e, dt, ny, py)
+                        nz = particle_force_mode(e, dt, nz, pz)
                     u_hat[0, i, j, l] = nx
                     u_hat[1, i, j, l] = ny
                     u_hat[2, i, j, l] = nz
@@ -195,13 +168,8 @@ def low_mode_energy(u_hat, md, weight_z, kf2):
                 if k2 >= kf2:
                     break
                 if k2 > 0:
-                    s = 0.0
-                    for c in range(3):
-                        v = u_hat[c, i, j, l]
-                        re = np.float64(v.real)
-                        im = np.float64(v.imag)
-                        s += re * re + im * im
-                    acc += np.float64(weight_z[l]) * s
+                    acc += np.float64(weight_z[l]) * mode_energy2(u_hat[0, i, j, l], u_hat[1, i, j, l],
+                                                                  u_hat[2, i, j, l])
     return 0.5 * acc
 
 
@@ -214,8 +182,7 @@ def max_abs_sum(u):
         m = 0.0
         for j in range(n1):
             for l in range(n2):
-                s = (abs(np.float64(u[0, i, j, l])) + abs(np.float64(u[1, i, j, l]))
-                     + abs(np.float64(u[2, i, j, l])))
+                s = abs_sum_point(u[0, i, j, l], u[1, i, j, l], u[2, i, j, l])
                 if s > m:
                     m = s
         best[i] = m

@@ -43,7 +43,7 @@ from turbagg.backends import get_backend
 
 from . import diagnostics as diag
 from .executor import ComponentExecutor, split
-from .fft import default_threads, resolve_backend
+from .fft import default_threads
 from .forcing import forcing_coefficient
 from .grid import Grid
 from .records import Modes, StepFactors
@@ -106,6 +106,8 @@ class FluidSolver:
                  fft: str = "auto", threads: int | None = None, wisdom=None, backend=None):
         self.backend = backend or get_backend("cpu")
         self._k = self.backend.fluid
+        self.xp = self.backend.xp
+        self.to_host, dev = self.backend.to_host, self.backend.to_device
         self.grid = grid = Grid(n, dtype, dealias)
         if not (nu >= 0.0 and np.isfinite(nu)):
             raise ValueError(f"nu must be finite and >= 0, got {nu}")
@@ -121,22 +123,23 @@ class FluidSolver:
         self.threads = default_threads() if threads is None else int(threads)
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
-        # pyFFTW: two workers run different components' transforms concurrently, each plan
-        # with threads // 2 FFTW threads (executor.py says why); other backends thread inside
-        self.fft_workers = 2 if (self.threads >= 2 and resolve_backend(fft) == "pyfftw") else 1
-        # public backend (all threads per plan) for callers that transform fields themselves;
-        # the step's own plans use threads // fft_workers each
+        # public FFTs (all threads per plan) for callers that transform fields themselves
         make_fft = self.backend.make_fft
         self.fft = make_fft(fft, n, grid.dtype, self.threads, wisdom)
+        # pyFFTW: two workers run different components' transforms concurrently, each plan
+        # with threads // 2 FFTW threads (executor.py says why); other libraries thread inside;
+        # the step's own plans use threads // fft_workers each
+        self.fft_workers = 2 if (self.threads >= 2 and self.fft.name == "pyfftw") else 1
         self._step_fft = (self.fft if self.fft_workers == 1 else
                           make_fft(fft, n, grid.dtype, self.threads // self.fft_workers))
         self._executor = ComponentExecutor(self.fft_workers)
         rt, ct = grid.real_dtype.type, grid.complex_dtype.type
 
-        # kernel constants, cast to the working dtype (float32 runs stay float32)
-        self._modes = Modes(grid.kx, grid.ky, grid.kz, grid.keep_x, grid.keep_y, int(grid.keep_z.sum()))
-        self._weight_z = grid.weight_z
-        ex, ey, ez = [np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype)
+        # kernel constants, cast to the working dtype (float32 runs stay float32), on the device
+        self._modes = Modes(dev(grid.kx), dev(grid.ky), dev(grid.kz), dev(grid.keep_x), dev(grid.keep_y),
+                            int(grid.keep_z.sum()))
+        self._weight_z = dev(grid.weight_z)
+        ex, ey, ez = [dev(np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype))
                       for k in (grid.kx, grid.ky, grid.kz)]
         self._factors = StepFactors(ex, ey, ez, rt(1.0 / float(grid.n) ** 3), rt(self.dt), rt(1.5 * self.dt),
                                     rt(0.5 * self.dt))
@@ -173,12 +176,13 @@ class FluidSolver:
 
     # ------------------------------------------------------------------ state handling
     def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
-        """A fresh state from a velocity spectrum: cast, truncated to the retained modes and
-        projected onto k.u_hat = 0 (exactly solenoidal fields are unchanged)."""
+        """A fresh state from a velocity spectrum (NumPy): cast, truncated to the retained
+        modes, projected onto k.u_hat = 0 (exactly solenoidal fields are unchanged) and moved
+        to the backend's arrays."""
         shape = (3,) + self.grid.spectral_shape
         if u_hat.shape != shape:
             raise ValueError(f"u_hat must have shape {shape}, got {u_hat.shape}")
-        u = np.array(u_hat, dtype=self.grid.complex_dtype, order="C", copy=True)
+        u = np.array(self.to_host(u_hat), dtype=self.grid.complex_dtype, order="C", copy=True)
         u *= self.grid.dealias_mask()
         kx, ky, kz = self.grid.k_vectors()
         k2 = self.grid.k2()
@@ -187,7 +191,24 @@ class FluidSolver:
         u[0] -= kx * s
         u[1] -= ky * s
         u[2] -= kz * s
-        return FluidState(u_hat=u, rhs_prev=None, t=float(t), step=int(step))
+        return FluidState(u_hat=self.backend.to_device(u), rhs_prev=None, t=float(t), step=int(step))
+
+    def restore_state(self, u_hat: np.ndarray, rhs_prev: np.ndarray | None, t: float, step: int) -> FluidState:
+        """The state of a checkpoint's arrays (NumPy, any backend wrote them), as they are, on
+        the backend's arrays (see :meth:`host_arrays`)."""
+        dev = self.backend.to_device
+        state = FluidState(u_hat=dev(u_hat), rhs_prev=None if rhs_prev is None else dev(rhs_prev), t=t,
+                           step=step)
+        self._check_state(state)
+        return state
+
+    def host_arrays(self, state: FluidState) -> dict[str, np.ndarray]:
+        """``u_hat`` and (after the first step) ``rhs_prev`` of ``state`` as NumPy arrays, what
+        a checkpoint stores and :meth:`restore_state` takes back bit for bit."""
+        out = {"u_hat": self.to_host(state.u_hat)}
+        if state.rhs_prev is not None:
+            out["rhs_prev"] = self.to_host(state.rhs_prev)
+        return out
 
     def _check_state(self, state: FluidState):
         shape = (3,) + self.grid.spectral_shape
@@ -222,7 +243,8 @@ class FluidSolver:
         self._inverse(state.u_hat)
         self._fields_of = (id(state), state.step)
         view = self._phys.view()
-        view.flags.writeable = False
+        if isinstance(view, np.ndarray):  # device arrays have no read-only flag
+            view.flags.writeable = False
         return view
 
     def _inverse(self, u_hat):
@@ -250,14 +272,14 @@ class FluidSolver:
         if has_fp:
             if f_p_hat.shape != u_hat.shape:
                 raise ValueError(f"f_p_hat must have shape {u_hat.shape}, got {f_p_hat.shape}")
-            fp = np.ascontiguousarray(f_p_hat, dtype=u_hat.dtype)
+            fp = self.xp.ascontiguousarray(f_p_hat, dtype=u_hat.dtype)
         else:
-            fp = u_hat  # placeholder, not read
+            fp = self._fhat  # placeholder, not read (an array no other argument aliases that is written)
         c_force = self.grid.real_dtype.type(self.forcing_coefficient(state))
         # nothing may raise between here and the end of the step (the state is mutated)
         first = state.rhs_prev is None
         if first:
-            state.rhs_prev = np.zeros_like(u_hat)
+            state.rhs_prev = self.xp.zeros_like(u_hat)
 
         self._fields_of = None  # the step leaves _phys belonging to no state
         k = self._k
@@ -279,24 +301,26 @@ class FluidSolver:
         retained mode within one step (the FFTs mix all modes), so checking after each step
         catches a blow-up at most one step late.
         """
-        idx = np.r_[0:3, self.n - 2:self.n]
+        idx = self.xp.asarray(np.r_[0:3, self.n - 2:self.n])
         for name, a in (("u_hat", state.u_hat), ("rhs_prev", state.rhs_prev)):
             if a is None:
                 continue
             block = a[:, idx][:, :, idx][..., :3]
-            if not np.isfinite(block).all():
+            if not bool(self.xp.isfinite(block).all()):
                 raise FluidInstabilityError(state.step, state.t, f"{name} has NaN/Inf")
         if not np.isfinite(state.t):
             raise FluidInstabilityError(state.step, state.t, "time t")
 
     # ------------------------------------------------------------------ fields
-    def _to_physical(self, fields_hat: np.ndarray) -> np.ndarray:
+    def _to_physical(self, fields_hat) -> np.ndarray:
+        """The backward transforms of ``fields_hat`` (m, N, N, N//2+1), on the backend's arrays."""
         if self._out_plan is None:
             spec, phys = self.fft.empty_spectral(), self.fft.empty_real()
             self._out_plan = (spec, phys, self.fft.plan_backward(spec, phys))
         spec, phys, run = self._out_plan
         m = fields_hat.shape[0]
-        out = np.empty((m,) + self.grid.real_shape, dtype=self.grid.real_dtype)
+        out = self.xp.empty((m,) + self.grid.real_shape, dtype=self.grid.real_dtype)
+        fields_hat = self.backend.to_device(fields_hat)
         for c in range(m):
             spec[...] = fields_hat[c]
             run()
@@ -304,21 +328,21 @@ class FluidSolver:
         return out
 
     def velocity(self, state: FluidState) -> np.ndarray:
-        """Physical velocity u, (3, N, N, N) real (the full state, no truncation applied)."""
-        return self._to_physical(state.u_hat)
+        """Physical velocity u, (3, N, N, N) real NumPy (the full state, no truncation applied)."""
+        return self.to_host(self._to_physical(state.u_hat))
 
     def vorticity_hat(self, state: FluidState) -> np.ndarray:
-        """omega_hat = i k x u_hat, (3, N, N, N//2+1)."""
+        """omega_hat = i k x u_hat, (3, N, N, N//2+1), NumPy."""
         kx, ky, kz = self.grid.k_vectors()
-        u = state.u_hat
+        u = self.to_host(state.u_hat)
         iu = self._iu
         return np.stack([iu * (ky * u[2] - kz * u[1]),
                          iu * (kz * u[0] - kx * u[2]),
                          iu * (kx * u[1] - ky * u[0])])
 
     def vorticity(self, state: FluidState) -> np.ndarray:
-        """Physical vorticity omega = curl u, (3, N, N, N) real."""
-        return self._to_physical(self.vorticity_hat(state))
+        """Physical vorticity omega = curl u, (3, N, N, N) real NumPy."""
+        return self.to_host(self._to_physical(self.vorticity_hat(state)))
 
     def cfl(self, state: FluidState) -> float:
         """CFL number ``max_x (|u| + |v| + |w|) dt / dx`` (dx = 2*pi/N), over grid points.
@@ -327,16 +351,16 @@ class FluidSolver:
         ``|u| dt/dx`` along any direction).  Keep it well below 1: AB2 is only weakly stable for
         pure advection and relies on viscous damping at the grid scale.
         """
-        return float(self._k.max_abs_sum(self.velocity(state))) * self.dt / self.grid.dx
+        return float(self._k.max_abs_sum(self._to_physical(state.u_hat))) * self.dt / self.grid.dx
 
     # ------------------------------------------------------------------ diagnostics
     def energy(self, state: FluidState) -> float:
         """q = <u.u>/2 (Parseval over the half-spectrum with counting weights)."""
-        return diag.kinetic_energy(self.grid, state.u_hat)
+        return diag.kinetic_energy(self.grid, self.to_host(state.u_hat))
 
     def spectrum(self, state: FluidState) -> tuple[np.ndarray, np.ndarray]:
         """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q."""
-        return diag.shell_spectrum(self.grid, state.u_hat)
+        return diag.shell_spectrum(self.grid, self.to_host(state.u_hat))
 
     def diagnostics(self, state: FluidState) -> dict:
         """q, epsilon, u0, l0, lambda, eta, re_lambda, re_lambda_q, t_l, tau_eta, u_eta, e_low,
@@ -351,7 +375,8 @@ class FluidSolver:
             k2 = g.k2().astype(np.float64)
             self._diag_cache = (k2, (k2 > 0) & (k2 < self._kf2) & g.dealias_mask())
         k2, band = self._diag_cache
-        e = diag.mode_energy(g, state.u_hat)
+        u_hat = self.to_host(state.u_hat)
+        e = diag.mode_energy(g, u_hat)
         q = float(e.sum())
         eps = float(2.0 * self.nu * (k2 * e).sum())
         out = diag.turbulence_scales(q, eps, self.nu)
@@ -362,7 +387,7 @@ class FluidSolver:
             "forcing_c": c,
             "power_in": 2.0 * c * e_low,
             "e_mean": float(e[0, 0, 0]),
-            "mean_velocity": state.u_hat[:, 0, 0, 0].real.astype(np.float64).copy(),
+            "mean_velocity": u_hat[:, 0, 0, 0].real.astype(np.float64).copy(),
             "t": float(state.t),
             "step": int(state.step),
         })

@@ -196,13 +196,13 @@ def series(record: RunRecord, name: str):
 
 #: Config fields in which realisations of one case differ (their turbulence: the spin-up seed;
 #: the particles' seed), or that change how a run executes and what it writes but not its physics
-#: (a resume may change ``time.t_end`` and ``[output]``). Runs whose configs agree in everything
+#: (a resume may change ``time.t_end``, ``[output]`` and ``[run]``, the backend). Runs whose configs agree in everything
 #: else are realisations of one case; ``fluid.init`` counts by its kind only (a checkpoint file,
 #: whichever it is, or the name of an initial field).
 REALISATION_FIELDS = (("fluid", "seed"), ("particles", "seed"), ("fluid", "threads"), ("fluid", "fft"),
                       ("time", "t_end"))
 #: Config sections left out of the realisation key as a whole.
-REALISATION_SECTIONS = ("output",)
+REALISATION_SECTIONS = ("output", "run")
 
 
 def realisation_key(record: RunRecord) -> str:

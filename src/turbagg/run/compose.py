@@ -11,7 +11,8 @@ coupled    fluid, particles, coupling       coupling
 
 The order is that of start, restore, timeseries columns and checkpoint entries; a part may
 use the parts before it. The backend (:mod:`turbagg.backends`) is chosen and its threads set
-here, once per run (``fluid.threads``, 0 = all cores, for the FFTs and every kernel).
+here, once per run (``run.backend``; ``fluid.threads``, 0 = all cores, for the FFTs and every
+kernel).
 """
 from __future__ import annotations
 
@@ -61,12 +62,16 @@ def _coupled(cfg, checkpoint, backend):
 
 #: Run kind (:attr:`turbagg.config.RunConfig.kind`) → its composition.
 COMPOSITIONS = {"fluid": _fluid, "dem": _dem, "coupled": _coupled}
+#: Run kind → the backend parts it needs (:meth:`turbagg.backends.Backend.require`).
+NEEDS = {"fluid": ("fluid",), "dem": ("particles",), "coupled": ("fluid", "particles", "coupling")}
 
 
 def compose(cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None,
             backend: Backend | None = None) -> Composition:
     """The parts of the run ``cfg`` describes, built but neither started nor restored
-    (``checkpoint`` only lends the fluid its FFT plans), on ``backend`` (default: CPU)."""
-    backend = backend or get_backend("cpu")
+    (``checkpoint`` only lends the fluid its FFT plans), on ``backend`` (default: the one
+    ``run.backend`` names; BackendError if it is missing here or lacks a part the run needs)."""
+    backend = backend or get_backend(cfg.run.backend)
+    backend.require(NEEDS[cfg.kind])
     backend.set_threads(cfg.fluid.threads)
     return COMPOSITIONS[cfg.kind](cfg, checkpoint, backend)

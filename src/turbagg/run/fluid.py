@@ -24,9 +24,10 @@ FLUID_SERIES = ("q", "epsilon", "u0", "l0", "lambda", "eta", "re_lambda", "re_la
                 "u_eta", "power_in", "cfl")
 
 
-def _wisdom(arrays: dict[str, np.ndarray] | None):
-    """The FFT plans a checkpoint carries (pyFFTW wisdom), or None."""
-    if arrays is None or "fft/wisdom0" not in arrays:
+def _wisdom(arrays: dict[str, np.ndarray] | None, backend: str):
+    """The FFT plans a checkpoint carries (pyFFTW wisdom), or None; only the CPU's FFTs plan
+    (a CPU checkpoint resumed on the GPU leaves them)."""
+    if arrays is None or "fft/wisdom0" not in arrays or backend != "cpu":
         return None
     return tuple(bytes(arrays[f"fft/wisdom{i}"].tobytes()) for i in range(3))
 
@@ -45,7 +46,7 @@ class FluidPart(Part):
         self.cfg = cfg
         self.solver = FluidSolver(
             fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
-            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=_wisdom(checkpoint),
+            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=_wisdom(checkpoint, cfg.run.backend),
             backend=backend,
         )
         self.state = None
@@ -60,10 +61,8 @@ class FluidPart(Part):
         self.state = self.solver.make_state(self._initial_field())
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
-        from turbagg.fluid.solver import FluidState
-
-        self.state = FluidState(u_hat=arrays["fluid/u_hat"], rhs_prev=arrays.get("fluid/rhs_prev"),
-                                t=step * self.cfg.fluid.dt, step=step)
+        self.state = self.solver.restore_state(arrays["fluid/u_hat"], arrays.get("fluid/rhs_prev"),
+                                               step * self.cfg.fluid.dt, step)
 
     def spinup_time(self) -> float:
         """Particle-free spin-up before the particles are inserted (``fluid.spinup``; at least
@@ -159,9 +158,7 @@ class FluidPart(Part):
         return self.solver.velocity(self.state)
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        out = {"fluid/u_hat": self.state.u_hat}
-        if self.state.rhs_prev is not None:
-            out["fluid/rhs_prev"] = self.state.rhs_prev
+        out = {f"fluid/{k}": v for k, v in self.solver.host_arrays(self.state).items()}
         for i, w in enumerate(self.solver.export_wisdom() or ()):
             out[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
         return out

@@ -42,9 +42,10 @@ from turbagg.run.compose import compose
 
 __all__ = ["Simulation", "RunError", "OutputError", "RESUMABLE_KEYS", "SPACE_MARGIN"]
 
-#: Config keys a resume may change: the end time and output schedules. Anything else would
-#: make the continued run a different run.
-RESUMABLE_KEYS = ("time.t_end", "output.")
+#: Config keys a resume may change: the end time, the output schedules and the backend (the
+#: checkpoint's arrays are NumPy whichever backend wrote them). Anything else would make the
+#: continued run a different run.
+RESUMABLE_KEYS = ("time.t_end", "output.", "run.backend")
 
 
 #: Free bytes a write must leave on the disk of the run folder. Stopping cleanly before the disk
@@ -213,7 +214,7 @@ class Simulation:
         bad = [k for k, _ in overrides if not any(k == r or (r.endswith(".") and k.startswith(r))
                                                    for r in RESUMABLE_KEYS)]
         if bad:
-            raise ConfigError(f"cannot change {', '.join(bad)} on resume (only time.t_end and output.*)")
+            raise ConfigError(f"cannot change {', '.join(bad)} on resume (only time.t_end, output.* and run.backend)")
         data = tomllib.loads(cfg_path.read_text())
         from turbagg.config import validate_config
 

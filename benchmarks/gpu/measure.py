@@ -1,0 +1,85 @@
+"""GPU measurements of the issue "GPU backend" (run by benchmarks/gpu/check.sh on a machine with
+one NVIDIA GPU): component timings, agreement with the CPU backend, and a real run.
+
+Writes one JSON file (argument 1) with the keys the issue names, so that scripts can read it:
+``device``, ``fluid_step_s``, ``dem_substep_s``, ``coupled_step_s`` (per state),
+``case2_two_way_minutes``, ``case2_run_minutes_per_time_unit``. A key whose part is not on the
+GPU yet holds null and is listed under ``not_on_gpu``. Every figure is a median over repeats
+of one process, with the device synchronised before each clock reading.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def agreement(steps: int = 200) -> dict:
+    """hit128's solver from one random field on both backends for ``steps`` steps:
+    max |u_hat_gpu - u_hat_cpu| / max |u_hat_cpu| (round-off growth, cuFFT against pyFFTW)."""
+    from turbagg.backends import get_backend
+    from turbagg.fluid import initial
+    from turbagg.fluid.solver import FluidSolver
+
+    kw = dict(forcing_power=0.015, k_f=5.0)
+    cpu = FluidSolver(128, 0.001, 0.005, **kw)
+    gpu = FluidSolver(128, 0.001, 0.005, backend=get_backend("cuda"), **kw)
+    u0 = initial.random_field(cpu.grid, seed=1, energy=0.1, k_peak=3.0)
+    a, b = cpu.make_state(u0), gpu.make_state(u0)
+    out = {"steps": steps, "relative_difference": []}
+    for i in range(1, steps + 1):
+        cpu.step(a)
+        gpu.step(b)
+        if i in (1, 10, 50, steps):
+            diff = np.abs(gpu.to_host(b.u_hat) - a.u_hat).max() / np.abs(a.u_hat).max()
+            out["relative_difference"].append([i, float(diff)])
+    return out
+
+
+def real_run(t_end: float, out_dir: Path) -> dict:
+    """hit128 (fluid only, the paper's grid) on the GPU from a random field to ``t_end``."""
+    from turbagg import Simulation
+
+    sim = Simulation.from_case("hit128", set={"run.backend": "cuda", "time.t_end": t_end,
+                                              "output.progress": False}, out=out_dir, overwrite=True)
+    t0 = time.perf_counter()
+    sim.run()
+    wall = time.perf_counter() - t0
+    return {"case": "hit128", "t_end": t_end, "wall_s": wall, "minutes_per_time_unit": wall / 60.0 / t_end,
+            "q_end": sim.fluid_statistics()["q"]}
+
+
+def main(path: str) -> None:
+    import cupy
+
+    from turbagg.bench.fluid import bench_fluid
+
+    res: dict = {"device": None, "not_on_gpu": ["dem_substep_s", "coupled_step_s", "case2_two_way_minutes",
+                                                "case2_run_minutes_per_time_unit"],
+                 "dem_substep_s": None, "coupled_step_s": {"dispersed": None, "agglomerated": None},
+                 "case2_two_way_minutes": None, "case2_run_minutes_per_time_unit": None}
+    for dtype in ("float64", "float32"):
+        r = bench_fluid(n=128, dtype=dtype, repeats=50, backend="cuda")
+        res["device"] = r["device"]
+        res[f"fluid_{dtype}"] = r
+        print(json.dumps({dtype: r}), flush=True)
+    res["fluid_step_s"] = res["fluid_float64"]["step_s"]
+    cpu = bench_fluid(n=128, dtype="float64", repeats=10, backend="cpu")
+    res["fluid_cpu_same_machine"] = cpu
+    res["agreement"] = agreement()
+    print(json.dumps(res["agreement"]), flush=True)
+    Path(path).write_text(json.dumps(res, indent=2) + "\n")  # what is done so far survives a timeout
+    res["run"] = real_run(20.0, Path("/tmp/gpu-hit128"))
+    res["run"]["fluid_minutes_per_time_unit"] = res["run"].pop("minutes_per_time_unit")
+    free, total = cupy.cuda.runtime.memGetInfo()
+    res["gpu_memory"] = {"pool_bytes": int(cupy.get_default_memory_pool().total_bytes()),
+                         "device_used_bytes": int(total - free), "device_total_bytes": int(total)}
+    Path(path).write_text(json.dumps(res, indent=2) + "\n")
+    print(json.dumps(res["run"]), json.dumps(res["gpu_memory"]), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
