@@ -4,10 +4,11 @@
 #
 #     bash benchmarks/gpu/check.sh OUT_DIR
 #
-# 1. the CUDA tests on the device (tests/unit/test_cuda_fluid.py with NUMBA_ENABLE_CUDASIM=0);
+# 1. the CUDA tests on the device (tests/unit/test_cuda_*.py with NUMBA_ENABLE_CUDASIM=0);
 # 2. the fluid step at 128^3 (float64, float32) against its 9 cuFFT transforms, and the CPU step
 #    on the same machine;
-# 3. agreement with the CPU backend over 200 hit128 steps;
+# 3. agreement with the CPU backend over 200 hit128 steps; one DEM collision sub-step of the full
+#    case 2 (46,656 particles, agglomerated trees) on the device;
 # 4. a real hit128 run on the GPU to t = 20.
 # It writes OUT_DIR/gpu.json (keys: benchmarks/gpu/measure.py) and the logs. Python packages the
 # machine lacks (pydantic and its needs) can be carried as wheels in .whl/ (installed to /tmp/site).
@@ -20,6 +21,6 @@ if compgen -G ".whl/*.whl" >/dev/null; then
         && export PYTHONPATH="$PYTHONPATH:/tmp/site" || exit 1
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1 | tee "$out/nvidia-smi.txt"
-NUMBA_ENABLE_CUDASIM=0 timeout 180 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_fluid.py \
+NUMBA_ENABLE_CUDASIM=0 timeout 240 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_fluid.py tests/unit/test_cuda_particles.py \
     2>&1 | tee "$out/cuda_tests.log"
 NUMBA_ENABLE_CUDASIM=0 timeout 300 python3 benchmarks/gpu/measure.py "$out/gpu.json" 2>&1 | tee "$out/measure.log"

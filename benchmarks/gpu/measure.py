@@ -4,7 +4,8 @@ one NVIDIA GPU): component timings, agreement with the CPU backend, and a real r
 Writes one JSON file (argument 1) with the keys the issue names, so that scripts can read it:
 ``device``, ``fluid_step_s``, ``dem_substep_s``, ``coupled_step_s`` (per state),
 ``case2_two_way_minutes``, ``case2_run_minutes_per_time_unit``. A key whose part is not on the
-GPU yet holds null and is listed under ``not_on_gpu``. Every figure is a median over repeats
+GPU yet holds null and is listed under ``not_on_gpu``. ``dem_substep_s`` times the sub-step
+kernels alone (turbagg.backends.cuda_particles), the neighbour list staying as built on the CPU. Every figure is a median over repeats
 of one process, with the device synchronised before each clock reading.
 """
 from __future__ import annotations
@@ -39,6 +40,50 @@ def agreement(steps: int = 200) -> dict:
     return out
 
 
+def dem_substep(repeats: int = 50, n_side: int = 36) -> dict:
+    """One collision sub-step (pair kernel + particle pass, turbagg.backends.cuda_particles) of
+    the full case 2's particles in the ``agglomerated_tree`` state of ``turbagg bench coupled``
+    (46,656 particles, 729 trees of 64), its history made live by 5 CPU sub-steps first."""
+    from turbagg.backends import cuda_particles, get_backend
+    from turbagg.bench.coupled import tree_agglomerates_state
+    from turbagg.config import load_config
+    from turbagg.fluid.grid import BOX_LENGTH
+    from turbagg.particles.integrator import advance
+    from turbagg.particles.material import stiffest_pair_scales
+    from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
+    from turbagg.particles.system import DEMSystem
+    from turbagg.run.particles import contact_models, material_from_config
+
+    be = get_backend("cuda")
+    cfg = load_config("case2", ["fluid.init=random"])
+    p = cfg.particles
+    mat = material_from_config(cfg)
+    sc = stiffest_pair_scales(mat, np.array([p.radius]), np.array([p.density]))
+    dem = DEMSystem(tree_agglomerates_state(n_side ** 3, p.radius, p.density, sc.delta_c, BOX_LENGTH), mat,
+                    models=contact_models(cfg), overlap_tol=None)
+    s, cs = dem.state, dem.contacts
+    dt = cfg.fluid.dt / (cfg.time.particle_substeps * cfg.time.collision_substeps)
+    advance(s, None, 5, dt, None, None, cs)
+
+    def on_device(rec):
+        return type(rec)(*(be.to_device(np.array(a)) if isinstance(a, np.ndarray) else a for a in rec))
+
+    b = on_device(bodies(s, s.mass, 1.0 / s.mass, 1.0 / s.inertia))
+    pl, pa = on_device(pair_list(cs.nlist)), on_device(pair_arrays(cs))
+    ld = on_device(Loads(np.zeros((0, 3)), np.zeros((0, 3)), False))
+    active, disp2 = be.to_device(np.ones(s.n, np.uint8)), be.to_device(np.zeros(s.n))
+    cuda_particles.substep(cs.law, b, s.box, pl, active, pa, ld, dt, True, disp2)  # compiles
+    times = []
+    for _ in range(repeats):
+        be.synchronize()
+        t = time.perf_counter()
+        cuda_particles.substep(cs.law, b, s.box, pl, active, pa, ld, dt, True, disp2)
+        be.synchronize()
+        times.append(time.perf_counter() - t)
+    return {"particles": int(s.n), "listed_pairs": int(cs.nlist.pi.shape[0]), "bonded": dem.n_bonded(),
+            "repeats": repeats, "substep_s": float(np.median(times))}
+
+
 def real_run(t_end: float, out_dir: Path) -> dict:
     """hit128 (fluid only, the paper's grid) on the GPU from a random field to ``t_end``."""
     from turbagg import Simulation
@@ -57,7 +102,7 @@ def main(path: str) -> None:
 
     from turbagg.bench.fluid import bench_fluid
 
-    res: dict = {"device": None, "not_on_gpu": ["dem_substep_s", "coupled_step_s", "case2_two_way_minutes",
+    res: dict = {"device": None, "not_on_gpu": ["coupled_step_s", "case2_two_way_minutes",
                                                 "case2_run_minutes_per_time_unit"],
                  "dem_substep_s": None, "coupled_step_s": {"dispersed": None, "agglomerated": None},
                  "case2_two_way_minutes": None, "case2_run_minutes_per_time_unit": None}
@@ -71,6 +116,9 @@ def main(path: str) -> None:
     res["fluid_cpu_same_machine"] = cpu
     res["agreement"] = agreement()
     print(json.dumps(res["agreement"]), flush=True)
+    res["dem"] = dem_substep()
+    res["dem_substep_s"] = res["dem"]["substep_s"]
+    print(json.dumps(res["dem"]), flush=True)
     Path(path).write_text(json.dumps(res, indent=2) + "\n")  # what is done so far survives a timeout
     res["run"] = real_run(20.0, Path("/tmp/gpu-hit128"))
     res["run"]["fluid_minutes_per_time_unit"] = res["run"].pop("minutes_per_time_unit")

@@ -45,7 +45,7 @@ def wrap_coordinate(xc, box):
         sf = math.floor(xc / box)
         xc -= sf * box
         if xc >= box:
-            xc = np.nextafter(box, 0.0)
+            xc = math.nextafter(box, 0.0)
         elif xc < 0.0:
             xc = 0.0
         s = np.int64(sf)

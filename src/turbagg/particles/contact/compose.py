@@ -311,10 +311,11 @@ _CACHE = {}
 class ContactLaw:
     """A composed contact law: model names, material, parameter record and compiled kernels.
 
-    ``pair`` is the compiled point law (see :func:`make_pair_function`); ``pair_loop`` the
-    parallel loop over a pair list, ``pair_loop_cached`` the same loop taking the per-pair
-    constants of :func:`pair_scales` (used by the engine); ``key`` identifies the compiled
-    combination. ``separation_gap(radius)`` is the largest gap at which a
+    ``pair`` is the compiled point law (see :func:`make_pair_function`), ``pair_scaled`` the
+    same law taking the per-pair constants of :func:`pair_scales` (what every loop calls, on
+    the CPU and on the GPU); ``pair_loop`` the parallel loop over a pair list,
+    ``pair_loop_cached`` the same loop taking the constants (used by the engine); ``key``
+    identifies the compiled combination. ``separation_gap(radius)`` is the largest gap at which a
     bonded pair is still in contact (the neighbour search must cover it).
     """
 
@@ -331,6 +332,7 @@ class ContactLaw:
     pair_loop: object = field(repr=False, compare=False)
     pair_loop_cached: object = field(default=None, repr=False, compare=False)
     key: tuple = field(default=(), repr=False, compare=False)
+    pair_scaled: object = field(default=None, repr=False, compare=False)
 
     @property
     def names(self):
@@ -371,8 +373,8 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
                                                SLIDING[sliding].fn, ROLLING[rolling].fn,
                                                TWISTING[twisting].fn, key[-1])
         _CACHE[key] = (pair, make_pair_loop(pair_scaled, False),
-                       make_pair_loop(pair_scaled, True))
-    pair, loop, loop_cached = _CACHE[key]
+                       make_pair_loop(pair_scaled, True), pair_scaled)
+    pair, loop, loop_cached, pair_scaled = _CACHE[key]
     alpha = tsuji_alpha(material.restitution)
     values = {"e_eff": material.e_eff, "g_eff": material.g_eff, "surface_energy": material.surface_energy,
               "friction": material.friction, "alpha": alpha, "rolling_angle_crit": material.rolling_angle_crit,
@@ -380,7 +382,7 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
     params = np.array([values[k] for k in PARAM_FIELDS], dtype=np.float64)
     params.setflags(write=False)
     return ContactLaw(normal, damping, sliding, rolling, twisting, jkr_break, lever_arm,
-                      material, params, pair, loop, loop_cached, key)
+                      material, params, pair, loop, loop_cached, key, pair_scaled)
 
 
 def validate_setup(law, radius, density, search_gap, dt_c=None, v_impact=None,

@@ -1,0 +1,174 @@
+"""The CUDA lowering of one DEM collision sub-step: the pair loop and the particle pass of
+:mod:`turbagg.particles.integrator`, as numba-cuda kernels that call the same point functions.
+
+A sub-step is two kernels, as on the CPU (:func:`turbagg.particles.integrator.make_substep_loop`):
+
+* the pair kernel, one thread per listed pair: the composed contact law's ``pair_scaled``
+  (:func:`turbagg.particles.contact.compose.make_pair_function`) on the pair's minimum-image
+  separation (:func:`turbagg.particles.neighbors.separation`), with the skip rules of
+  :func:`~turbagg.particles.contact.compose.make_pair_loop` (inactive pairs, held particles as
+  obstacles, far unbonded pairs rejected); each pair writes only its own rows, so no race;
+* the particle pass, one thread per particle: the CSR gather of the pair results in their fixed
+  order (:func:`~turbagg.particles.contact.compose.gather_one`), the closing half kick, the
+  opening half kick and drift of the next sub-step (:func:`~turbagg.particles.integrator.half_kick`,
+  :func:`~turbagg.particles.integrator.wrap_coordinate`), and each particle's squared
+  displacement since the list was built (the rebuild test reads their maximum).
+
+The gather needs no atomic additions, so a sub-step is deterministic and does not depend on
+the launch configuration. The contact law is compiled with the CPU's fast-math subset
+(:data:`turbagg.particles.contact._vec.FASTMATH`) on the CPU; in the simulator the same
+expressions run in plain IEEE arithmetic, so the pair results agree with the CPU's to round-off;
+the particle pass has no fast-math and gives the CPU's bits from the same pair results.
+
+Not yet here (the next step of the GPU work): the neighbour list and the contact history's
+merge on each rebuild, the multiple-time-step selection and hand-over, and the driver loop of
+:func:`turbagg.particles.integrator.advance`. These kernels are checked against the CPU ones
+(tests/unit/test_cuda_particles.py) and timed on a device by benchmarks/gpu/measure.py.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import cuda
+
+from turbagg.particles.contact.compose import H_BONDED, HIST_SIZE, gather_one
+from turbagg.particles.integrator import half_kick, wrap_coordinate
+from turbagg.particles.neighbors import separation
+
+__all__ = ["pair_kernel", "gather_kick_drift", "substep", "THREADS"]
+
+#: Threads per block of both kernels.
+THREADS = 128
+
+_PAIR_KERNELS: dict = {}
+
+
+def _pair_body(pair_scaled):
+    def kernel(b, box, pl, active, pa, dt, obstacles):
+        x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
+        pi, pj, params, scales = pl.pi, pl.pj, pa.params, pa.scales
+        hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
+        k = cuda.grid(1)
+        if k >= pi.shape[0]:
+            return
+        i = pi[k]
+        j = pj[k]
+        for c in range(3):
+            f_out[k, c] = 0.0
+            ti_out[k, c] = 0.0
+            tj_out[k, c] = 0.0
+        if active[i] == 0 or active[j] == 0:
+            if not obstacles or (active[i] == 0 and active[j] == 0):
+                return
+        d0, d1, d2 = separation(x, i, x, j, box)
+        ri = radius[i]
+        rj = radius[j]
+        rr = ri + rj
+        if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
+            return
+        jkr = (scales[k, 0], scales[k, 1], scales[k, 2], scales[k, 3])
+        h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5], hist[k, 6], hist[k, 7],
+             hist[k, 8])
+        f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]), (v[j, 0], v[j, 1], v[j, 2]),
+                                    (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
+                                    (ri, rj, mass[i], mass[j]), jkr, params, h, dt)
+        for c in range(3):
+            f_out[k, c] = f[c]
+            ti_out[k, c] = ti[c]
+            tj_out[k, c] = tj[c]
+        for c in range(HIST_SIZE):
+            hist[k, c] = hn[c]
+
+    return kernel
+
+
+def pair_kernel(law):
+    """The compiled CUDA pair kernel of a :class:`~turbagg.particles.contact.compose.ContactLaw`,
+    one per combination of models, ``kernel[blocks, THREADS](b, box, pl, active, pa, dt,
+    obstacles)`` on the records of :mod:`turbagg.particles.records`."""
+    if law.key not in _PAIR_KERNELS:
+        _PAIR_KERNELS[law.key] = cuda.jit(_pair_body(law.pair_scaled))
+    return _PAIR_KERNELS[law.key]
+
+
+def _gather_kick_drift_kernel(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
+    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
+    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
+    row_ptr, col_ptr, col_pair, x_ref = pl.row_ptr, pl.col_ptr, pl.col_pair, pl.x_ref
+    f_ext, m_ext, has_ext = ld
+    p = cuda.grid(1)
+    if p >= force.shape[0]:
+        return
+    h = 0.5 * dt
+    if active[p] != 0:
+        f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+    else:
+        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+    force[p, 0] = f0
+    force[p, 1] = f1
+    force[p, 2] = f2
+    torque[p, 0] = t0
+    torque[p, 1] = t1
+    torque[p, 2] = t2
+    disp2[p] = 0.0
+    if active[p] == 0:
+        return
+    a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), f_ext, m_ext, has_ext, inv_m, inv_i, h)
+    v0 = v[p, 0]
+    v1 = v[p, 1]
+    v2 = v[p, 2]
+    w0 = omega[p, 0]
+    w1 = omega[p, 1]
+    w2 = omega[p, 2]
+    if close_kick:
+        v0 += a0
+        v1 += a1
+        v2 += a2
+        w0 += b0
+        w1 += b1
+        w2 += b2
+    if drift:
+        v0 += a0
+        v1 += a1
+        v2 += a2
+        w0 += b0
+        w1 += b1
+        w2 += b2
+        dd = 0.0
+        for c in range(3):
+            vc = v0 if c == 0 else (v1 if c == 1 else v2)
+            xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
+            image[p, c] += s
+            x[p, c] = xc
+            d = xc - x_ref[p, c]
+            d -= box * math.floor(d / box + 0.5)
+            dd += d * d
+        disp2[p] = dd
+    v[p, 0] = v0
+    v[p, 1] = v1
+    v[p, 2] = v2
+    omega[p, 0] = w0
+    omega[p, 1] = w1
+    omega[p, 2] = w2
+
+
+_GATHER = cuda.jit(_gather_kick_drift_kernel)
+
+
+def _blocks(n: int) -> int:
+    return max(1, -(-n // THREADS))
+
+
+def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
+    """See :func:`turbagg.particles.integrator.gather_kick_drift`; ``disp2`` (N,) float64
+    receives each particle's squared displacement after the drift (0 without drift or for an
+    inactive particle), and the largest of them is returned (a host read: the rebuild test)."""
+    _GATHER[_blocks(b.x.shape[0]), THREADS](pl, pa, b, ld, active, dt, box, close_kick, drift, disp2)
+    return float(disp2.max())
+
+
+def substep(law, b, box, pl, active, pa, ld, dt, obstacles, disp2, close_kick=True, drift=True):
+    """One collision sub-step on the device: the pair kernel with spring increments over ``dt``,
+    then the particle pass; returns the largest squared displacement."""
+    pair_kernel(law)[_blocks(pl.pi.shape[0]), THREADS](b, box, pl, active, pa, dt, obstacles)
+    return gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2)

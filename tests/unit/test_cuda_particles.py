@@ -1,0 +1,135 @@
+"""The CUDA lowering of a DEM collision sub-step against the CPU kernels, on an agglomerated
+state with every contact sub-model active (JKR, Tsuji damping, sliding, rolling, twisting).
+
+In numba's CUDA simulator the contact law runs in plain IEEE arithmetic while the CPU compiles
+it with a fast-math subset (fused multiply-adds, reciprocals), so pair results agree to
+round-off, measured against the largest force; the particle pass has no fast-math and, from
+the same pair results, gives the CPU's bits in the simulator (round-off on a device).
+"""
+import numpy as np
+import pytest
+
+from turbagg.particles.records import Bodies, Loads, PairArrays, PairList, bodies, pair_arrays, pair_list
+
+#: Round-off of the pair law between fast-math and IEEE evaluation, relative to the largest entry.
+PAIR_RTOL = 1e-11
+
+
+@pytest.fixture(scope="module")
+def agglomerated():
+    """512 particles in 8 random-tree agglomerates of case 2's material, advanced 3 sub-steps
+    on the CPU with random velocities and spins so that every pair has a live history."""
+    from turbagg.bench.coupled import tree_agglomerates_state
+    from turbagg.config import load_config
+    from turbagg.fluid.grid import BOX_LENGTH
+    from turbagg.particles.integrator import advance
+    from turbagg.particles.material import stiffest_pair_scales
+    from turbagg.particles.system import DEMSystem
+    from turbagg.run.particles import contact_models, material_from_config
+
+    cfg = load_config("case2", ["fluid.init=random"])
+    p = cfg.particles
+    mat = material_from_config(cfg)
+    sc = stiffest_pair_scales(mat, np.array([p.radius]), np.array([p.density]))
+    state = tree_agglomerates_state(4 ** 3 * 8, p.radius, p.density, sc.delta_c, BOX_LENGTH)
+    rng = np.random.default_rng(1)
+    state.v[:] = 0.05 * rng.standard_normal(state.v.shape)
+    state.omega[:] = 2.0 * rng.standard_normal(state.omega.shape)
+    dem = DEMSystem(state, mat, models=contact_models(cfg), overlap_tol=None)
+    dt = cfg.fluid.dt / (cfg.time.particle_substeps * cfg.time.collision_substeps)
+    advance(state, None, 3, dt, None, None, dem.contacts)
+    assert dem.n_bonded() > 400  # trees of 64: 63 bonds each
+    return dem, dt
+
+
+def _records(dem):
+    s, cs = dem.state, dem.contacts
+    b = bodies(s, s.mass, 1.0 / s.mass, 1.0 / s.inertia)
+    return b, pair_list(cs.nlist), pair_arrays(cs)
+
+
+def _copy(rec, to):
+    return type(rec)(*(to(np.array(a)) if isinstance(a, np.ndarray) else a for a in rec))
+
+
+def test_pair_kernel_and_particle_pass_match_the_cpu(cuda_backend, on_simulator, agglomerated):
+    from turbagg.backends import cuda_particles
+    from turbagg.particles.integrator import gather_kick_drift
+
+    dem, dt = agglomerated
+    b, pl, pa = _records(dem)
+    law, box = dem.contacts.law, dem.state.box
+    dev, host = cuda_backend.to_device, cuda_backend.to_host
+    active = np.ones(dem.state.n, np.uint8)
+    active[::7] = 0  # held particles: obstacles for their active partners
+    no_loads = Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
+
+    b_cpu, pa_cpu = _copy(b, np.array), _copy(pa, np.array)
+    law.pair_loop_cached(b_cpu, box, pl, active, pa_cpu, dt, True)
+    b_gpu, pl_gpu, pa_gpu = _copy(b, dev), _copy(pl, dev), _copy(pa, dev)
+    cuda_particles.pair_kernel(law)[cuda_particles._blocks(pl.pi.shape[0]), cuda_particles.THREADS](
+        b_gpu, box, pl_gpu, dev(active), pa_gpu, dt, True)
+    for name in ("f_pair", "ti_pair", "tj_pair", "hist"):
+        want, got = getattr(pa_cpu, name), host(getattr(pa_gpu, name))
+        np.testing.assert_allclose(got, want, rtol=0, atol=PAIR_RTOL * np.abs(want).max(), err_msg=name)
+    evaluated = np.abs(pa_cpu.f_pair).sum(axis=1) > 0
+    assert evaluated.sum() > 400 and (~evaluated).sum() > 0  # live bonds, and skipped or far pairs
+
+    # the particle pass from the same pair results: gather, closing and opening kicks, drift
+    pa_same = _copy(pa_cpu, dev)
+    m2_cpu = gather_kick_drift(pl, pa_cpu, b_cpu, no_loads, active, dt, box, True, True)
+    disp2 = dev(np.empty(dem.state.n))
+    m2_gpu = cuda_particles.gather_kick_drift(pl_gpu, pa_same, b_gpu, _copy(no_loads, dev), dev(active), dt, box,
+                                              True, True, disp2)
+    for name in ("x", "v", "omega", "image"):
+        want, got = getattr(b_cpu, name), host(getattr(b_gpu, name))
+        if on_simulator:
+            np.testing.assert_array_equal(got, want, err_msg=name)
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=0, err_msg=name)
+    np.testing.assert_array_equal(host(pa_same.force), pa_cpu.force)
+    assert m2_gpu == pytest.approx(m2_cpu, rel=1e-14) and m2_cpu > 0
+
+
+PTX_CHECK = r"""
+from types import SimpleNamespace
+
+import numba
+import numpy as np
+from numba.cuda import compile_ptx, dispatcher
+
+from turbagg.backends import cuda_particles
+from turbagg.particles.contact.compose import build_contact_law
+from turbagg.particles.material import Material
+from turbagg.particles.records import Bodies, Loads, PairArrays, PairList
+
+# device functions called by a kernel are compiled for the current device's compute capability;
+# there is no device here, so name the H100's
+dispatcher.get_current_device = lambda: SimpleNamespace(compute_capability=(9, 0))
+law = build_contact_law(Material(young_modulus=1e6, surface_energy=0.2))
+f3, i3, f1, i1 = np.zeros((4, 3)), np.zeros((4, 3), np.int64), np.zeros(4), np.zeros(5, np.int64)
+b = Bodies(f3, f3, f3, i3, f1, f1, f1, f1)
+pl = PairList(i1[:4], i1[:4], i1, i1, i1[:4], f3)
+pa = PairArrays(law.params, np.zeros((4, 9)), np.zeros((4, 4)), f3, f3, f3, f3, f3)
+ld = Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
+act = np.ones(4, np.uint8)
+t = numba.typeof
+compile_ptx(cuda_particles._pair_body(law.pair_scaled), tuple(map(t, (b, 1.0, pl, act, pa, 1.0, True))), cc=(9, 0))
+compile_ptx(cuda_particles._gather_kick_drift_kernel, tuple(map(t, (pl, pa, b, ld, act, 1.0, 1.0, True, True, f1))),
+            cc=(9, 0))
+print("compiled 2 kernels")
+"""
+
+
+def test_kernels_compile_for_a_device():
+    """Types and compiles both kernels, with the record types the engine passes, to PTX for
+    compute capability 9.0 (the simulator runs them as Python and would not notice what the
+    CUDA target cannot compile)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
+    done = subprocess.run([sys.executable, "-c", PTX_CHECK], env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "compiled 2 kernels" in done.stdout
