@@ -251,8 +251,8 @@ class ExecutionConfig(_Section):
 
     backend: Literal[tuple(BACKENDS)] = Field(
         "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW) or "cuda" (one GPU: '
-        "CuPy, cuFFT, numba-cuda; install the [cuda] extra; fluid-only runs so far). A backend that is asked "
-        "for and missing is an error."
+        "CuPy, cuFFT, numba-cuda; install the [cuda] extra; so far runs of the fluid alone or of the particles alone). "
+        "A backend that is asked for and missing is an error."
     )
 
 

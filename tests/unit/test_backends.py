@@ -58,10 +58,9 @@ def test_a_run_sets_the_kernel_threads_once(tmp_path):
 def test_a_backend_runs_only_the_parts_it_has(cuda_backend):
     from turbagg.run.compose import compose
 
-    with pytest.raises(BackendError, match="'cuda' has no particles or coupling kernels yet"):
+    with pytest.raises(BackendError, match="'cuda' has no coupling kernels yet .it runs fluid, particles"):
         compose(load_config("demo"), backend=cuda_backend)
-    with pytest.raises(BackendError, match="has no particles kernels yet"):
-        compose(load_config("dem-gas"), backend=cuda_backend)
+    compose(load_config("dem-gas"), backend=cuda_backend)  # a run without fluid goes
 
 
 def test_asking_for_a_missing_gpu_stack_is_a_clear_error(tmp_path, capsys):

@@ -6,8 +6,9 @@ Install with ``pip install -e '.[cuda]'``. :func:`load` (called by
 either is missing it raises ImportError, which the seam turns into a BackendError (``turbagg``
 exits with status 2). Nothing falls back to the CPU.
 
-What runs here now: the fluid (a fluid-only run). The particle and coupling kernels are the
-next step of the GPU work; a run that needs them is refused before it starts
+What runs here now: the fluid (a fluid-only run) and the DEM (a run without fluid: the
+collision sub-steps on the device, the neighbour list on the host; :mod:`.cuda_dem`). The
+coupling kernels are the next step of the GPU work; a coupled run is refused before it starts
 (:meth:`turbagg.backends.Backend.require`).
 
 The state lives on the device for the whole run; copies to the host happen only for
@@ -32,7 +33,7 @@ class CudaEntry:
     """The CUDA entry of the backend table on the array library ``xp`` with FFT module ``fft``
     (CuPy and ``cupy.fft`` on a GPU)."""
 
-    PARTS = ("fluid",)
+    PARTS = ("fluid", "particles")
 
     def __init__(self, xp, fft, synchronize=None, device_name: str = "CUDA simulator"):
         self._xp, self._fft = xp, fft
@@ -76,16 +77,27 @@ class CudaEntry:
         return partial(_make_fft, ArrayFFT, self._xp, self._fft)
 
     def coupling(self):
-        raise _not_yet("coupling")
+        _not_yet("coupling kernels")()
 
     def particles(self):
-        raise _not_yet("particle")
+        from turbagg.backends import ParticleKernels
+        from turbagg.backends.cuda_dem import make_advance
+        from turbagg.particles import contacts, integrator
+
+        return ParticleKernels(
+            advance=make_advance(self.to_device, self.to_host), mass_terms=integrator.mass_terms,
+            advance_split=_not_yet("the split particle step of the multiple-time-step coupling"),
+            cover_flight=contacts.cover_flight, listed_pairs=contacts.listed_pairs, evaluated=contacts.evaluated,
+        )
 
 
 def _not_yet(what: str):
     from turbagg.backends import BackendError
 
-    return BackendError(f"the cuda backend has no {what} kernels yet; run particles with run.backend = \"cpu\"")
+    def refuse(*args, **kwargs):
+        raise BackendError(f"the cuda backend has no {what} yet; run it with run.backend = \"cpu\"")
+
+    return refuse
 
 
 def _make_fft(cls, xp, fft, library: str, n: int, dtype, threads, wisdom):

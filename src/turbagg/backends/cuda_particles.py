@@ -20,9 +20,8 @@ the launch configuration. The contact law is compiled with the CPU's fast-math s
 expressions run in plain IEEE arithmetic, so the pair results agree with the CPU's to round-off;
 the particle pass has no fast-math and gives the CPU's bits from the same pair results.
 
-Not yet here (the next step of the GPU work): the neighbour list and the contact history's
-merge on each rebuild, the multiple-time-step selection and hand-over, and the driver loop of
-:func:`turbagg.particles.integrator.advance`. These kernels are checked against the CPU ones
+:mod:`turbagg.backends.cuda_dem` drives them (the neighbour list and the history merge stay on
+the host for now). These kernels are checked against the CPU ones
 (tests/unit/test_cuda_particles.py) and timed on a device by benchmarks/gpu/measure.py.
 """
 from __future__ import annotations

@@ -45,7 +45,7 @@ def _fluid(cfg, checkpoint, backend):
 def _dem(cfg, checkpoint, backend):
     from turbagg.run.particles import DEMPart
 
-    dem = DEMPart(cfg)
+    dem = DEMPart(cfg, backend=backend)
     return Composition((dem,), dem)
 
 
@@ -55,7 +55,7 @@ def _coupled(cfg, checkpoint, backend):
     from turbagg.run.particles import DEMPart
 
     fluid = FluidPart(cfg, checkpoint, backend)
-    dem = DEMPart(cfg, box=fluid.box)
+    dem = DEMPart(cfg, box=fluid.box, backend=backend)
     coupled = CoupledPart(cfg, fluid, dem)
     return Composition((fluid, dem, coupled), coupled)
 

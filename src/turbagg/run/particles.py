@@ -51,16 +51,17 @@ def contact_models(cfg: RunConfig) -> dict[str, str]:
     return {axis: getattr(cfg.contact, axis) for axis in FAMILIES}
 
 
-def dem_system(cfg: RunConfig, state, overlap_tol: float | None = None):
-    """The :class:`turbagg.particles.system.DEMSystem` of ``cfg`` on particle ``state``; the
-    contact-resolution check of Δt_c (``contact.impact_velocity``) failing is a ConfigError."""
+def dem_system(cfg: RunConfig, state, overlap_tol: float | None = None, backend=None):
+    """The :class:`turbagg.particles.system.DEMSystem` of ``cfg`` on particle ``state`` (on
+    ``backend``, default CPU); the contact-resolution check of Δt_c (``contact.impact_velocity``)
+    failing is a ConfigError."""
     from turbagg.particles.system import DEMSystem
 
     c = cfg.contact
     try:
         return DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=c.jkr_break,
                          lever_arm=c.lever_arm, dt=collision_dt(cfg), v_impact=c.impact_velocity,
-                         overlap_tol=overlap_tol)
+                         overlap_tol=overlap_tol, backend=backend)
     except ValueError as err:
         raise ConfigError(f"time.collision_substeps / contact: {err}") from None
 
@@ -71,15 +72,16 @@ class DEMPart(Part):
     name = "particles"
     series = DEM_SERIES
 
-    def __init__(self, cfg: RunConfig, box: float = BOX_LENGTH):
+    def __init__(self, cfg: RunConfig, box: float = BOX_LENGTH, backend=None):
         self.cfg = cfg
         self.box = box
+        self.backend = backend
         self.dt_c = collision_dt(cfg)
         self.system = None
 
     # -- set-up -----------------------------------------------------------------------------
     def start(self, progress: bool | None) -> None:
-        self.system = dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3)
+        self.system = dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3, backend=self.backend)
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         from turbagg.particles.state import ParticleState
@@ -87,7 +89,7 @@ class DEMPart(Part):
         state = ParticleState(arrays["particles/x"], arrays["particles/v"], arrays["particles/omega"],
                               arrays["particles/radius"], arrays["particles/density"], self.box,
                               arrays["particles/image"])
-        self.system = dem_system(self.cfg, state)
+        self.system = dem_system(self.cfg, state, backend=self.backend)
         self.system.set_history({"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]})
 
     def _initial_state(self):
