@@ -9,7 +9,8 @@ the standard deviation of the samples) and writes ``fluid_spectrum.png``, the sp
 over the same window with a k^(-5/3) guide, and ``fluid_stats.csv``.
 
 ``--until T`` ends the averaging window at t = T (runs of different lengths compared over one
-window). For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's
+window); ``--since T`` starts it at t = T instead of the run's ``output.average_from`` (a later
+window of continued runs). For several runs (spin-up seeds of one preset, ``--set fluid.seed=S``): each run's
 window mean is one realisation, and the table gives their mean ± standard error (s/√K over the K runs) with the
 smallest and largest run mean, beside Table 1, and the difference in units of the SE; writes
 ``fluid_stats_seeds.csv`` (one row per quantity: its name, mean, se, min, max, Table 1, then each run's
@@ -40,13 +41,13 @@ TABLE1 = {**TABLE1_PUBLISHED, **table1_re_lambda()}
 TOLERANCE = 0.15
 
 
-def stats(run_dir: Path, until: float = np.inf):
-    """Window means over output.average_from <= t <= until of one run."""
+def stats(run_dir: Path, until: float = np.inf, since: float | None = None):
+    """Window means over since (default output.average_from) <= t <= until of one run."""
     with h5py.File(run_dir / "run.h5", "r") as f:
         cfg = tomllib.loads(f.attrs["config"])
         ts = {k: v[...] for k, v in f["timeseries"].items()}
         sp = {k: v[...] for k, v in f["spectra"].items()}
-    t0 = cfg["output"]["average_from"]
+    t0 = cfg["output"]["average_from"] if since is None else since
     w = (ts["t"] >= t0 - 1e-12) & (ts["t"] <= until + 1e-12)
     rows = []
     for k, ref in TABLE1.items():
@@ -80,13 +81,14 @@ def _labels(runs) -> list[str]:
     return [r.resolve().relative_to(common).as_posix() or r.name for r in runs]
 
 
-def seeds(runs, out: Path, block: float, until: float = np.inf) -> None:
+def seeds(runs, out: Path, block: float, until: float = np.inf, since: float | None = None) -> None:
     """Table 1 over several spin-up seeds: mean ± SE of the runs' window means (see the module)."""
     from turbagg.analysis import estimate
 
-    per = [stats(r, until) for r in runs]
+    per = [stats(r, until, since) for r in runs]
     names = _labels(runs)
-    print(f"{len(runs)} runs: {', '.join(names)}; each the mean over output.average_from <= t <= {until:g} of that run")
+    start = "output.average_from" if since is None else f"{since:g}"
+    print(f"{len(runs)} runs: {', '.join(names)}; each the mean over {start} <= t <= {until:g} of that run")
     print("| quantity | mean ± SE over the runs | smallest – largest run | Table 1 | difference | in SE |")
     print("|---|---|---|---|---|---|")
     table = []
@@ -155,10 +157,12 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("."))
     ap.add_argument("--block", type=float, default=10.0, help="block length of fluid_seeds.png (time units)")
     ap.add_argument("--until", type=float, default=np.inf, help="end of the averaging window (default: the run's end)")
+    ap.add_argument("--since", type=float, default=None,
+                    help="start of the averaging window (default: the run's output.average_from)")
     a = ap.parse_args(argv)
     if len(a.run) > 1:
-        return seeds(a.run, a.out, a.block, a.until)
-    cfg, ts, w, rows, k, e, n_spec = stats(a.run[0], a.until)
+        return seeds(a.run, a.out, a.block, a.until, a.since)
+    cfg, ts, w, rows, k, e, n_spec = stats(a.run[0], a.until, a.since)
     t = ts["t"][w]
     print(f"window t = {t[0]:g} .. {t[-1]:g} ({w.sum()} samples, {(t[-1] - t[0]) / rows[6][1]:.1f} T_l)")
     print("| quantity | turbagg (mean ± std) | Table 1 | difference | within 15 % |")

@@ -76,3 +76,8 @@ def test_fluid_validation_over_seeds(tmp_path, capsys):
     assert (lo, hi) == (pytest.approx(min(per_run)), pytest.approx(max(per_run)))
     np.testing.assert_allclose(table[0, 5:], per_run, rtol=1e-12)
     assert "| q |" in capsys.readouterr().out and (tmp_path / "out" / "fluid_seeds.png").is_file()
+    # a later window: t = 55 .. 65 of the same runs
+    mod.main([*map(str, runs), "--out", str(tmp_path / "late"), "--since", "55", "--until", "65"])
+    late = np.array([[float(v) for v in r[1:]] for r in list(csv.reader(open(tmp_path / "late" / "fluid_stats_seeds.csv")))[1:]])
+    t = t[(t >= 55 - 1e-12) & (t <= 65 + 1e-12)]
+    np.testing.assert_allclose(late[0, 5:], [np.mean(ref * lv * (1 + 0.01 * np.sin(t))) for lv in levels], rtol=1e-12)

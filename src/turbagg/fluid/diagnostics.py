@@ -25,11 +25,15 @@ import numpy as np
 from .grid import Grid
 
 
-def mode_energy(grid: Grid, u_hat: np.ndarray) -> np.ndarray:
-    """Weighted modal energy ``w |u_hat|^2 / 2`` (float64, spectral shape); sums to q."""
+def mode_energy(grid: Grid, u_hat: np.ndarray, weights=None) -> np.ndarray:
+    """Weighted modal energy ``w |u_hat|^2 / 2`` (float64, spectral shape); sums to q.
+
+    ``weights``: the grid's counting weights (float64) in the array library of ``u_hat`` (the
+    NumPy ones of ``grid`` when None); the sum runs in that library (on the GPU for a device
+    array)."""
     a = u_hat.astype(np.complex128, copy=False)
     e = 0.5 * (a.real ** 2 + a.imag ** 2).sum(axis=0)
-    e *= grid.weights().astype(np.float64)
+    e *= grid.weights().astype(np.float64) if weights is None else weights
     return e
 
 

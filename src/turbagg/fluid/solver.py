@@ -371,12 +371,13 @@ class FluidSolver:
         energy of the k = 0 mode (included in q).  Floats except mean_velocity.
         """
         g = self.grid
-        if self._diag_cache is None:  # |k|^2 (float64) and the forced band, built once
+        if self._diag_cache is None:  # |k|^2, the forced band and the weights, built once, on the device
             k2 = g.k2().astype(np.float64)
-            self._diag_cache = (k2, (k2 > 0) & (k2 < self._kf2) & g.dealias_mask())
-        k2, band = self._diag_cache
-        u_hat = self.to_host(state.u_hat)
-        e = diag.mode_energy(g, u_hat)
+            dev = self.backend.to_device
+            self._diag_cache = (dev(k2), dev((k2 > 0) & (k2 < self._kf2) & g.dealias_mask()),
+                                dev(g.weights().astype(np.float64)))
+        k2, band, weights = self._diag_cache
+        e = diag.mode_energy(g, state.u_hat, weights)  # the sums run where the state lives
         q = float(e.sum())
         eps = float(2.0 * self.nu * (k2 * e).sum())
         out = diag.turbulence_scales(q, eps, self.nu)
@@ -387,7 +388,7 @@ class FluidSolver:
             "forcing_c": c,
             "power_in": 2.0 * c * e_low,
             "e_mean": float(e[0, 0, 0]),
-            "mean_velocity": u_hat[:, 0, 0, 0].real.astype(np.float64).copy(),
+            "mean_velocity": self.to_host(state.u_hat[:, 0, 0, 0]).real.astype(np.float64).copy(),
             "t": float(state.t),
             "step": int(state.step),
         })
