@@ -108,3 +108,28 @@ def on_simulator():
     from numba import config
 
     return bool(config.ENABLE_CUDASIM)
+
+
+#: Prepended to a PTX check: device functions that a kernel calls are compiled for the current
+#: device's compute capability, and there is no device here, so name the H100's (9.0).
+PTX_PRELUDE = """
+from types import SimpleNamespace
+from numba.cuda import dispatcher
+dispatcher.get_current_device = lambda: SimpleNamespace(compute_capability=(9, 0))
+"""
+
+
+def compile_for_device(script: str) -> str:
+    """Run ``script`` (it calls ``numba.cuda.compile_ptx`` on kernels, cc=(9, 0)) in a process
+    without the CUDA simulator; fails the test on an error, returns its output. Compiling to PTX
+    types and lowers a kernel for the real target, which needs numba-cuda's NVVM and NVRTC but
+    no GPU, and catches what the simulator (which runs kernels as Python) would not."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
+    done = subprocess.run([sys.executable, "-c", PTX_PRELUDE + script], env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout

@@ -21,6 +21,6 @@ if compgen -G ".whl/*.whl" >/dev/null; then
         && export PYTHONPATH="$PYTHONPATH:/tmp/site" || exit 1
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1 | tee "$out/nvidia-smi.txt"
-NUMBA_ENABLE_CUDASIM=0 timeout 240 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_fluid.py tests/unit/test_cuda_particles.py \
+NUMBA_ENABLE_CUDASIM=0 timeout 240 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_*.py \
     2>&1 | tee "$out/cuda_tests.log"
 NUMBA_ENABLE_CUDASIM=0 timeout 300 python3 benchmarks/gpu/measure.py "$out/gpu.json" 2>&1 | tee "$out/measure.log"

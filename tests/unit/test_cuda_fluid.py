@@ -193,11 +193,6 @@ def test_kernels_compile_for_a_device():
     """The simulator runs the kernels as Python; this types and compiles each one, with the
     argument types the solver passes, to PTX for compute capability 9.0 (H100), which needs
     numba-cuda's NVVM and NVRTC but no GPU."""
-    import os
-    import subprocess
-    import sys
+    from conftest import compile_for_device
 
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
-    done = subprocess.run([sys.executable, "-c", PTX_CHECK], env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert "compiled 5 kernels x 2 dtypes" in done.stdout
+    assert "compiled 5 kernels x 2 dtypes" in compile_for_device(PTX_CHECK)

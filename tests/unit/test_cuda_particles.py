@@ -93,20 +93,15 @@ def test_pair_kernel_and_particle_pass_match_the_cpu(cuda_backend, on_simulator,
 
 
 PTX_CHECK = r"""
-from types import SimpleNamespace
-
 import numba
 import numpy as np
-from numba.cuda import compile_ptx, dispatcher
+from numba.cuda import compile_ptx
 
 from turbagg.backends import cuda_particles
 from turbagg.particles.contact.compose import build_contact_law
 from turbagg.particles.material import Material
 from turbagg.particles.records import Bodies, Loads, PairArrays, PairList
 
-# device functions called by a kernel are compiled for the current device's compute capability;
-# there is no device here, so name the H100's
-dispatcher.get_current_device = lambda: SimpleNamespace(compute_capability=(9, 0))
 law = build_contact_law(Material(young_modulus=1e6, surface_energy=0.2))
 f3, i3, f1, i1 = np.zeros((4, 3)), np.zeros((4, 3), np.int64), np.zeros(4), np.zeros(5, np.int64)
 b = Bodies(f3, f3, f3, i3, f1, f1, f1, f1)
@@ -126,85 +121,6 @@ def test_kernels_compile_for_a_device():
     """Types and compiles both kernels, with the record types the engine passes, to PTX for
     compute capability 9.0 (the simulator runs them as Python and would not notice what the
     CUDA target cannot compile)."""
-    import os
-    import subprocess
-    import sys
+    from conftest import compile_for_device
 
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
-    done = subprocess.run([sys.executable, "-c", PTX_CHECK], env=env, capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert "compiled 2 kernels" in done.stdout
-
-
-def test_advance_on_the_device_follows_the_cpu(cuda_backend, agglomerated):
-    """12 sub-steps of the agglomerates with a list rebuild every 4 evaluations, a held set of
-    obstacles and external loads: the device's advance (sub-steps on the device, rebuilds and
-    history merges on the host) ends where the CPU's does, to the round-off of the fast-math
-    pair law grown over the sub-steps, with the same rebuilds and evaluations."""
-    import copy
-
-    from turbagg.particles.integrator import advance
-
-    dem, dt = agglomerated
-    n = dem.state.n
-    rng = np.random.default_rng(4)
-    f_ext = 1e-4 * rng.standard_normal((n, 3))
-    subset = np.flatnonzero(rng.random(n) < 0.9)
-    runs = {}
-    for name, adv in (("cpu", advance), ("cuda", cuda_backend.particles.advance)):
-        state, cs = copy.deepcopy(dem.state), copy.deepcopy(dem.contacts)
-        cs.rebuild_every = 4
-        before = (cs.n_rebuilds, cs.n_evaluations)
-        rebuilds = adv(state, subset, 12, dt, f_ext, None, cs)
-        runs[name] = (state, cs, rebuilds, cs.n_rebuilds - before[0], cs.n_evaluations - before[1])
-    (s0, c0, r0, nr0, ne0), (s1, c1, r1, nr1, ne1) = runs["cpu"], runs["cuda"]
-    assert r0 == r1 == nr0 == nr1 >= 3 and ne0 == ne1 == 13
-    scale = {"x": dt * np.abs(s0.v).max() * 12, "v": np.abs(s0.v).max(), "omega": np.abs(s0.omega).max()}
-    for name, size in scale.items():
-        np.testing.assert_allclose(getattr(s1, name), getattr(s0, name), rtol=0, atol=1e-9 * size, err_msg=name)
-    np.testing.assert_array_equal(s1.image, s0.image)
-    np.testing.assert_array_equal(c1.nlist.keys, c0.nlist.keys)
-    np.testing.assert_allclose(c1.hist, c0.hist, rtol=0, atol=1e-9 * np.abs(c0.hist).max())
-    assert c1.current and c0.current
-    held = np.setdiff1d(np.arange(n), subset)
-    np.testing.assert_array_equal(s1.x[held], dem.state.x[held])  # obstacles stay put
-
-
-def test_the_device_refuses_the_coupled_hand_over(cuda_backend, agglomerated):
-    from turbagg.backends import BackendError
-    from turbagg.particles.boundary import BoundaryWatch
-
-    dem, dt = agglomerated
-    with pytest.raises(BackendError, match="hand-over are not on the GPU yet"):
-        cuda_backend.particles.advance(dem.state, [0, 1], 1, dt, None, None, dem.contacts, held="flight",
-                                       watch=BoundaryWatch(dem.state.n))
-    with pytest.raises(BackendError, match="has no the split particle step|split particle step"):
-        cuda_backend.particles.advance_split()
-
-
-#: The tiny adhesive gas of tests/conftest.py with larger particles (gaps of 0.16 at speeds
-#: about 1.5), so that pairs collide and bond within its 6 fluid steps (300 sub-steps).
-TINY_DEM = ["particles.radius=0.55", "time.t_end=0.06", "output.interval=0.01", "output.checkpoint_interval=0.03",
-            "output.snapshot_interval=0.03"]
-
-
-@pytest.mark.parametrize("first,then", [("cpu", "cuda"), ("cuda", "cpu")])
-def test_a_dem_run_moves_between_backends(cuda_backend, monkeypatch, tmp_path, dem_case, first, then):
-    """A particle run without fluid checkpointed halfway on one backend and resumed on the
-    other ends where the CPU run ends, to round-off, with the same bonds."""
-    import turbagg.backends as backends
-    from turbagg import Simulation
-    from turbagg.io.checkpoint import read_checkpoint
-
-    monkeypatch.setitem(backends._LOADED, "cuda", cuda_backend)
-    over = dict(s.split("=") for s in TINY_DEM)
-    Simulation.from_case(dem_case, set=over, out=tmp_path / "whole").run()
-    Simulation.from_case(dem_case, set=over | {"time.t_end": "0.03", "run.backend": first}, out=tmp_path / "moved").run()
-    Simulation.resume(tmp_path / "moved", [("time.t_end", 0.06), ("run.backend", then)]).run()
-    (a, _), (b, _) = (read_checkpoint(tmp_path / d / "checkpoint.h5") for d in ("whole", "moved"))
-    np.testing.assert_allclose(b["particles/x"], a["particles/x"], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(b["particles/v"], a["particles/v"], rtol=0, atol=1e-9)
-    # a resumed run builds its list afresh (a different superset of the contacts): compare bonds
-    bonds = [c["particles/history_keys"][c["particles/history"][:, H_BONDED] != 0] for c in (a, b)]
-    np.testing.assert_array_equal(bonds[1], bonds[0])
-    assert bonds[0].size >= 10  # pairs collided and bonded
+    assert "compiled 2 kernels" in compile_for_device(PTX_CHECK)

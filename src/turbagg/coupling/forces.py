@@ -98,67 +98,70 @@ def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
+@njit(cache=True, inline="always")
+def fluid_load(slip, vorticity, omega, d, phi, model):
+    """F_F and M_F on one particle (module docstring), as (f_x, f_y, f_z, m_x, m_y, m_z):
+    ``slip`` s = u - v, ``vorticity`` and the particle's rotation rate ``omega`` (3-tuples at its
+    centre), diameter ``d``, local volume fraction ``phi`` and the ``model`` tuple of
+    :meth:`FluidForceParams.model` (mu, rho_f and the switches drag, crowding, torque, saffman,
+    magnus). The point function every lowering of :func:`fluid_forces_kernel` calls."""
+    mu, rho_f, drag, crowding, torque, saffman, magnus = model
+    sx, sy, sz = slip
+    wx, wy, wz = vorticity
+    rx = omega[0] - 0.5 * wx
+    ry = omega[1] - 0.5 * wy
+    rz = omega[2] - 0.5 * wz
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    if drag:
+        f = 1.0
+        if crowding:
+            re_p = math.sqrt(sx * sx + sy * sy + sz * sz) * d / (mu / rho_f)
+            f = crowding_factor(phi, re_p)
+        cd = 3.0 * math.pi * mu * d * f
+        fx += cd * sx
+        fy += cd * sy
+        fz += cd * sz
+    if saffman:
+        wmag = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if wmag > 0.0:
+            cs = SAFFMAN_COEFF * math.sqrt(mu * rho_f) * d * d / math.sqrt(wmag)
+            qx, qy, qz = _cross(sx, sy, sz, wx, wy, wz)
+            fx += cs * qx
+            fy += cs * qy
+            fz += cs * qz
+    if magnus:
+        cm = math.pi / 8.0 * rho_f * d * d * d
+        qx, qy, qz = _cross(sx, sy, sz, rx, ry, rz)
+        fx += cm * qx
+        fy += cm * qy
+        fz += cm * qz
+    if torque:
+        ct = -math.pi * mu * d * d * d
+        return fx, fy, fz, ct * rx, ct * ry, ct * rz
+    return fx, fy, fz, 0.0, 0.0, 0.0
+
+
 @njit(cache=True, parallel=True)
 def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, moment):
-    """F_F (M, 3) into ``force`` and M_F (M, 3) into ``moment`` (overwritten).
+    """F_F (M, 3) into ``force`` and M_F (M, 3) into ``moment`` (overwritten), one
+    :func:`fluid_load` per particle.
 
     u, vorticity, v, omega (M, 3);  diameter, phi (M,);  model the tuple of
     :meth:`FluidForceParams.model`: mu, rho_f floats and the switches drag, crowding, torque,
     saffman, magnus.
     """
-    mu, rho_f, drag, crowding, torque, saffman, magnus = model
-    nu = mu / rho_f
-    c_drag = 3.0 * math.pi * mu
-    c_torque = -math.pi * mu
-    c_saff = SAFFMAN_COEFF * math.sqrt(mu * rho_f)
-    c_mag = math.pi / 8.0 * rho_f
     for p in prange(u.shape[0]):
-        d = diameter[p]
-        sx = u[p, 0] - v[p, 0]
-        sy = u[p, 1] - v[p, 1]
-        sz = u[p, 2] - v[p, 2]
-        wx, wy, wz = vorticity[p, 0], vorticity[p, 1], vorticity[p, 2]
-        rx = omega[p, 0] - 0.5 * wx
-        ry = omega[p, 1] - 0.5 * wy
-        rz = omega[p, 2] - 0.5 * wz
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        if drag:
-            f = 1.0
-            if crowding:
-                re_p = math.sqrt(sx * sx + sy * sy + sz * sz) * d / nu
-                f = crowding_factor(phi[p], re_p)
-            cd = c_drag * d * f
-            fx += cd * sx
-            fy += cd * sy
-            fz += cd * sz
-        if saffman:
-            wmag = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if wmag > 0.0:
-                cs = c_saff * d * d / math.sqrt(wmag)
-                qx, qy, qz = _cross(sx, sy, sz, wx, wy, wz)
-                fx += cs * qx
-                fy += cs * qy
-                fz += cs * qz
-        if magnus:
-            cm = c_mag * d * d * d
-            qx, qy, qz = _cross(sx, sy, sz, rx, ry, rz)
-            fx += cm * qx
-            fy += cm * qy
-            fz += cm * qz
-        force[p, 0] = fx
-        force[p, 1] = fy
-        force[p, 2] = fz
-        if torque:
-            ct = c_torque * d * d * d
-            moment[p, 0] = ct * rx
-            moment[p, 1] = ct * ry
-            moment[p, 2] = ct * rz
-        else:
-            moment[p, 0] = 0.0
-            moment[p, 1] = 0.0
-            moment[p, 2] = 0.0
+        f0, f1, f2, m0, m1, m2 = fluid_load((u[p, 0] - v[p, 0], u[p, 1] - v[p, 1], u[p, 2] - v[p, 2]),
+                                            (vorticity[p, 0], vorticity[p, 1], vorticity[p, 2]),
+                                            (omega[p, 0], omega[p, 1], omega[p, 2]), diameter[p], phi[p], model)
+        force[p, 0] = f0
+        force[p, 1] = f1
+        force[p, 2] = f2
+        moment[p, 0] = m0
+        moment[p, 1] = m1
+        moment[p, 2] = m2
 
 
 def _vec(a, m, name):
