@@ -1,10 +1,60 @@
-"""The CUDA lowering of the fluid force and torque against the CPU kernel, every model
-switch, including particles in still fluid (zero vorticity: no Saffman force) and without slip
-(Re_p = 0)."""
+"""The CUDA lowering of the coupling's per-particle kernels against the CPU ones: the stencil
+location and weights of every interpolation and spreading stencil, the interpolation sums, and
+the fluid force and torque with every model switch (including particles in still fluid, zero
+vorticity, and without slip, Re_p = 0). The arithmetic is the same, so in the simulator the
+results are the same bits (round-off on a device)."""
 import numpy as np
 import pytest
 
 from turbagg.coupling.forces import FluidForceParams, fluid_forces_kernel
+
+N = 16
+
+
+def _points(m, rng):
+    x = rng.random((m, 3)) * 2 * np.pi
+    x[:4] = [[0.0, 0.0, 0.0], [2 * np.pi - 1e-12, 0.5, 1.0], [np.pi, np.pi, np.pi], [1e-300, 3.0, 6.0]]  # edges
+    return x
+
+
+def _same(got, want, on_simulator):
+    if on_simulator:
+        np.testing.assert_array_equal(got, want)
+    else:
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * max(np.abs(want).max(), 1.0))
+
+
+@pytest.mark.parametrize("name", ["trilinear", "lagrange4", "roma", "uniform"])
+def test_locate_and_gather_match_the_cpu(cuda_backend, on_simulator, name):
+    from turbagg.backends import cuda_coupling
+    from turbagg.coupling import kernels
+    from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES
+    from turbagg.coupling.spreading import SPREADING_KERNELS
+    from turbagg.coupling.stencil import locate
+
+    stencil = {**INTERPOLATION_SCHEMES, **SPREADING_KERNELS}[name]
+    rng = np.random.default_rng(1)
+    x = _points(200, rng)
+    base, w = locate(x, N, stencil)
+    dev, host = cuda_backend.to_device, cuda_backend.to_host
+    base_d, w_d = dev(np.full_like(base, -1)), dev(np.full_like(w, np.nan))
+    cuda_coupling.locate(dev(x), N, stencil, base_d, w_d)
+    np.testing.assert_array_equal(host(base_d), base)
+    _same(host(w_d), w, on_simulator)
+    if stencil.order is None:
+        return  # a spreading stencil: its scatter is not on the GPU yet
+    fields = rng.standard_normal((6, N, N, N))
+    order = np.arange(len(x))
+    out, out6 = np.empty((len(x), 6)), np.empty((len(x), 6))
+    kernels.gather(fields, base, w, order, out)
+    nm = np.ascontiguousarray(np.moveaxis(fields, 0, 3))
+    kernels.gather6_node_major(nm, base, w, order, out6)
+    got, got6 = dev(np.full_like(out, np.nan)), dev(np.full_like(out, np.nan))
+    cuda_coupling.gather(dev(fields), dev(base), dev(w), got)
+    cuda_coupling.gather6_node_major(dev(nm), dev(base), dev(w), got6)
+    _same(host(got), out, on_simulator)
+    _same(host(got6), out6, on_simulator)
+
 
 SWITCHES = [{}, {"crowding": False}, {"saffman": False, "magnus": False}, {"torque": False}, {"drag": False}]
 
@@ -38,10 +88,20 @@ from numba.cuda import compile_ptx
 from turbagg.backends import cuda_coupling
 from turbagg.coupling.forces import FluidForceParams
 
+from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES
+from turbagg.coupling.spreading import SPREADING_KERNELS
+
+t = numba.typeof
 a3, a1 = np.zeros((4, 3)), np.zeros(4)
 args = (a3, a3, a3, a3, a1, a1, FluidForceParams(mu=0.001).model(), a3, a3)
-compile_ptx(cuda_coupling.KERNELS["fluid_forces"], tuple(numba.typeof(a) for a in args), cc=(9, 0))
-print("compiled")
+compile_ptx(cuda_coupling.KERNELS["fluid_forces"], tuple(map(t, args)), cc=(9, 0))
+base, w, out = np.zeros((4, 3), np.int64), np.zeros((4, 3, 2)), np.zeros((4, 6))
+compile_ptx(cuda_coupling.KERNELS["gather"], tuple(map(t, (np.zeros((6, 8, 8, 8)), base, w, out))), cc=(9, 0))
+compile_ptx(cuda_coupling.KERNELS["gather6_node_major"], tuple(map(t, (np.zeros((8, 8, 8, 6)), base, w, out))), cc=(9, 0))
+for s in (*INTERPOLATION_SCHEMES.values(), *SPREADING_KERNELS.values()):
+    k = cuda_coupling._locate_body(s.weights, s.shift, s.half)
+    compile_ptx(k, tuple(map(t, (a3, 16, base, np.zeros((4, 3, s.width))))), cc=(9, 0))
+print("compiled 7 kernels")
 """
 
 
@@ -49,4 +109,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles the kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled" in compile_for_device(PTX_CHECK)
+    assert "compiled 7 kernels" in compile_for_device(PTX_CHECK)

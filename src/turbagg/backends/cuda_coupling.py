@@ -1,21 +1,42 @@
-"""The CUDA lowering of the coupling's per-particle physics, the first piece of the coupled
-step on the GPU: the fluid force and torque (:func:`turbagg.coupling.forces.fluid_load`, eqs.
-6-8 with Saffman and Magnus lift), one thread per particle.
+"""The CUDA lowering of the coupling's per-particle work, the first pieces of the coupled step
+on the GPU, one thread per particle:
+
+* :func:`locate`: the stencil's base nodes and 1-D weights (the point functions of
+  :mod:`turbagg.coupling.stencil`: :func:`~turbagg.coupling.stencil.locate_axis` and the
+  stencil's ``weights``), for the interpolation and the spreading stencils alike;
+* :func:`gather`, :func:`gather6_node_major`: the interpolation sums
+  (:func:`turbagg.coupling.kernels.gather_one`, :func:`~turbagg.coupling.kernels.gather6_one`),
+  the same terms in the same order as on the CPU (no visiting order is needed on the GPU);
+* :func:`fluid_forces_kernel`: the fluid force and torque
+  (:func:`turbagg.coupling.forces.fluid_load`, eqs. 6-8 with Saffman and Magnus lift).
 
 Not yet here (the next step of the GPU work, so the cuda entry still refuses a coupled run):
-interpolation of the fluid fields to the particles, the local volume fraction, the
-multiple-time-step selection and hand-over, and the spreading of the reaction onto the grid.
+the local volume fraction, the multiple-time-step selection and hand-over, the spreading of the
+reaction onto the grid, and the stepper that calls them.
 """
 from __future__ import annotations
 
-from numba import cuda
+from numba import config, cuda
 
 from turbagg.coupling.forces import fluid_load
+from turbagg.coupling.kernels import gather6_one, gather_one
+from turbagg.coupling.stencil import locate_axis
+from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["fluid_forces_kernel", "THREADS"]
+__all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "THREADS"]
 
 #: Threads per block.
 THREADS = 128
+
+
+def _device(fn):
+    """A point function that takes arrays, for a kernel: the ``njit`` function itself on a
+    device (numba-cuda compiles it for the device), its Python function in numba's CUDA
+    simulator, which hands a kernel its own array wrappers that compiled CPU code cannot take."""
+    return fn.py_func if config.ENABLE_CUDASIM else fn
+
+
+_gather_one, _gather6_one = _device(gather_one), _device(gather6_one)
 
 
 def _fluid_forces(u, vorticity, v, omega, diameter, phi, model, force, moment):
@@ -33,12 +54,62 @@ def _fluid_forces(u, vorticity, v, omega, diameter, phi, model, force, moment):
     moment[p, 2] = m2
 
 
+def _locate_body(weights, shift, half):
+    def kernel(x, n, base, w):
+        p = cuda.grid(1)
+        if p >= x.shape[0]:
+            return
+        inv_dx = n / BOX_LENGTH
+        for d in range(3):
+            b, t = locate_axis(x[p, d], inv_dx, n, shift, half)
+            base[p, d] = b
+            weights(t, w, p, d)
+
+    weights = _device(weights)
+    return kernel
+
+
+def _gather(fields, base, w, out):
+    p = cuda.grid(1)
+    if p < base.shape[0]:
+        _gather_one(fields, base, w, p, out)
+
+
+def _gather6(fields_nm, base, w, out):
+    p = cuda.grid(1)
+    if p < base.shape[0]:
+        _gather6_one(fields_nm, base, w, p, out)
+
+
 #: The Python functions of the kernels (the tests compile each to PTX).
-KERNELS = {"fluid_forces": _fluid_forces}
-_FLUID_FORCES = cuda.jit(_fluid_forces)
+KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6}
+_FLUID_FORCES, _GATHER, _GATHER6 = (cuda.jit(KERNELS[k]) for k in ("fluid_forces", "gather", "gather6_node_major"))
+_LOCATE: dict = {}
+
+
+def _blocks(m: int) -> int:
+    return max(1, -(-m // THREADS))
+
+
+def locate(x, n, stencil, base, w):
+    """Fill ``base`` (M, 3) int64 and ``w`` (M, 3, P) of the points ``x`` (M, 3) for the
+    :class:`~turbagg.coupling.stencil.Stencil` ``stencil`` on the n³ grid (device arrays; see
+    :func:`turbagg.coupling.stencil.locate`)."""
+    if stencil.name not in _LOCATE:
+        _LOCATE[stencil.name] = cuda.jit(_locate_body(stencil.weights, stencil.shift, stencil.half))
+    _LOCATE[stencil.name][_blocks(x.shape[0]), THREADS](x, n, base, w)
+
+
+def gather(fields, base, w, out):
+    """See :func:`turbagg.coupling.kernels.gather` (device arrays; no visiting order)."""
+    _GATHER[_blocks(base.shape[0]), THREADS](fields, base, w, out)
+
+
+def gather6_node_major(fields_nm, base, w, out):
+    """See :func:`turbagg.coupling.kernels.gather6_node_major` (device arrays)."""
+    _GATHER6[_blocks(base.shape[0]), THREADS](fields_nm, base, w, out)
 
 
 def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, moment):
     """See :func:`turbagg.coupling.forces.fluid_forces_kernel` (device arrays)."""
-    _FLUID_FORCES[max(1, -(-u.shape[0] // THREADS)), THREADS](u, vorticity, v, omega, diameter, phi, model, force,
-                                                              moment)
+    _FLUID_FORCES[_blocks(u.shape[0]), THREADS](u, vorticity, v, omega, diameter, phi, model, force, moment)

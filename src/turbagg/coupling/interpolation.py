@@ -36,15 +36,15 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from . import kernels
-from .stencil import Stencil, locate, locate_lagrange4, locate_linear
+from .stencil import Stencil, locate, locate_lagrange4, locate_linear, w_lagrange4, w_linear
 
 INTERPOLATION_SCHEMES: dict[str, Stencil] = {
     "trilinear": Stencil("trilinear", 2, 0.0, order=2, moments=1,
                          summary="tensor-product linear, 8 nodes, 2nd order",
-                         kernel=locate_linear),
+                         kernel=locate_linear, weights=w_linear),
     "lagrange4": Stencil("lagrange4", 4, 0.0, order=4, moments=3,
                          summary="tensor-product 4-point Lagrange (cubic), 64 nodes, 4th order",
-                         kernel=locate_lagrange4),
+                         kernel=locate_lagrange4, weights=w_lagrange4),
 }
 
 Backward = Callable[[np.ndarray], np.ndarray]

@@ -50,6 +50,34 @@ def column_order(base, n, n_slabs, slab_width):
     return order, slab_start
 
 
+@njit(cache=True, inline="always")
+def gather_one(fields, base, w, p, out):
+    """out[p, c] = sum_{a,b,g} ((w[p,0,a] w[p,1,b]) w[p,2,g]) fields[c, node(a,b,g)] for one
+    particle p (the body of :func:`gather` on every backend)."""
+    nc, n0, n1, n2 = fields.shape
+    width = w.shape[2]
+    bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
+    for c in range(nc):
+        out[p, c] = 0.0
+    for a in range(width):
+        ix = bx + a
+        if ix >= n0:
+            ix -= n0
+        wa = w[p, 0, a]
+        for b in range(width):
+            iy = by + b
+            if iy >= n1:
+                iy -= n1
+            wab = wa * w[p, 1, b]
+            for g in range(width):
+                iz = bz + g
+                if iz >= n2:
+                    iz -= n2
+                wt = wab * w[p, 2, g]
+                for c in range(nc):
+                    out[p, c] += wt * fields[c, ix, iy, iz]
+
+
 @njit(cache=True, parallel=True)
 def gather(fields, base, w, order, out):
     """out[p, c] = sum_{a,b,g} ((w[p,0,a] w[p,1,b]) w[p,2,g]) fields[c, node(a,b,g)].
@@ -58,31 +86,44 @@ def gather(fields, base, w, order, out):
     order (M,) a permutation of the particles (visiting order only; results do not depend
     on it).  Parallel over particles: each iteration reads the grid and writes its own row.
     """
-    nc, n0, n1, n2 = fields.shape
-    m = base.shape[0]
+    for q in prange(base.shape[0]):
+        gather_one(fields, base, w, order[q], out)
+
+
+@njit(cache=True, inline="always")
+def gather6_one(fields_nm, base, w, p, out):
+    """:func:`gather_one` for 6 node-major fields (the body of :func:`gather6_node_major`)."""
+    n0, n1, n2 = fields_nm.shape[0], fields_nm.shape[1], fields_nm.shape[2]
     width = w.shape[2]
-    for q in prange(m):
-        p = order[q]
-        bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
-        for c in range(nc):
-            out[p, c] = 0.0
-        for a in range(width):
-            ix = bx + a
-            if ix >= n0:
-                ix -= n0
-            wa = w[p, 0, a]
-            for b in range(width):
-                iy = by + b
-                if iy >= n1:
-                    iy -= n1
-                wab = wa * w[p, 1, b]
-                for g in range(width):
-                    iz = bz + g
-                    if iz >= n2:
-                        iz -= n2
-                    wt = wab * w[p, 2, g]
-                    for c in range(nc):
-                        out[p, c] += wt * fields[c, ix, iy, iz]
+    bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
+    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+    for a in range(width):
+        ix = bx + a
+        if ix >= n0:
+            ix -= n0
+        wa = w[p, 0, a]
+        for b in range(width):
+            iy = by + b
+            if iy >= n1:
+                iy -= n1
+            wab = wa * w[p, 1, b]
+            for g in range(width):
+                iz = bz + g
+                if iz >= n2:
+                    iz -= n2
+                wt = wab * w[p, 2, g]
+                s0 += wt * fields_nm[ix, iy, iz, 0]
+                s1 += wt * fields_nm[ix, iy, iz, 1]
+                s2 += wt * fields_nm[ix, iy, iz, 2]
+                s3 += wt * fields_nm[ix, iy, iz, 3]
+                s4 += wt * fields_nm[ix, iy, iz, 4]
+                s5 += wt * fields_nm[ix, iy, iz, 5]
+    out[p, 0] = s0
+    out[p, 1] = s1
+    out[p, 2] = s2
+    out[p, 3] = s3
+    out[p, 4] = s4
+    out[p, 5] = s5
 
 
 @njit(cache=True, parallel=True)
@@ -91,40 +132,8 @@ def gather6_node_major(fields_nm, base, w, order, out):
     C-contiguous (the stepper's ``[u; omega]``): the same terms in the same order, so the same
     bits, with the six sums held in registers and the node's components read as one contiguous
     run (docs/performance.md has the measured gain over :func:`gather` on the strided view)."""
-    n0, n1, n2 = fields_nm.shape[0], fields_nm.shape[1], fields_nm.shape[2]
-    m = base.shape[0]
-    width = w.shape[2]
-    for q in prange(m):
-        p = order[q]
-        bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
-        s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-        for a in range(width):
-            ix = bx + a
-            if ix >= n0:
-                ix -= n0
-            wa = w[p, 0, a]
-            for b in range(width):
-                iy = by + b
-                if iy >= n1:
-                    iy -= n1
-                wab = wa * w[p, 1, b]
-                for g in range(width):
-                    iz = bz + g
-                    if iz >= n2:
-                        iz -= n2
-                    wt = wab * w[p, 2, g]
-                    s0 += wt * fields_nm[ix, iy, iz, 0]
-                    s1 += wt * fields_nm[ix, iy, iz, 1]
-                    s2 += wt * fields_nm[ix, iy, iz, 2]
-                    s3 += wt * fields_nm[ix, iy, iz, 3]
-                    s4 += wt * fields_nm[ix, iy, iz, 4]
-                    s5 += wt * fields_nm[ix, iy, iz, 5]
-        out[p, 0] = s0
-        out[p, 1] = s1
-        out[p, 2] = s2
-        out[p, 3] = s3
-        out[p, 4] = s4
-        out[p, 5] = s5
+    for q in prange(base.shape[0]):
+        gather6_one(fields_nm, base, w, order[q], out)
 
 
 @njit(cache=True, parallel=True)

@@ -40,15 +40,15 @@ import numpy as np
 from . import kernels
 from turbagg.fluid.grid import BOX_LENGTH
 
-from .stencil import Stencil, check_positions, locate, locate_roma3, locate_uniform3
+from .stencil import Stencil, check_positions, locate, locate_roma3, locate_uniform3, w_roma3, w_uniform3
 
 SPREADING_KERNELS: dict[str, Stencil] = {
     "roma": Stencil("roma", 3, 0.5, order=None, moments=1,
                     summary="Roma-Peskin 3-point, 27 nodes; conserves force and first moment",
-                    kernel=locate_roma3),
+                    kernel=locate_roma3, weights=w_roma3),
     "uniform": Stencil("uniform", 3, 0.5, order=None, moments=0,
                        summary="paper's uniform 27-node weights; conserves force only",
-                       kernel=locate_uniform3),
+                       kernel=locate_uniform3, weights=w_uniform3),
 }
 
 

@@ -46,6 +46,8 @@ class Stencil:
         for q = 0 .. moments (0: force only; 1: force and first moment, hence torque).
     summary : one line for docs and listings.
     kernel : numba ``(x, n, base, w) -> None`` filling base (M, 3) and w (M, 3, P).
+    weights : the 1-D weight point function ``(t, w, p, d)`` the kernel calls (``w_*`` below),
+        from which another backend builds its own locate kernel.
     """
 
     name: str
@@ -55,6 +57,7 @@ class Stencil:
     moments: int
     summary: str
     kernel: Callable = None
+    weights: Callable = None
 
     @property
     def half(self) -> int:
@@ -89,7 +92,9 @@ def locate(x: np.ndarray, n: int, stencil: Stencil) -> tuple[np.ndarray, np.ndar
 
 # --- shared per-axis location -------------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _axis(xv, inv_dx, n, shift, half):
+def locate_axis(xv, inv_dx, n, shift, half):
+    """Base node (in [0, n)) and offset t of coordinate ``xv`` along one axis: i_c =
+    floor(xv/dx + shift), t = xv/dx - i_c, base = (i_c - half) mod n."""
     s = xv * inv_dx
     i_c = math.floor(s + shift)
     t = s - i_c
@@ -99,14 +104,14 @@ def _axis(xv, inv_dx, n, shift, half):
 
 # --- 1-D point weights (numba) -------------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _w_linear(t, w, p, d):
+def w_linear(t, w, p, d):
     """Linear (hat) weights on nodes {0, 1}, t in [0, 1): (1 - t, t)."""
     w[p, d, 0] = 1.0 - t
     w[p, d, 1] = t
 
 
 @njit(cache=True, inline="always")
-def _w_lagrange4(t, w, p, d):
+def w_lagrange4(t, w, p, d):
     """Cubic Lagrange basis L_a(t) = prod_{b!=a} (t - xi_b)/(xi_a - xi_b), xi = -1, 0, 1, 2."""
     tm1 = t - 1.0
     tm2 = t - 2.0
@@ -132,7 +137,7 @@ def roma_phi(r):
 
 
 @njit(cache=True, inline="always")
-def _w_roma3(t, w, p, d):
+def w_roma3(t, w, p, d):
     """phi(xi_a - t) on xi = -1, 0, 1 around the nearest node, t in [-1/2, 1/2)."""
     w[p, d, 0] = roma_phi(-1.0 - t)
     w[p, d, 1] = roma_phi(-t)
@@ -140,7 +145,7 @@ def _w_roma3(t, w, p, d):
 
 
 @njit(cache=True, inline="always")
-def _w_uniform3(t, w, p, d):
+def w_uniform3(t, w, p, d):
     """1/3 on xi = -1, 0, 1 around the nearest node (1/27 per node in 3-D)."""
     w[p, d, 0] = 1.0 / 3.0
     w[p, d, 1] = 1.0 / 3.0
@@ -153,9 +158,9 @@ def locate_linear(x, n, base, w):
     inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
-            b, t = _axis(x[p, d], inv_dx, n, 0.0, 0)
+            b, t = locate_axis(x[p, d], inv_dx, n, 0.0, 0)
             base[p, d] = b
-            _w_linear(t, w, p, d)
+            w_linear(t, w, p, d)
 
 
 @njit(cache=True, parallel=True)
@@ -163,9 +168,9 @@ def locate_lagrange4(x, n, base, w):
     inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
-            b, t = _axis(x[p, d], inv_dx, n, 0.0, 1)
+            b, t = locate_axis(x[p, d], inv_dx, n, 0.0, 1)
             base[p, d] = b
-            _w_lagrange4(t, w, p, d)
+            w_lagrange4(t, w, p, d)
 
 
 @njit(cache=True, parallel=True)
@@ -173,9 +178,9 @@ def locate_roma3(x, n, base, w):
     inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
-            b, t = _axis(x[p, d], inv_dx, n, 0.5, 1)
+            b, t = locate_axis(x[p, d], inv_dx, n, 0.5, 1)
             base[p, d] = b
-            _w_roma3(t, w, p, d)
+            w_roma3(t, w, p, d)
 
 
 @njit(cache=True, parallel=True)
@@ -183,6 +188,6 @@ def locate_uniform3(x, n, base, w):
     inv_dx = n / BOX_LENGTH
     for p in prange(x.shape[0]):
         for d in range(3):
-            b, t = _axis(x[p, d], inv_dx, n, 0.5, 1)
+            b, t = locate_axis(x[p, d], inv_dx, n, 0.5, 1)
             base[p, d] = b
-            _w_uniform3(t, w, p, d)
+            w_uniform3(t, w, p, d)
