@@ -80,6 +80,31 @@ def test_fluid_forces_match_the_cpu(cuda_backend, on_simulator, switches):
     assert np.abs(f_cpu).max() > 0
 
 
+def test_substep_selection_matches_the_cpu(cuda_backend):
+    """Random listed pairs, some close, some bonded, some already overlapping: the same mask
+    and the same counts of active pairs and late contacts (exact integer sums)."""
+    from turbagg.backends import cuda_coupling
+    from turbagg.coupling import mts
+
+    rng = np.random.default_rng(3)
+    m, p, box = 400, 1500, 2 * np.pi
+    x = rng.uniform(0, box, (m, 3))
+    v, a = rng.normal(0, 1, (m, 3)), rng.normal(0, 50, (m, 3))
+    radius = rng.uniform(0.01, 0.03, m)
+    pi = rng.integers(0, m, p)
+    pj = (pi + rng.integers(1, m, p)) % m
+    x[pj[:300]] = x[pi[:300]] + rng.normal(0, 0.03, (300, 3))
+    x %= box
+    bonded = (rng.random(p) < 0.05).astype(float)
+    mask = np.empty(m, np.uint8)
+    want = mts.substep_mask(pi, pj, bonded, x, v, a, radius, box, 1e-3, 1e-4, 2.0, mask)
+    dev, host = cuda_backend.to_device, cuda_backend.to_host
+    got_mask = dev(np.full(m, 7, np.uint8))
+    got = cuda_coupling.substep_mask(*map(dev, (pi, pj, bonded, x, v, a, radius)), box, 1e-3, 1e-4, 2.0, got_mask)
+    assert got == want and 0 < want[0] < p and want[1] > 0
+    np.testing.assert_array_equal(host(got_mask), mask)
+
+
 PTX_CHECK = r"""
 import numba
 import numpy as np
@@ -101,7 +126,10 @@ compile_ptx(cuda_coupling.KERNELS["gather6_node_major"], tuple(map(t, (np.zeros(
 for s in (*INTERPOLATION_SCHEMES.values(), *SPREADING_KERNELS.values()):
     k = cuda_coupling._locate_body(s.weights, s.shift, s.half)
     compile_ptx(k, tuple(map(t, (a3, 16, base, np.zeros((4, 3, s.width))))), cc=(9, 0))
-print("compiled 7 kernels")
+i1, f1, u8 = np.zeros(4, np.int64), np.zeros(4), np.zeros(4, np.uint8)
+compile_ptx(cuda_coupling.KERNELS["substep_mask"], tuple(map(t, ((i1, i1, f1), (a3, a3, a3, f1), 1.0, 1.0, 1.0, 1.0, u8,
+                                                                 i1))), cc=(9, 0))
+print("compiled 8 kernels")
 """
 
 
@@ -109,4 +137,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles the kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled 7 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 8 kernels" in compile_for_device(PTX_CHECK)

@@ -8,22 +8,28 @@ on the GPU, one thread per particle:
   (:func:`turbagg.coupling.kernels.gather_one`, :func:`~turbagg.coupling.kernels.gather6_one`),
   the same terms in the same order as on the CPU (no visiting order is needed on the GPU);
 * :func:`fluid_forces_kernel`: the fluid force and torque
-  (:func:`turbagg.coupling.forces.fluid_load`, eqs. 6-8 with Saffman and Magnus lift).
+  (:func:`turbagg.coupling.forces.fluid_load`, eqs. 6-8 with Saffman and Magnus lift);
+* :func:`substep_mask`: the multiple-time-step selection, one thread per listed pair
+  (:func:`turbagg.coupling.mts.pair_selection`); both endpoints of an active pair write 1 to
+  the mask (equal writes, so no race matters) and the two counts are integer atomic additions
+  (exact, so the result does not depend on their order).
 
 Not yet here (the next step of the GPU work, so the cuda entry still refuses a coupled run):
-the local volume fraction, the multiple-time-step selection and hand-over, the spreading of the
-reaction onto the grid, and the stepper that calls them.
+the local volume fraction, the hand-over, the spreading of the reaction onto the grid, and the
+stepper that calls them.
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import config, cuda
 
 from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one
+from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import locate_axis
 from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "THREADS"]
+__all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask", "THREADS"]
 
 #: Threads per block.
 THREADS = 128
@@ -81,9 +87,27 @@ def _gather6(fields_nm, base, w, out):
         _gather6_one(fields_nm, base, w, p, out)
 
 
+def _substep_mask(pairs, motion, box, dt_p, delta_sep, safety, mask, counts):
+    pi, pj, bonded = pairs
+    x, v, accel, radius = motion
+    k = cuda.grid(1)
+    if k >= pi.shape[0]:
+        return
+    i = pi[k]
+    j = pj[k]
+    active, late = pair_selection(i, j, bonded[k], x, v, accel, radius, box, dt_p, delta_sep, safety)
+    if late:
+        cuda.atomic.add(counts, 1, 1)
+    if active:
+        mask[i] = 1
+        mask[j] = 1
+        cuda.atomic.add(counts, 0, 1)
+
+
 #: The Python functions of the kernels (the tests compile each to PTX).
-KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6}
-_FLUID_FORCES, _GATHER, _GATHER6 = (cuda.jit(KERNELS[k]) for k in ("fluid_forces", "gather", "gather6_node_major"))
+KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6,
+           "substep_mask": _substep_mask}
+_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK = (cuda.jit(KERNELS[k]) for k in KERNELS)
 _LOCATE: dict = {}
 
 
@@ -113,3 +137,17 @@ def gather6_node_major(fields_nm, base, w, out):
 def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, moment):
     """See :func:`turbagg.coupling.forces.fluid_forces_kernel` (device arrays)."""
     _FLUID_FORCES[_blocks(u.shape[0]), THREADS](u, vorticity, v, omega, diameter, phi, model, force, moment)
+
+
+def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety, mask):
+    """See :func:`turbagg.coupling.mts.substep_mask` (device arrays; ``mask`` overwritten);
+    returns (active pairs, late contacts), read back from the device. The arrays travel to the
+    kernel in two tuples (the pairs and the particles' motion), which keeps its argument list
+    short and leaves them NumPy arrays in the simulator, where the point function's compiled
+    helpers take them."""
+    mask[...] = 0
+    counts = cuda.to_device(np.zeros(2, dtype=np.int64))
+    _SUBSTEP_MASK[_blocks(pi.shape[0]), THREADS]((pi, pj, bonded), (x, v, accel, radius), box, dt_p, delta_sep, safety,
+                                                 mask, counts)
+    n_active, n_late = counts.copy_to_host()
+    return int(n_active), int(n_late)

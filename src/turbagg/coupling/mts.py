@@ -49,6 +49,28 @@ from turbagg.particles.neighbors import separation
 
 
 # --- sub-step selection --------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def pair_selection(i, j, bonded_k, x, v, accel, radius, box, dt_p, delta_sep, safety):
+    """(active, late) of the listed pair (i, j) with history flag ``bonded_k``: active when
+    bonded or when its gap h_ij is below the margin m_ij (module docstring); late when it is
+    unbonded and already overlapping (h_ij < 0). The point function of every lowering of
+    :func:`substep_mask`."""
+    if bonded_k != 0.0:
+        return True, False
+    d0, d1, d2 = separation(x, i, x, j, box)
+    gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[i] - radius[j]
+    w0 = v[i, 0] - v[j, 0]
+    w1 = v[i, 1] - v[j, 1]
+    w2 = v[i, 2] - v[j, 2]
+    b0 = accel[i, 0] - accel[j, 0]
+    b1 = accel[i, 1] - accel[j, 1]
+    b2 = accel[i, 2] - accel[j, 2]
+    vr = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    ar = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    margin = safety * (vr + 0.5 * ar * dt_p) * dt_p + delta_sep
+    return gap < margin, gap < 0.0
+
+
 @njit(cache=True)
 def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety, mask):
     """mask[p] = 1 for the endpoints of active pairs, 0 otherwise (module docstring).
@@ -66,22 +88,9 @@ def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safe
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
-        active = bonded[k] != 0.0
-        if not active:
-            d0, d1, d2 = separation(x, i, x, j, box)
-            gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[i] - radius[j]
-            w0 = v[i, 0] - v[j, 0]
-            w1 = v[i, 1] - v[j, 1]
-            w2 = v[i, 2] - v[j, 2]
-            b0 = accel[i, 0] - accel[j, 0]
-            b1 = accel[i, 1] - accel[j, 1]
-            b2 = accel[i, 2] - accel[j, 2]
-            vr = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-            ar = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-            margin = safety * (vr + 0.5 * ar * dt_p) * dt_p + delta_sep
-            active = gap < margin
-            if gap < 0.0:
-                n_late += 1
+        active, late = pair_selection(i, j, bonded[k], x, v, accel, radius, box, dt_p, delta_sep, safety)
+        if late:
+            n_late += 1
         if active:
             mask[i] = 1
             mask[j] = 1
