@@ -105,6 +105,25 @@ def test_substep_selection_matches_the_cpu(cuda_backend):
     np.testing.assert_array_equal(host(got_mask), mask)
 
 
+def test_local_volume_fraction_matches_the_cpu(cuda_backend, on_simulator):
+    """Particles in dense clusters and a dilute rest, two radii, positions on the box faces:
+    the same phi as the CPU's cell list (the same bits in the simulator)."""
+    from turbagg.backends import cuda_coupling
+    from turbagg.coupling.volume_fraction import local_volume_fraction
+
+    rng = np.random.default_rng(5)
+    m = 600
+    x = rng.random((m, 3)) * 2 * np.pi
+    x[:300] = 1.0 + 0.15 * rng.random((300, 3))  # a dense cluster
+    x[300:310] = [0.0, 2 * np.pi - 1e-15, 3.0]  # on the faces (wrapped), coincident
+    radius = np.where(rng.random(m) < 0.5, 0.02, 0.03)
+    want = local_volume_fraction(x, radius)
+    got = cuda_backend.to_host(cuda_coupling.make_local_volume_fraction(cuda_backend.xp)(cuda_backend.to_device(x),
+                                                                                     cuda_backend.to_device(radius)))
+    assert want.max() > 0.5 and (want == 0).any()
+    _same(got, want, on_simulator)
+
+
 PTX_CHECK = r"""
 import numba
 import numpy as np
@@ -129,7 +148,10 @@ for s in (*INTERPOLATION_SCHEMES.values(), *SPREADING_KERNELS.values()):
 i1, f1, u8 = np.zeros(4, np.int64), np.zeros(4), np.zeros(4, np.uint8)
 compile_ptx(cuda_coupling.KERNELS["substep_mask"], tuple(map(t, ((i1, i1, f1), (a3, a3, a3, f1), 1.0, 1.0, 1.0, 1.0, u8,
                                                                  i1))), cc=(9, 0))
-print("compiled 8 kernels")
+compile_ptx(cuda_coupling.KERNELS["cells"], tuple(map(t, (a3, 1.0, 4, i1))), cc=(9, 0))
+compile_ptx(cuda_coupling.KERNELS["phi"], tuple(map(t, ((a3, f1, f1, i1, i1, np.zeros(65, np.int64)), 1.0, 4, f1))),
+            cc=(9, 0))
+print("compiled 10 kernels")
 """
 
 
@@ -137,4 +159,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles the kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled 8 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 10 kernels" in compile_for_device(PTX_CHECK)

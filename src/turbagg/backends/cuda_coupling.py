@@ -12,11 +12,15 @@ on the GPU, one thread per particle:
 * :func:`substep_mask`: the multiple-time-step selection, one thread per listed pair
   (:func:`turbagg.coupling.mts.pair_selection`); both endpoints of an active pair write 1 to
   the mask (equal writes, so no race matters) and the two counts are integer atomic additions
-  (exact, so the result does not depend on their order).
+  (exact, so the result does not depend on their order);
+* :func:`make_local_volume_fraction`: the local volume fraction phi: each particle's cell
+  (:func:`turbagg.coupling.volume_fraction.cell_of`), a stable sort by cell in the array
+  library (CuPy sorts integer keys with a radix sort, which is stable), and one thread per
+  particle summing its 27 cells (:func:`~turbagg.coupling.volume_fraction.phi_one`) in the
+  CPU's order: the same bits.
 
 Not yet here (the next step of the GPU work, so the cuda entry still refuses a coupled run):
-the local volume fraction, the hand-over, the spreading of the reaction onto the grid, and the
-stepper that calls them.
+the hand-over, the spreading of the reaction onto the grid, and the stepper that calls them.
 """
 from __future__ import annotations
 
@@ -27,9 +31,11 @@ from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one
 from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import locate_axis
+from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cell_of, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask", "THREADS"]
+__all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
+           "make_local_volume_fraction", "THREADS"]
 
 #: Threads per block.
 THREADS = 128
@@ -104,10 +110,24 @@ def _substep_mask(pairs, motion, box, dt_p, delta_sep, safety, mask, counts):
         cuda.atomic.add(counts, 0, 1)
 
 
+def _cells(x, box, nc, cell):
+    p = cuda.grid(1)
+    if p < x.shape[0]:
+        cell[p] = cell_of(x[p, 0], x[p, 1], x[p, 2], box, nc)
+
+
+def _phi(by_cell, box, nc, phi):
+    xs, r3, r_phi, order, cell, start = by_cell
+    qi = cuda.grid(1)
+    if qi < order.shape[0]:
+        i = order[qi]
+        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
+
+
 #: The Python functions of the kernels (the tests compile each to PTX).
 KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6,
-           "substep_mask": _substep_mask}
-_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK = (cuda.jit(KERNELS[k]) for k in KERNELS)
+           "substep_mask": _substep_mask, "cells": _cells, "phi": _phi}
+_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _CELLS, _PHI = (cuda.jit(KERNELS[k]) for k in KERNELS)
 _LOCATE: dict = {}
 
 
@@ -151,3 +171,27 @@ def substep_mask(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safe
                                                  mask, counts)
     n_active, n_late = counts.copy_to_host()
     return int(n_active), int(n_late)
+
+
+def make_local_volume_fraction(xp):
+    """:func:`turbagg.coupling.volume_fraction.local_volume_fraction` on the arrays of the
+    library ``xp`` (module docstring)."""
+
+    def local_volume_fraction(x, radius, r_phi_factor: float = R_PHI_FACTOR, box: float = BOX_LENGTH):
+        x, radius, r_phi = check_inputs(x, radius, r_phi_factor, box, xp)
+        m = x.shape[0]
+        phi = xp.zeros(m)
+        if m < 2:
+            return phi
+        nc = cells_per_side(float(r_phi.max()), m, box)
+        cell = xp.empty(m, dtype=xp.int64)
+        _CELLS[_blocks(m), THREADS](x, box, nc, cell)
+        order = xp.argsort(cell, kind="stable")
+        start = xp.zeros(nc ** 3 + 1, dtype=xp.int64)
+        start[1:] = xp.cumsum(xp.bincount(cell, minlength=nc ** 3))
+        r = radius[order]
+        by_cell = (xp.ascontiguousarray(x[order]), r * r * r, r_phi, order, cell, start)
+        _PHI[_blocks(m), THREADS](by_cell, box, nc, phi)
+        return phi
+
+    return local_volume_fraction

@@ -141,9 +141,9 @@ def local_volume_fraction(x, radius, r_phi_factor=4.0, box=BOX_LENGTH):
     ball, then each side of each pair kept by the exact minimum-image distance."""
     from scipy.spatial import cKDTree
 
-    from .volume_fraction import _check
+    from .volume_fraction import check_inputs
 
-    x, radius, r_phi = _check(x, radius, r_phi_factor, box)
+    x, radius, r_phi = check_inputs(x, radius, r_phi_factor, box)
     m = x.shape[0]
     phi = np.zeros(m)
     if m < 2:

@@ -35,11 +35,11 @@ from turbagg.particles.neighbors import wrap_cell
 R_PHI_FACTOR = 4.0  # default R_phi / r_p
 
 
-def wrap_positions(x: np.ndarray, box: float = BOX_LENGTH) -> np.ndarray:
-    """Positions wrapped into [0, box) (a copy).  ``np.mod`` alone can return ``box`` for tiny
-    negative inputs (np.mod(-1e-17, L) == L), which cKDTree(boxsize=L) rejects: such values
-    are the periodic image of 0 and are set to 0."""
-    x = np.mod(np.asarray(x, dtype=np.float64), box)
+def wrap_positions(x: np.ndarray, box: float = BOX_LENGTH, xp=np) -> np.ndarray:
+    """Positions wrapped into [0, box) (a copy, in the array library ``xp``).  ``np.mod`` alone
+    can return ``box`` for tiny negative inputs (np.mod(-1e-17, L) == L), which
+    cKDTree(boxsize=L) rejects: such values are the periodic image of 0 and are set to 0."""
+    x = xp.mod(xp.asarray(x, dtype=xp.float64), box)
     x[x >= box] = 0.0
     return x
 
@@ -52,36 +52,53 @@ def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FAC
     r_phi_factor : R_phi / r_i.   box : periodic cube side.
     The ball must be smaller than half the box (a unique minimum image): ValueError otherwise.
     """
-    x, radius, r_phi = _check(x, radius, r_phi_factor, box)
+    x, radius, r_phi = check_inputs(x, radius, r_phi_factor, box)
     m = x.shape[0]
     phi = np.zeros(m)
     if m < 2:
         return phi
-    r_max = float(r_phi.max())
-    nc = int(box // r_max)  # cells at least r_max wide
-    nc = min(nc, max(3, 2 * int(np.ceil(m ** (1.0 / 3.0)))))  # bounded memory for tiny balls
-    if nc < 3:  # the 27 neighbour cells would repeat: one cell holding everything
-        nc = 1
+    nc = cells_per_side(float(r_phi.max()), m, box)
     start, order, cell = _cell_sort(x, box, nc)
     _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi)
     return phi
 
 
-def _check(x, radius, r_phi_factor, box):
-    x = wrap_positions(x, box)
+def cells_per_side(r_max: float, m: int, box: float) -> int:
+    """Cells per side of the cell list: at least ``r_max`` wide, at most about 2 m^(1/3) per
+    side (bounded memory for tiny balls), and 1 when fewer than 3 would fit (the 27 neighbour
+    cells would repeat)."""
+    nc = int(box // r_max)
+    nc = min(nc, max(3, 2 * int(np.ceil(m ** (1.0 / 3.0)))))
+    return 1 if nc < 3 else nc
+
+
+def check_inputs(x, radius, r_phi_factor, box, xp=np):
+    """Wrapped positions (M, 3), radii (M,) and ball radii R_phi (M,) as C-contiguous float64
+    arrays of the library ``xp``; ValueError on a bad shape, radius or ball."""
+    x = wrap_positions(x, box, xp)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"positions must have shape (M, 3), got {x.shape}")
     m = x.shape[0]
-    radius = np.ascontiguousarray(np.broadcast_to(radius, (m,)), dtype=np.float64)
-    if m and not radius.min() > 0.0:
+    radius = xp.ascontiguousarray(xp.broadcast_to(xp.asarray(radius, dtype=xp.float64), (m,)))
+    if m and not float(radius.min()) > 0.0:
         raise ValueError("particle radii must be > 0")
     if not r_phi_factor > 0.0:
         raise ValueError(f"r_phi_factor must be > 0, got {r_phi_factor}")
     r_phi = r_phi_factor * radius
-    if m and not r_phi.max() < 0.5 * box:
-        raise ValueError(f"R_phi = {r_phi.max()} must be smaller than half the box "
+    if m and not float(r_phi.max()) < 0.5 * box:
+        raise ValueError(f"R_phi = {float(r_phi.max())} must be smaller than half the box "
                          f"({0.5 * box})")
-    return np.ascontiguousarray(x), radius, r_phi
+    return xp.ascontiguousarray(x), radius, r_phi
+
+
+@njit(cache=True, inline="always")
+def cell_of(x0, x1, x2, box, nc):
+    """Index (ix nc + iy) nc + iz of the cell of the point (x0, x1, x2) in [0, box)^3 on the
+    nc^3 cell grid."""
+    ix = min(int(x0 / box * nc), nc - 1)
+    iy = min(int(x1 / box * nc), nc - 1)
+    iz = min(int(x2 / box * nc), nc - 1)
+    return (ix * nc + iy) * nc + iz
 
 
 @njit(cache=True)
@@ -91,10 +108,7 @@ def _cell_sort(x, box, nc):
     cell = np.empty(m, dtype=np.int64)
     start = np.zeros(nc * nc * nc + 1, dtype=np.int64)
     for p in range(m):
-        ix = min(int(x[p, 0] / box * nc), nc - 1)
-        iy = min(int(x[p, 1] / box * nc), nc - 1)
-        iz = min(int(x[p, 2] / box * nc), nc - 1)
-        cell[p] = (ix * nc + iy) * nc + iz
+        cell[p] = cell_of(x[p, 0], x[p, 1], x[p, 2], box, nc)
         start[cell[p] + 1] += 1
     for c in range(nc * nc * nc):
         start[c + 1] += start[c]
@@ -124,37 +138,47 @@ def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
         xs[q, 2] = x[j, 2]
         rj = radius[j]
         r3[q] = rj * rj * rj
-    reach = 1 if nc >= 3 else 0
     for qi in prange(m):
         i = order[qi]
-        c = cell[i]
-        ix = c // (nc * nc)
-        iy = (c // nc) % nc
-        iz = c % nc
-        xi0 = xs[qi, 0]
-        xi1 = xs[qi, 1]
-        xi2 = xs[qi, 2]
-        r2 = r_phi[i] * r_phi[i]
-        acc = 0.0
-        for ox in range(-reach, reach + 1):
-            cx = wrap_cell(ix + ox, nc)
-            for oy in range(-reach, reach + 1):
-                cy = wrap_cell(iy + oy, nc)
-                for oz in range(-reach, reach + 1):
-                    cz = wrap_cell(iz + oz, nc)
-                    cc = (cx * nc + cy) * nc + cz
-                    for q in range(start[cc], start[cc + 1]):
-                        if q == qi:
-                            continue
-                        d0 = xs[q, 0] - xi0
-                        d1 = xs[q, 1] - xi1
-                        d2 = xs[q, 2] - xi2
-                        d0 -= box * math.floor(d0 / box + 0.5)
-                        d1 -= box * math.floor(d1 / box + 0.5)
-                        d2 -= box * math.floor(d2 / box + 0.5)
-                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                            acc += r3[q]
-        phi[i] = acc / (r2 * r_phi[i])
+        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
+
+
+@njit(cache=True, inline="always")
+def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start):
+    """phi of particle i (sorted position qi): the sum over the 27 cells around its cell in
+    the fixed (ox, oy, oz) order and over each cell's particles in sorted order of r_j^3 for
+    the others within R_phi, over R_phi^3 (module docstring). ``xs``, ``r3``: positions and
+    cubed radii in cell order; ``cell`` (M,) each particle's cell, ``start`` (nc^3 + 1,) each
+    cell's first sorted index. The body of every lowering of :func:`_phi_kernel`."""
+    reach = 1 if nc >= 3 else 0
+    c = cell[i]
+    ix = c // (nc * nc)
+    iy = (c // nc) % nc
+    iz = c % nc
+    xi0 = xs[qi, 0]
+    xi1 = xs[qi, 1]
+    xi2 = xs[qi, 2]
+    r2 = r_phi[i] * r_phi[i]
+    acc = 0.0
+    for ox in range(-reach, reach + 1):
+        cx = wrap_cell(ix + ox, nc)
+        for oy in range(-reach, reach + 1):
+            cy = wrap_cell(iy + oy, nc)
+            for oz in range(-reach, reach + 1):
+                cz = wrap_cell(iz + oz, nc)
+                cc = (cx * nc + cy) * nc + cz
+                for q in range(start[cc], start[cc + 1]):
+                    if q == qi:
+                        continue
+                    d0 = xs[q, 0] - xi0
+                    d1 = xs[q, 1] - xi1
+                    d2 = xs[q, 2] - xi2
+                    d0 -= box * math.floor(d0 / box + 0.5)
+                    d1 -= box * math.floor(d1 / box + 0.5)
+                    d2 -= box * math.floor(d2 / box + 0.5)
+                    if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                        acc += r3[q]
+    return acc / (r2 * r_phi[i])
 
 
 def minimum_image_distance2(a: np.ndarray, b: np.ndarray, box: float = BOX_LENGTH) -> np.ndarray:
