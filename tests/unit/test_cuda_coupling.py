@@ -124,6 +124,34 @@ def test_local_volume_fraction_matches_the_cpu(cuda_backend, on_simulator):
     _same(got, want, on_simulator)
 
 
+@pytest.mark.parametrize("kernel", ["roma", "uniform"])
+def test_spreading_matches_the_cpu(cuda_backend, kernel):
+    """Point forces spread onto a grid that already holds a field: the grid agrees with the
+    CPU's serial scatter to round-off (the same terms, summed per node rather than per
+    particle), the total force is the spread force (moment 0), and a repeat gives the same bits
+    (no atomic additions), while a permutation of the particles changes only round-off."""
+    from turbagg.backends import cuda_coupling
+    from turbagg.coupling.spreading import spread_add
+
+    n, m = 8, 150
+    rng = np.random.default_rng(6)
+    x = rng.random((m, 3)) * 2 * np.pi
+    x[:3] = [[0.0, 0.0, 0.0], [2 * np.pi - 1e-12, 1.0, 2.0], [3.0, 3.0, 3.0]]
+    force = rng.standard_normal((m, 3))
+    grid0 = rng.standard_normal((3, n, n, n))
+    want = spread_add(grid0.copy(), x, force, kernel, scale=-0.5, parallel=False)
+    dev, host = cuda_backend.to_device, cuda_backend.to_host
+    spread = cuda_coupling.make_spread_add(cuda_backend.xp)
+    got = host(spread(dev(grid0.copy()), dev(x), dev(force), kernel, -0.5))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+    dv = (2 * np.pi / n) ** 3
+    np.testing.assert_allclose((got - grid0).sum(axis=(1, 2, 3)) * dv, -0.5 * force.sum(axis=0), rtol=1e-12)
+    np.testing.assert_array_equal(host(spread(dev(grid0.copy()), dev(x), dev(force), kernel, -0.5)), got)
+    perm = rng.permutation(m)
+    shuffled = host(spread(dev(grid0.copy()), dev(x[perm]), dev(force[perm]), kernel, -0.5))
+    np.testing.assert_allclose(shuffled, got, rtol=0, atol=1e-13 * np.abs(want).max())
+
+
 PTX_CHECK = r"""
 import numba
 import numpy as np
@@ -151,7 +179,10 @@ compile_ptx(cuda_coupling.KERNELS["substep_mask"], tuple(map(t, ((i1, i1, f1), (
 compile_ptx(cuda_coupling.KERNELS["cells"], tuple(map(t, (a3, 1.0, 4, i1))), cc=(9, 0))
 compile_ptx(cuda_coupling.KERNELS["phi"], tuple(map(t, ((a3, f1, f1, i1, i1, np.zeros(65, np.int64)), 1.0, 4, f1))),
             cc=(9, 0))
-print("compiled 10 kernels")
+w3 = np.zeros((4, 3, 3))
+compile_ptx(cuda_coupling.KERNELS["spread_nodes"], tuple(map(t, ((i1, np.zeros(513, np.int64), base, w3), a3, 1.0,
+                                                                 np.zeros((3, 8, 8, 8))))), cc=(9, 0))
+print("compiled 11 kernels")
 """
 
 
@@ -159,4 +190,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles the kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled 10 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 11 kernels" in compile_for_device(PTX_CHECK)

@@ -17,10 +17,18 @@ on the GPU, one thread per particle:
   (:func:`turbagg.coupling.volume_fraction.cell_of`), a stable sort by cell in the array
   library (CuPy sorts integer keys with a radix sort, which is stable), and one thread per
   particle summing its 27 cells (:func:`~turbagg.coupling.volume_fraction.phi_one`) in the
-  CPU's order: the same bits.
+  CPU's order: the same bits;
+* :func:`make_spread_add`: the spreading of point forces onto the grid (eq. 19), deterministic
+  without atomic additions: the particles are sorted (stably) by their stencil's base node, and
+  one thread per grid node sums, in a fixed order, the terms
+  (:func:`turbagg.coupling.kernels.spread_term`) of the particles whose stencils cover it,
+  then adds the sum to the node. The CPU adds the same terms particle by particle, so the two
+  agree to round-off (a few units in the last place of each node); the GPU result does not
+  depend on the launch (a repeat gives the same bits), and within a node the particles are
+  summed in index order, so a run is reproducible.
 
 Not yet here (the next step of the GPU work, so the cuda entry still refuses a coupled run):
-the hand-over, the spreading of the reaction onto the grid, and the stepper that calls them.
+the hand-over, and the stepper that calls these kernels.
 """
 from __future__ import annotations
 
@@ -28,14 +36,14 @@ import numpy as np
 from numba import config, cuda
 
 from turbagg.coupling.forces import fluid_load
-from turbagg.coupling.kernels import gather6_one, gather_one
+from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
 from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import locate_axis
 from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cell_of, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
 
 __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
-           "make_local_volume_fraction", "THREADS"]
+           "make_local_volume_fraction", "make_spread_add", "THREADS"]
 
 #: Threads per block.
 THREADS = 128
@@ -124,10 +132,45 @@ def _phi(by_cell, box, nc, phi):
         phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
 
 
+def _spread_nodes(by_base, force, scale, grid):
+    order, start, base, w = by_base
+    l, j, i = cuda.grid(3)
+    n0, n1, n2 = grid.shape[1], grid.shape[2], grid.shape[3]
+    if i >= n0 or j >= n1 or l >= n2:
+        return
+    width = w.shape[2]
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for a in range(width):
+        bx = i - a
+        if bx < 0:
+            bx += n0
+        for b in range(width):
+            by = j - b
+            if by < 0:
+                by += n1
+            for g in range(width):
+                bz = l - g
+                if bz < 0:
+                    bz += n2
+                cell = (bx * n1 + by) * n2 + bz
+                for q in range(start[cell], start[cell + 1]):
+                    p = order[q]
+                    wab = w[p, 0, a] * w[p, 1, b]
+                    wg = w[p, 2, g]
+                    s0 += spread_term(scale * force[p, 0], wab, wg)
+                    s1 += spread_term(scale * force[p, 1], wab, wg)
+                    s2 += spread_term(scale * force[p, 2], wab, wg)
+    grid[0, i, j, l] += s0
+    grid[1, i, j, l] += s1
+    grid[2, i, j, l] += s2
+
+
 #: The Python functions of the kernels (the tests compile each to PTX).
 KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6,
-           "substep_mask": _substep_mask, "cells": _cells, "phi": _phi}
-_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _CELLS, _PHI = (cuda.jit(KERNELS[k]) for k in KERNELS)
+           "substep_mask": _substep_mask, "cells": _cells, "phi": _phi, "spread_nodes": _spread_nodes}
+_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _CELLS, _PHI, _SPREAD = (cuda.jit(KERNELS[k]) for k in KERNELS)
 _LOCATE: dict = {}
 
 
@@ -195,3 +238,28 @@ def make_local_volume_fraction(xp):
         return phi
 
     return local_volume_fraction
+
+
+def make_spread_add(xp):
+    """:func:`turbagg.coupling.spreading.spread_add` on the arrays of the library ``xp``
+    (module docstring): ``spread_add(grid, x, force, kernel="roma", scale=1.0)`` adds
+    ``scale F_n delta_h(x_node - X_n)`` to ``grid`` (3, N, N, N) float64 and returns it."""
+    from turbagg.coupling.spreading import get_kernel
+
+    def spread_add(grid, x, force, kernel: str = "roma", scale: float = 1.0):
+        st = get_kernel(kernel)
+        n = grid.shape[1]
+        m = x.shape[0]
+        base = xp.empty((m, 3), dtype=xp.int64)
+        w = xp.empty((m, 3, st.width))
+        locate(x, n, st, base, w)
+        key = (base[:, 0] * n + base[:, 1]) * n + base[:, 2]
+        order = xp.argsort(key, kind="stable")
+        start = xp.zeros(n ** 3 + 1, dtype=xp.int64)
+        start[1:] = xp.cumsum(xp.bincount(key, minlength=n ** 3))
+        s = float(scale) / (BOX_LENGTH / n) ** 3
+        blocks = (-(-n // 32), -(-n // 4), n)
+        _SPREAD[blocks, (32, 4, 1)]((order, start, base, w), xp.ascontiguousarray(force), s, grid)
+        return grid
+
+    return spread_add

@@ -148,6 +148,14 @@ def fill_zero(grid):
 
 
 @njit(cache=True, inline="always")
+def spread_term(fc, wab, wg):
+    """One particle's share of one node, fc ((w_a w_b) w_g) with fc = scale F_c and
+    wab = w_a w_b (eq. 19's delta_h as a product of 1-D weights): the term every lowering of
+    the spreading adds."""
+    return fc * (wab * wg)
+
+
+@njit(cache=True, inline="always")
 def _scatter_one(grid, base, w, force, scale, p, nc, n0, n1, n2, width):
     bx, by, bz = base[p, 0], base[p, 1], base[p, 2]
     for c in range(nc):
@@ -166,7 +174,7 @@ def _scatter_one(grid, base, w, force, scale, p, nc, n0, n1, n2, width):
                     iz = bz + g
                     if iz >= n2:
                         iz -= n2
-                    grid[c, ix, iy, iz] += fc * (wab * w[p, 2, g])
+                    grid[c, ix, iy, iz] += spread_term(fc, wab, w[p, 2, g])
 
 
 @njit(cache=True)
