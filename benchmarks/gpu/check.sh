@@ -8,7 +8,8 @@
 # 2. the fluid step at 128^3 (float64, float32) against its 9 cuFFT transforms, and the CPU step
 #    on the same machine;
 # 3. agreement with the CPU backend over 200 hit128 steps; one DEM collision sub-step of the full
-#    case 2 (46,656 particles, agglomerated trees) on the device;
+#    case 2 (46,656 particles, agglomerated trees) on the device; the coupling kernels alone at
+#    that size (location, interpolation, forces, phi, spreading);
 # 4. a real hit128 run on the GPU to t = 20.
 # It writes OUT_DIR/gpu.json (keys: benchmarks/gpu/measure.py) and the logs. Python packages the
 # machine lacks (pydantic and its needs) can be carried as wheels in .whl/ (installed to /tmp/site).

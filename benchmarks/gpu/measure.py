@@ -84,6 +84,50 @@ def dem_substep(repeats: int = 50, n_side: int = 36) -> dict:
             "repeats": repeats, "substep_s": float(np.median(times))}
 
 
+def coupling_pieces(repeats: int = 20, n: int = 128, n_side: int = 36) -> dict:
+    """The coupling kernels of turbagg.backends.cuda_coupling at the full case 2's size
+    (46,656 particles in the agglomerated-tree positions of ``bench coupled``, 128³ grid), each
+    timed alone: median seconds per call. The stepper does not call them yet."""
+    from turbagg.backends import cuda_coupling, get_backend
+    from turbagg.bench.coupled import tree_agglomerates_state
+    from turbagg.coupling.forces import FluidForceParams
+    from turbagg.coupling.interpolation import INTERPOLATION_SCHEMES
+    from turbagg.fluid.grid import BOX_LENGTH
+
+    be = get_backend("cuda")
+    xp, dev = be.xp, be.to_device
+    state = tree_agglomerates_state(n_side ** 3, 0.02, 10.0, 1e-4, BOX_LENGTH)
+    m = state.n
+    rng = np.random.default_rng(0)
+    x, radius = dev(state.x), dev(state.radius)
+    fields_nm = dev(rng.standard_normal((n, n, n, 6)))
+    base, w, out = xp.empty((m, 3), dtype=xp.int64), xp.empty((m, 3, 2)), xp.empty((m, 6))
+    u, vort, v, om, f, mo = (dev(rng.standard_normal((m, 3))) for _ in range(6))
+    d, phi = dev(np.full(m, 0.04)), dev(np.zeros(m))
+    grid = xp.zeros((3, n, n, n))
+    lvf, spread = cuda_coupling.make_local_volume_fraction(xp), cuda_coupling.make_spread_add(xp)
+    model = FluidForceParams(mu=0.001).model()
+    calls = {
+        "locate_trilinear": lambda: cuda_coupling.locate(x, n, INTERPOLATION_SCHEMES["trilinear"], base, w),
+        "gather6": lambda: cuda_coupling.gather6_node_major(fields_nm, base, w, out),
+        "fluid_forces": lambda: cuda_coupling.fluid_forces_kernel(u, vort, v, om, d, phi, model, f, mo),
+        "local_volume_fraction": lambda: lvf(x, radius),
+        "spread_add_roma": lambda: spread(grid, x, f, "roma", -0.1),
+    }
+    res = {"particles": int(m), "n": n, "repeats": repeats}
+    for name, call in calls.items():
+        call()  # compiles
+        times = []
+        for _ in range(repeats):
+            be.synchronize()
+            t = time.perf_counter()
+            call()
+            be.synchronize()
+            times.append(time.perf_counter() - t)
+        res[f"{name}_s"] = float(np.median(times))
+    return res
+
+
 def real_run(t_end: float, out_dir: Path) -> dict:
     """hit128 (fluid only, the paper's grid) on the GPU from a random field to ``t_end``."""
     from turbagg import Simulation
@@ -119,6 +163,8 @@ def main(path: str) -> None:
     res["dem"] = dem_substep()
     res["dem_substep_s"] = res["dem"]["substep_s"]
     print(json.dumps(res["dem"]), flush=True)
+    res["coupling_pieces"] = coupling_pieces()
+    print(json.dumps(res["coupling_pieces"]), flush=True)
     Path(path).write_text(json.dumps(res, indent=2) + "\n")  # what is done so far survives a timeout
     res["run"] = real_run(20.0, Path("/tmp/gpu-hit128"))
     res["run"]["fluid_minutes_per_time_unit"] = res["run"].pop("minutes_per_time_unit")
