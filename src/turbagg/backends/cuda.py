@@ -11,13 +11,14 @@ collision sub-steps on the device, the neighbour list on the host; :mod:`.cuda_d
 coupling kernels are the next step of the GPU work; a coupled run is refused before it starts
 (:meth:`turbagg.backends.Backend.require`).
 
-The state lives on the device for the whole run; copies to the host happen only for
-diagnostics samples, output fields and checkpoints (which stay NumPy, so a checkpoint written
-on one backend resumes on the other).
+The fluid's state lives on the device for the whole run; copies to the host happen only for
+diagnostics samples, output fields and checkpoints. The particles' state and contact set come
+back to the host at the end of each DEM call (:mod:`.cuda_dem`). Checkpoints stay NumPy, so a
+checkpoint written on one backend resumes on the other.
 
 Tests run this entry without a GPU: :class:`CudaEntry` takes its array namespace and FFT
 module, so ``CudaEntry(numpy, numpy.fft)`` under numba's CUDA simulator
-(``NUMBA_ENABLE_CUDASIM=1``) runs the CUDA kernels on NumPy arrays (tests/unit/test_cuda_fluid.py).
+(``NUMBA_ENABLE_CUDASIM=1``) runs the CUDA kernels on NumPy arrays (tests/unit/test_cuda_*.py).
 """
 from __future__ import annotations
 
