@@ -14,7 +14,7 @@ on the GPU, one thread per particle:
   the mask (equal writes, so no race matters) and the two counts are integer atomic additions
   (exact, so the result does not depend on their order);
 * :func:`make_local_volume_fraction`: the local volume fraction phi: each particle's cell
-  (:func:`turbagg.coupling.volume_fraction.cell_of`), a stable sort by cell in the array
+  (:func:`turbagg.particles.neighbors.cell_of`), a stable sort by cell in the array
   library (CuPy sorts integer keys with a radix sort, which is stable), and one thread per
   particle summing its 27 cells (:func:`~turbagg.coupling.volume_fraction.phi_one`) in the
   CPU's order: the same bits;
@@ -39,8 +39,9 @@ from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
 from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import locate_axis
-from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cell_of, cells_per_side, check_inputs, phi_one
+from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
+from turbagg.particles.neighbors import cell_of
 
 __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
            "make_local_volume_fraction", "make_spread_add", "THREADS"]

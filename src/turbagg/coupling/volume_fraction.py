@@ -30,7 +30,7 @@ from numba import njit, prange
 
 from turbagg.fluid.grid import BOX_LENGTH
 
-from turbagg.particles.neighbors import wrap_cell
+from turbagg.particles.neighbors import cell_of, wrap_cell
 
 R_PHI_FACTOR = 4.0  # default R_phi / r_p
 
@@ -89,16 +89,6 @@ def check_inputs(x, radius, r_phi_factor, box, xp=np):
         raise ValueError(f"R_phi = {float(r_phi.max())} must be smaller than half the box "
                          f"({0.5 * box})")
     return xp.ascontiguousarray(x), radius, r_phi
-
-
-@njit(cache=True, inline="always")
-def cell_of(x0, x1, x2, box, nc):
-    """Index (ix nc + iy) nc + iz of the cell of the point (x0, x1, x2) in [0, box)^3 on the
-    nc^3 cell grid."""
-    ix = min(int(x0 / box * nc), nc - 1)
-    iy = min(int(x1 / box * nc), nc - 1)
-    iz = min(int(x2 / box * nc), nc - 1)
-    return (ix * nc + iy) * nc + iz
 
 
 @njit(cache=True)

@@ -13,15 +13,22 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def cell_of(x0, x1, x2, box, nc):
+    """Index (ix nc + iy) nc + iz of the cell of the point (x0, x1, x2) in [0, box)^3 on the
+    nc^3 cell grid (the cell lists of the neighbour search and of the volume fraction)."""
+    ix = min(int(x0 / box * nc), nc - 1)
+    iy = min(int(x1 / box * nc), nc - 1)
+    iz = min(int(x2 / box * nc), nc - 1)
+    return (ix * nc + iy) * nc + iz
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _cell_sort(x, box, nc):
     n = x.shape[0]
     cell = np.empty(n, dtype=np.int64)
     for p in range(n):
-        ix = min(int(x[p, 0] / box * nc), nc - 1)
-        iy = min(int(x[p, 1] / box * nc), nc - 1)
-        iz = min(int(x[p, 2] / box * nc), nc - 1)
-        cell[p] = (ix * nc + iy) * nc + iz
+        cell[p] = cell_of(x[p, 0], x[p, 1], x[p, 2], box, nc)
     start = np.zeros(nc * nc * nc + 1, dtype=np.int64)
     for p in range(n):
         start[cell[p] + 1] += 1
