@@ -12,7 +12,7 @@
 #    that size (location, interpolation, forces, phi, spreading);
 # 4. a real hit128 run on the GPU to t = 20.
 # It writes OUT_DIR/gpu.json (keys: benchmarks/gpu/measure.py) and the logs. Python packages the
-# machine lacks (pydantic and its needs) can be carried as wheels in .whl/ (installed to /tmp/site).
+# machine lacks (pydantic and its needs) can be put as wheels in .whl/ (installed to /tmp/site).
 set -u -o pipefail
 out=${1:?usage: bash benchmarks/gpu/check.sh OUT_DIR}
 mkdir -p "$out"
