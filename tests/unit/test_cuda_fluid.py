@@ -102,7 +102,7 @@ def _solver(backend, power, fft="auto", dtype="float64"):
 def test_fluid_steps_agree_with_the_cpu(cuda_backend, on_simulator, power):
     """Unforced, the stand-in (numpy.fft, the CPU's arithmetic) steps to the same bits as the
     CPU backend on numpy.fft; forced, the forcing coefficient's sum is grouped differently
-    (round-off). Diagnostics and the CFL number come back to the host."""
+    (round-off). Diagnostics, the CFL number and the spectrum come back to the host."""
     from turbagg.fluid import initial
 
     cpu, gpu = _solver(None, power, fft="numpy"), _solver(cuda_backend, power)
@@ -123,6 +123,10 @@ def test_fluid_steps_agree_with_the_cpu(cuda_backend, on_simulator, power):
     for key in ("q", "epsilon", "forcing_c", "power_in"):
         assert db[key] == pytest.approx(da[key], rel=1e-12, abs=1e-300)
     assert gpu.cfl(b) == pytest.approx(cpu.cfl(a), rel=1e-12)
+    (k_cpu, e_cpu), (k_gpu, e_gpu) = cpu.spectrum(a), gpu.spectrum(b)
+    np.testing.assert_array_equal(k_gpu, k_cpu)
+    assert isinstance(e_gpu, np.ndarray) and e_gpu.sum() == pytest.approx(db["q"], rel=1e-12)
+    np.testing.assert_allclose(e_gpu, e_cpu, rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(gpu.velocity(b), cpu.velocity(a), rtol=0, atol=1e-13)
 
 

@@ -173,6 +173,7 @@ class FluidSolver:
         self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
         self._fields_of = None  # (id(state), step) whose [u; omega] _phys holds
         self._diag_cache = None
+        self._shell = None  # the grid's shell indices on the backend's arrays, for spectrum()
 
     # ------------------------------------------------------------------ state handling
     def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
@@ -359,8 +360,13 @@ class FluidSolver:
         return diag.kinetic_energy(self.grid, self.to_host(state.u_hat))
 
     def spectrum(self, state: FluidState) -> tuple[np.ndarray, np.ndarray]:
-        """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q."""
-        return diag.shell_spectrum(self.grid, self.to_host(state.u_hat))
+        """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q (NumPy; the sums run
+        where the state lives)."""
+        _, _, weights = self._diagnostic_arrays()
+        if self._shell is None:
+            self._shell = self.backend.to_device(self.grid.shell_index())
+        k, e = diag.shell_spectrum(self.grid, state.u_hat, weights, self._shell, self.xp)
+        return k, self.to_host(e)
 
     def diagnostics(self, state: FluidState) -> dict:
         """q, epsilon, u0, l0, lambda, eta, re_lambda, re_lambda_q, t_l, tau_eta, u_eta, e_low,
@@ -371,12 +377,7 @@ class FluidSolver:
         energy of the k = 0 mode (included in q).  Floats except mean_velocity.
         """
         g = self.grid
-        if self._diag_cache is None:  # |k|^2, the forced band and the weights, built once, on the device
-            k2 = g.k2().astype(np.float64)
-            dev = self.backend.to_device
-            self._diag_cache = (dev(k2), dev((k2 > 0) & (k2 < self._kf2) & g.dealias_mask()),
-                                dev(g.weights().astype(np.float64)))
-        k2, band, weights = self._diag_cache
+        k2, band, weights = self._diagnostic_arrays()
         e = diag.mode_energy(g, state.u_hat, weights)  # the sums run where the state lives
         q = float(e.sum())
         eps = float(2.0 * self.nu * (k2 * e).sum())
@@ -393,6 +394,17 @@ class FluidSolver:
             "step": int(state.step),
         })
         return out
+
+    def _diagnostic_arrays(self):
+        """|k|^2 (float64), the forced band and the counting weights, built once, on the
+        backend's arrays."""
+        if self._diag_cache is None:
+            g = self.grid
+            k2 = g.k2().astype(np.float64)
+            dev = self.backend.to_device
+            self._diag_cache = (dev(k2), dev((k2 > 0) & (k2 < self._kf2) & g.dealias_mask()),
+                                dev(g.weights().astype(np.float64)))
+        return self._diag_cache
 
     def export_wisdom(self):
         """FFT planner wisdom to hand to a resumed run (see turbagg.fluid.fft)."""
