@@ -68,8 +68,7 @@ def test_pair_kernel_and_particle_pass_match_the_cpu(cuda_backend, on_simulator,
     b_cpu, pa_cpu = _copy(b, np.array), _copy(pa, np.array)
     law.pair_loop_cached(b_cpu, box, pl, active, pa_cpu, dt, True)
     b_gpu, pl_gpu, pa_gpu = _copy(b, dev), _copy(pl, dev), _copy(pa, dev)
-    cuda_particles.pair_kernel(law)[cuda_particles._blocks(pl.pi.shape[0]), cuda_particles.THREADS](
-        b_gpu, box, pl_gpu, dev(active), pa_gpu, dt, True)
+    cuda_particles.pairs(law, b_gpu, box, pl_gpu, dev(active), pa_gpu, dt, True)
     for name in ("f_pair", "ti_pair", "tj_pair", "hist"):
         want, got = getattr(pa_cpu, name), host(getattr(pa_gpu, name))
         np.testing.assert_allclose(got, want, rtol=0, atol=PAIR_RTOL * np.abs(want).max(), err_msg=name)
@@ -92,6 +91,46 @@ def test_pair_kernel_and_particle_pass_match_the_cpu(cuda_backend, on_simulator,
     assert m2_gpu == pytest.approx(m2_cpu, rel=1e-14) and m2_cpu > 0
 
 
+@pytest.mark.parametrize("handover", ["join", "count"])
+@pytest.mark.parametrize("skin", [0.5, 0.002], ids=["no-rebuild", "rebuilds"])
+def test_split_particle_step_matches_the_cpu(cuda_backend, handover, skin):
+    """Two split particle steps of the Newton's-cradle triples of test_coupling_handover (A and
+    B sub-stepped, C outside; in the second step every B is pushed into its C) on both
+    backends: the watch, the joins in flight (or, with "count", the events counted against
+    obstacles), the list rebuilds inside the sub-steps with the small skin, and the free flight.
+    The events and the bonds must be the same; the states agree to the pair law's round-off
+    (PAIR_RTOL of the largest entry, grown over 80 sub-steps: 1e-9)."""
+    from test_coupling_handover import RAD, _dem_cradles, _first_two
+
+    from turbagg.backends import get_backend
+
+    runs = {}
+    for name, be in (("cpu", get_backend("cpu")), ("cuda", cuda_backend)):
+        ps, dem = _dem_cradles(skin * RAD)
+        f_ext = np.zeros((ps.n, 3))
+        f_ext[:, 2] = 1e-3 * ps.mass
+        events = []
+        for step in range(2):
+            sub = _first_two(ps.n)
+            res = be.particles.advance_split(ps, sub, 40, 5e-4, f_ext, None, dem.contacts, reuse_forces=step > 0,
+                                             handover=handover)
+            events.append((res, sub.copy()))
+        runs[name] = (ps, dem, events)
+    (a, da, ea), (b, db, eb) = runs["cpu"], runs["cuda"]
+    for (ra, sa), (rb, sb) in zip(ea, eb):
+        assert ra == rb
+        np.testing.assert_array_equal(sa, sb)
+    key = "added" if handover == "join" else "missed_contacts"
+    assert ea[1][0][key] > 0 and ea[0][0][key] == 0  # the cradles fired in the second step only
+    if skin < 0.01:
+        assert ea[0][0]["rebuilds"] + ea[1][0]["rebuilds"] > 0
+    np.testing.assert_array_equal(da.bonded_pairs(), db.bonded_pairs())
+    np.testing.assert_array_equal(a.image, b.image)
+    for name in ("x", "v", "omega"):
+        want, got = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * max(np.abs(want).max(), 1e-300), err_msg=name)
+
+
 PTX_CHECK = r"""
 import numba
 import numpy as np
@@ -111,16 +150,21 @@ ld = Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
 act = np.ones(4, np.uint8)
 t = numba.typeof
 compile_ptx(cuda_particles._pair_body(law.pair_scaled), tuple(map(t, (b, 1.0, pl, act, pa, 1.0, True))), cc=(9, 0))
-compile_ptx(cuda_particles._gather_kick_drift_kernel, tuple(map(t, (pl, pa, b, ld, act, 1.0, 1.0, True, True, f1))),
-            cc=(9, 0))
-print("compiled 2 kernels")
+ld_ext = Loads(f3, f3, True)
+args = {"gather_kick_drift": (pl, pa, b, ld, act, 1.0, 1.0, True, True, f1),
+        "free_flight": (b, ld_ext, act, 1.0, 1.0),
+        "partner_hits": (i1, pl, act, b, ld_ext, 1.0, 1.0, False, act, i1),
+        "join": (i1, b, ld_ext, 1.0, 1.0, 1.0)}
+for name, kernel in cuda_particles.KERNELS.items():
+    compile_ptx(kernel, tuple(map(t, args[name])), cc=(9, 0))
+print("compiled", 1 + len(cuda_particles.KERNELS), "kernels")
 """
 
 
 def test_kernels_compile_for_a_device():
-    """Types and compiles both kernels, with the record types the engine passes, to PTX for
-    compute capability 9.0 (the simulator runs them as Python and would not notice what the
-    CUDA target cannot compile)."""
+    """Types and compiles every particle kernel, with the record types the engine passes, to
+    PTX for compute capability 9.0 (the simulator runs them as Python and would not notice what
+    the CUDA target cannot compile)."""
     from conftest import compile_for_device
 
-    assert "compiled 2 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 5 kernels" in compile_for_device(PTX_CHECK)

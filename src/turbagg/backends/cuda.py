@@ -82,12 +82,14 @@ class CudaEntry:
 
     def particles(self):
         from turbagg.backends import ParticleKernels
-        from turbagg.backends.cuda_dem import make_advance
+        from turbagg.backends.cuda_dem import make_advance, make_free_flight
         from turbagg.particles import contacts, integrator
+        from turbagg.particles.handover import make_advance_split
 
+        advance = make_advance(self)
         return ParticleKernels(
-            advance=make_advance(self.to_device, self.to_host), mass_terms=integrator.mass_terms,
-            advance_split=_not_yet("the split particle step of the multiple-time-step coupling"),
+            advance=advance, mass_terms=integrator.mass_terms,
+            advance_split=make_advance_split(advance, make_free_flight(self)),
             cover_flight=contacts.cover_flight, listed_pairs=contacts.listed_pairs, evaluated=contacts.evaluated,
         )
 

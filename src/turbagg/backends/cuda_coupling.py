@@ -33,7 +33,7 @@ the hand-over, and the stepper that calls these kernels.
 from __future__ import annotations
 
 import numpy as np
-from numba import config, cuda
+from numba import cuda
 
 from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
@@ -43,19 +43,10 @@ from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cells_per_side, check
 from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.particles.neighbors import cell_of
 
+from .cuda_launch import BLOCK, THREADS, blocks as _blocks, blocks3, device_function as _device
+
 __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
-           "make_local_volume_fraction", "make_spread_add", "THREADS"]
-
-#: Threads per block.
-THREADS = 128
-
-
-def _device(fn):
-    """A point function that takes arrays, for a kernel: the ``njit`` function itself on a
-    device (numba-cuda compiles it for the device), its Python function in numba's CUDA
-    simulator, which hands a kernel its own array wrappers that compiled CPU code cannot take."""
-    return fn.py_func if config.ENABLE_CUDASIM else fn
-
+           "make_local_volume_fraction", "make_spread_add"]
 
 _gather_one, _gather6_one = _device(gather_one), _device(gather6_one)
 
@@ -175,10 +166,6 @@ _FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _CELLS, _PHI, _SPREAD = (cuda.j
 _LOCATE: dict = {}
 
 
-def _blocks(m: int) -> int:
-    return max(1, -(-m // THREADS))
-
-
 def locate(x, n, stencil, base, w):
     """Fill ``base`` (M, 3) int64 and ``w`` (M, 3, P) of the points ``x`` (M, 3) for the
     :class:`~turbagg.coupling.stencil.Stencil` ``stencil`` on the n³ grid (device arrays; see
@@ -259,8 +246,7 @@ def make_spread_add(xp):
         start = xp.zeros(n ** 3 + 1, dtype=xp.int64)
         start[1:] = xp.cumsum(xp.bincount(key, minlength=n ** 3))
         s = float(scale) / (BOX_LENGTH / n) ** 3
-        blocks = (-(-n // 32), -(-n // 4), n)
-        _SPREAD[blocks, (32, 4, 1)]((order, start, base, w), xp.ascontiguousarray(force), s, grid)
+        _SPREAD[blocks3(n, n, n), BLOCK]((order, start, base, w), xp.ascontiguousarray(force), s, grid)
         return grid
 
     return spread_add

@@ -1,20 +1,27 @@
-"""The DEM's ``advance`` on the cuda backend: the collision sub-steps on the device
-(:mod:`turbagg.backends.cuda_particles`), the neighbour list and its history merge on the host.
+"""The DEM's ``advance``, ``free_flight`` and split particle step on the cuda backend: the
+collision sub-steps, the hand-over's watch and joins, and the free flight on the device
+(:mod:`turbagg.backends.cuda_particles`); the neighbour list and its history merge on the host.
 
 :func:`make_advance` returns a function with the contract of
-:func:`turbagg.particles.integrator.advance` for the whole particle set or a subset whose held
-particles are obstacles (``held="obstacles"``, no ``watch``: every DEM-only run). The free
-flight and hand-over of the coupled multiple-time-step loop are not on the device yet and are
-refused with a BackendError.
+:func:`turbagg.particles.integrator.advance`, both for held particles as obstacles (every
+DEM-only run) and in free flight with a :class:`~turbagg.particles.boundary.BoundaryWatch`
+(the exact hand-over of the multiple-time-step loop, :mod:`turbagg.particles.handover`);
+:func:`make_free_flight` that of :func:`~turbagg.particles.integrator.free_flight`. The split
+step is :func:`turbagg.particles.handover.make_advance_split` of the two.
 
-One call: the list is checked and rebuilt on the host as on the CPU; the particles and the
-contact arrays are copied to the device; the opening evaluation and the ``k`` sub-steps run
-there in the CPU's order (per sub-step the particle pass, the rebuild test on the largest
-displacement, the pair kernel); a rebuild copies the state and the pair arrays back, rebuilds
-and merges on the host (:func:`turbagg.particles.contacts.rebuild`) and copies the new list up;
-at the end the state, the history, the pair results and the forces come back to the host,
-where outputs, checkpoints and the next call find them. So between calls the ContactSet and the
-ParticleState are the CPU's, and a checkpoint is the same on both backends.
+One call of ``advance``: the list is checked and rebuilt on the host as on the CPU; the
+particles and the contact arrays are copied to the device; the opening evaluation and the
+``k`` sub-steps run there in the CPU's order. Per sub-step: the particle pass (closing kick,
+opening kick, drift, displacement), the rebuild test on the largest displacement (a rebuild
+copies the state and the pair arrays back, rebuilds and merges on the host,
+:func:`turbagg.particles.contacts.rebuild`, and copies the new list up), the watch of the
+boundary pairs at the held partners' free-flight positions (their indices selected on the
+device in ascending order, as :func:`turbagg.particles.boundary.pairs_with_active` does), the
+joins of the partners found (:func:`turbagg.particles.integrator.join_one`), repeated until no
+new partner is found, and the pair kernel. At the end the state, the history, the pair results
+and the forces come back to the host, where outputs, checkpoints and the next call find them.
+So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
+same on both backends.
 """
 from __future__ import annotations
 
@@ -26,68 +33,126 @@ from turbagg.particles.records import bodies, pair_arrays, pair_list
 
 from . import cuda_particles
 
-__all__ = ["make_advance"]
+__all__ = ["make_advance", "make_free_flight"]
 
 
-def make_advance(to_device, to_host):
-    """``advance`` for the entry whose arrays ``to_device`` makes and ``to_host`` reads back."""
+class _Transfer:
+    """Records and state between the host and the entry's device arrays."""
 
-    def up(rec):
-        return type(rec)(*(to_device(a) if isinstance(a, np.ndarray) else a for a in rec))
+    def __init__(self, entry):
+        self.xp, self.up_array, self.down_array = entry.xp(), entry.to_device, entry.to_host
 
-    def down_state(state, b):
+    def up(self, rec):
+        return type(rec)(*(self.up_array(a) if isinstance(a, np.ndarray) else a for a in rec))
+
+    def down_state(self, state, b):
         for name in ("x", "v", "omega", "image"):
-            getattr(state, name)[...] = to_host(getattr(b, name))
+            getattr(state, name)[...] = self.down_array(getattr(b, name))
 
-    def down_pairs(cs, pa):
+    def down_pairs(self, cs, pa):
         for name in ("hist", "f_pair", "ti_pair", "tj_pair", "force", "torque"):
-            getattr(cs, name)[...] = to_host(getattr(pa, name))
+            getattr(cs, name)[...] = self.down_array(getattr(pa, name))
+
+
+def _boundary(xp, pl, act):
+    """Indices (ascending) of the listed pairs with exactly one active endpoint."""
+    return xp.flatnonzero((act[pl.pi] != 0) != (act[pl.pj] != 0))
+
+
+def make_advance(entry):
+    """``advance`` on the arrays of the cuda entry ``entry`` (module docstring)."""
+    tr = _Transfer(entry)
+    xp = tr.xp
 
     def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False, held="obstacles",
                 watch=None):
         """:func:`turbagg.particles.integrator.advance` with its sub-steps on the device
-        (module docstring); ``held`` must be "obstacles" and ``watch`` None."""
-        from turbagg.backends import BackendError
-
-        if held != "obstacles" or watch is not None:
-            raise BackendError("the cuda backend runs the DEM with held particles as obstacles only; the "
-                               "multiple-time-step free flight and hand-over are not on the GPU yet")
+        (module docstring)."""
         if k < 0 or int(k) != k:
             raise ValueError(f"k must be a non-negative integer, got {k}")
         integrator._check_dt(dt)
+        if held not in integrator.HELD:
+            raise ValueError(f"held must be one of {sorted(integrator.HELD)}, got {held!r}")
+        obstacles = held == "obstacles"
+        if not obstacles and watch is None:
+            raise ValueError('held="flight" needs a watch (BoundaryWatch) to report the particles that joined')
         k, n, cs = int(k), state.n, contacts
+        if watch is not None and watch.touched.shape != (n,):
+            raise ValueError(f"watch must be a BoundaryWatch for {n} particles")
         active = integrator.active_mask(n, subset)
-        ld = up(integrator._external_loads(f_ext, m_ext, n))
+        ld = tr.up(integrator._external_loads(f_ext, m_ext, n))
         rebuilds = int(update_list(cs, state, active))
         check_scales(cs)
-        b = up(bodies(state, *integrator._mass_terms(state, masses)))
-        act, disp2 = to_device(active), to_device(np.zeros(n))
-        pl, pa = up(pair_list(cs.nlist)), up(pair_arrays(cs))
+        b = tr.up(bodies(state, *integrator._mass_terms(state, masses)))
+        act, disp2 = tr.up_array(active), tr.up_array(np.zeros(n))
+        touched = None if watch is None else tr.up_array(watch.touched)
+        pl, pa = tr.up(pair_list(cs.nlist)), tr.up(pair_arrays(cs))
         law, box = cs.law, state.box
+        found = [0, 0]  # boundary pairs in range at the held and at the free-flight positions
 
         def evaluate(step_dt):
-            cuda_particles.pair_kernel(law)[cuda_particles._blocks(pl.pi.shape[0]), cuda_particles.THREADS](
-                b, box, pl, act, pa, step_dt, True)
+            cuda_particles.pairs(law, b, box, pl, act, pa, step_dt, obstacles)
             cs.n_evaluations += 1
             cs._since_rebuild += 1
+
+        def look(boundary, t):
+            if boundary.shape[0]:
+                h, g = cuda_particles.partner_hits(boundary, pl, act, b, ld, box, t, obstacles, touched, xp)
+                found[0] += h
+                found[1] += g
 
         if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
             evaluate(0.0)
         cs.current = False
+        boundary = None if watch is None else _boundary(xp, pl, act)
         for s in range(k):
             m2 = cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, s > 0, True, disp2)
             due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
             if m2 > (0.5 * cs.nlist.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
-                down_state(state, b)
-                down_pairs(cs, pa)
+                tr.down_state(state, b)
+                tr.down_pairs(cs, pa)
                 rebuild(cs, state)
                 rebuilds += 1
-                pl, pa = up(pair_list(cs.nlist)), up(pair_arrays(cs))
+                pl, pa = tr.up(pair_list(cs.nlist)), tr.up(pair_arrays(cs))
+                if watch is not None:
+                    boundary = _boundary(xp, pl, act)
+            if watch is not None:
+                t = (s + 1) * dt  # the drift of sub-step s is done; its pair evaluation is not
+                look(boundary, t)
+                while not obstacles:  # join the partners found, then watch the pairs they bring
+                    new = xp.flatnonzero((touched != 0) & (act == 0))
+                    if new.shape[0] == 0:
+                        break
+                    cuda_particles.join(new, b, ld, t, dt, box)
+                    act[new] = 1
+                    boundary = _boundary(xp, pl, act)
+                    look(boundary, t)
             evaluate(dt)
         cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, k > 0, False, disp2)
-        down_state(state, b)
-        down_pairs(cs, pa)
+        tr.down_state(state, b)
+        tr.down_pairs(cs, pa)
+        if watch is not None:
+            watch.touched[...] = tr.down_array(touched)
+            watch.held += found[0]
+            watch.flight += found[1]
         cs.current = True
         return rebuilds
 
     return advance
+
+
+def make_free_flight(entry):
+    """``free_flight`` on the arrays of the cuda entry ``entry``
+    (:func:`turbagg.particles.integrator.free_flight`)."""
+    tr = _Transfer(entry)
+
+    def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
+        n = state.n
+        integrator._check_dt(dt)
+        active = integrator.active_mask(n, subset)
+        ld = tr.up(integrator._external_loads(f_ext, m_ext, n))
+        b = tr.up(bodies(state, *integrator._mass_terms(state, masses)))
+        cuda_particles.free_flight(b, ld, tr.up_array(active), dt, state.box)
+        tr.down_state(state, b)
+
+    return free_flight

@@ -23,15 +23,10 @@ from numba import cuda
 from turbagg.fluid.points import (abs_sum_point, advance_mode, curl_mode, lamb_point, mode_energy2,
                                   particle_force_mode, project_mode, rhs_mode)
 
+from .cuda_launch import BLOCK, blocks3 as _blocks
+
 __all__ = ["build_inverse_inputs", "cross_product", "spectral_update", "low_mode_energy", "max_abs_sum",
-           "KERNELS", "BLOCK"]
-
-#: Threads per block along (l, j, i).
-BLOCK = (32, 4, 1)
-
-
-def _blocks(n2: int, n1: int, n0: int) -> tuple[int, int, int]:
-    return (-(-n2 // BLOCK[0]), -(-n1 // BLOCK[1]), -(-n0 // BLOCK[2]))
+           "KERNELS"]
 
 
 def _inverse_inputs_kernel(u_hat, md, nz_end, iu, out):

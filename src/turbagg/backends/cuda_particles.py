@@ -30,14 +30,14 @@ import math
 
 from numba import cuda
 
+from turbagg.particles.boundary import partner_hit
 from turbagg.particles.contact.compose import H_BONDED, HIST_SIZE, gather_one
-from turbagg.particles.integrator import half_kick, wrap_coordinate
+from turbagg.particles.integrator import free_flight_one, half_kick, join_one, wrap_coordinate
 from turbagg.particles.neighbors import separation
 
-__all__ = ["pair_kernel", "gather_kick_drift", "substep", "THREADS"]
+from .cuda_launch import THREADS, blocks as _blocks, device_function
 
-#: Threads per block of both kernels.
-THREADS = 128
+__all__ = ["pair_kernel", "pairs", "gather_kick_drift", "substep", "free_flight", "partner_hits", "join"]
 
 _PAIR_KERNELS: dict = {}
 
@@ -151,11 +151,43 @@ def _gather_kick_drift_kernel(pl, pa, b, ld, active, dt, box, close_kick, drift,
     omega[p, 2] = w2
 
 
-_GATHER = cuda.jit(_gather_kick_drift_kernel)
+def _free_flight_kernel(b, ld, active, dt, box):
+    p = cuda.grid(1)
+    if p < b.x.shape[0] and active[p] != 0:
+        f_ext, m_ext, has_ext = ld
+        free_flight_one(p, b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i, f_ext, m_ext, has_ext, dt, box)
 
 
-def _blocks(n: int) -> int:
-    return max(1, -(-n // THREADS))
+_partner_hit = device_function(partner_hit)
+
+
+def _partner_hits_kernel(boundary, pl, active, b, ld, box, t, obstacles, touched, counts):
+    q = cuda.grid(1)
+    if q >= boundary.shape[0]:
+        return
+    k = boundary[q]
+    f, h, g = _partner_hit(pl.pi[k], pl.pj[k], active, b.x, b.v, b.radius, b.inv_m, ld.f_ext, ld.has_ext, box, t,
+                           obstacles)
+    if g > 0 or (obstacles and h > 0):
+        touched[f] = 1
+    if h > 0:
+        cuda.atomic.add(counts, 0, 1)
+    if g > 0:
+        cuda.atomic.add(counts, 1, 1)
+
+
+def _join_kernel(idx, b, ld, t, dt, box):
+    q = cuda.grid(1)
+    if q < idx.shape[0]:
+        f_ext, m_ext, has_ext = ld
+        join_one(idx[q], b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i, f_ext, m_ext, has_ext, t, dt, box)
+
+
+#: The Python functions of the kernels with fixed argument types (the tests compile each to PTX;
+#: the pair kernel is made per contact law, :func:`pair_kernel`).
+KERNELS = {"gather_kick_drift": _gather_kick_drift_kernel, "free_flight": _free_flight_kernel,
+           "partner_hits": _partner_hits_kernel, "join": _join_kernel}
+_GATHER, _FREE_FLIGHT, _PARTNER_HITS, _JOIN = (cuda.jit(KERNELS[k]) for k in KERNELS)
 
 
 def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
@@ -166,8 +198,34 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
     return float(disp2.max())
 
 
+def pairs(law, b, box, pl, active, pa, dt, obstacles):
+    """One evaluation of the pair kernel of ``law`` over the listed pairs (spring increments
+    over ``dt``; 0 freezes them)."""
+    pair_kernel(law)[_blocks(pl.pi.shape[0]), THREADS](b, box, pl, active, pa, dt, obstacles)
+
+
 def substep(law, b, box, pl, active, pa, ld, dt, obstacles, disp2, close_kick=True, drift=True):
     """One collision sub-step on the device: the pair kernel with spring increments over ``dt``,
     then the particle pass; returns the largest squared displacement."""
-    pair_kernel(law)[_blocks(pl.pi.shape[0]), THREADS](b, box, pl, active, pa, dt, obstacles)
+    pairs(law, b, box, pl, active, pa, dt, obstacles)
     return gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2)
+
+
+def free_flight(b, ld, active, dt, box):
+    """See :func:`turbagg.particles.integrator.free_flight_kernel` (device records)."""
+    _FREE_FLIGHT[_blocks(b.x.shape[0]), THREADS](b, ld, active, dt, box)
+
+
+def partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched, xp):
+    """See :func:`turbagg.particles.boundary.held_partner_hits` (device arrays, the counts
+    exact integer atomic additions); returns (held, flight), read back from the device."""
+    counts = xp.zeros(2, dtype=xp.int64)
+    _PARTNER_HITS[_blocks(boundary.shape[0]), THREADS](boundary, pl, active, b, ld, box, t, obstacles, touched,
+                                                        counts)
+    n_held, n_flight = (int(c) for c in counts.tolist())
+    return n_held, n_flight
+
+
+def join(idx, b, ld, t, dt, box):
+    """See :func:`turbagg.particles.integrator.join_in_flight` (device arrays)."""
+    _JOIN[_blocks(idx.shape[0]), THREADS](idx, b, ld, t, dt, box)

@@ -54,46 +54,55 @@ def _within(x, p, q0, q1, q2, box, rr):
     return d0 * d0 + d1 * d1 + d2 * d2 <= rr * rr * (1.0 + WATCH_SLACK)
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def partner_hit(i, j, active, x, v, radius, inv_m, f_ext, has_ext, box, t, obstacles):
+    """The boundary pair (i, j) at time ``t`` since the start of the advance: returns
+    (f, h, g), the held partner f, h = 1 when it is within contact range of the advanced
+    particle at its held position (tested only with ``obstacles``, when the pair law sees it)
+    and g = 1 when it is at its free-flight position ``x + t (v + t a / 2)``,
+    ``a = F_ext / m`` (``f_ext`` not read when ``has_ext`` is False: zero acceleration)."""
+    if active[i] != 0:
+        p = i
+        f = j
+    else:
+        p = j
+        f = i
+    rr = radius[i] + radius[j]
+    h = 0
+    if obstacles and _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
+        h = 1
+    a0 = a1 = a2 = 0.0
+    if has_ext:
+        a0 = f_ext[f, 0] * inv_m[f]
+        a1 = f_ext[f, 1] * inv_m[f]
+        a2 = f_ext[f, 2] * inv_m[f]
+    y0 = x[f, 0] + t * (v[f, 0] + 0.5 * t * a0)
+    y1 = x[f, 1] + t * (v[f, 1] + 0.5 * t * a1)
+    y2 = x[f, 2] + t * (v[f, 2] + 0.5 * t * a2)
+    g = 0
+    if _within(x, p, y0, y1, y2, box, rr):
+        g = 1
+    return f, h, g
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def held_partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched):
     """For every boundary pair ``k = boundary[q]`` of the PairList ``pl`` at time ``t`` since
     the start of the advance: is the held partner within contact range of the advanced particle
-    at its held position, or at its free-flight position (module docstring)?  ``b`` and ``ld``
-    are the Bodies and Loads of :mod:`.records` (``ld.f_ext`` not read when ``ld.has_ext`` is
-    False: zero acceleration).  Returns the numbers of pairs found (held, flight).  Sets
-    ``touched[partner] = 1`` (uint8 (N,); concurrent writes store the same value) for each
-    partner found at its free-flight position, and, when the pair law sees the held partners
-    (``obstacles``, as in the pair loop), also for each found at its held one; without
-    obstacles the held position is not tested (held = 0: the law does not see it)."""
+    at its held position, or at its free-flight position (:func:`partner_hit`; module
+    docstring)?  ``b`` and ``ld`` are the Bodies and Loads of :mod:`.records`.  Returns the
+    numbers of pairs found (held, flight).  Sets ``touched[partner] = 1`` (uint8 (N,);
+    concurrent writes store the same value) for each partner found at its free-flight position,
+    and, when the pair law sees the held partners (``obstacles``, as in the pair loop), also for
+    each found at its held one; without obstacles the held position is not tested (held = 0:
+    the law does not see it)."""
     x, v, radius, inv_m, f_ext, has_ext = b.x, b.v, b.radius, b.inv_m, ld.f_ext, ld.has_ext
     pi, pj = pl.pi, pl.pj  # unpacked outside the parallel loop (see compose.make_pair_loop)
     n_held = 0
     n_flight = 0
     for q in numba.prange(boundary.shape[0]):
         k = boundary[q]
-        i = pi[k]
-        j = pj[k]
-        if active[i] != 0:
-            p = i
-            f = j
-        else:
-            p = j
-            f = i
-        rr = radius[i] + radius[j]
-        h = 0
-        if obstacles and _within(x, p, x[f, 0], x[f, 1], x[f, 2], box, rr):
-            h = 1
-        a0 = a1 = a2 = 0.0
-        if has_ext:
-            a0 = f_ext[f, 0] * inv_m[f]
-            a1 = f_ext[f, 1] * inv_m[f]
-            a2 = f_ext[f, 2] * inv_m[f]
-        y0 = x[f, 0] + t * (v[f, 0] + 0.5 * t * a0)
-        y1 = x[f, 1] + t * (v[f, 1] + 0.5 * t * a1)
-        y2 = x[f, 2] + t * (v[f, 2] + 0.5 * t * a2)
-        g = 0
-        if _within(x, p, y0, y1, y2, box, rr):
-            g = 1
+        f, h, g = partner_hit(pi[k], pj[k], active, x, v, radius, inv_m, f_ext, has_ext, box, t, obstacles)
         if g > 0 or (obstacles and h > 0):
             touched[f] = 1
         n_held += h

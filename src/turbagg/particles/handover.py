@@ -44,9 +44,9 @@ from __future__ import annotations
 import numpy as np
 
 from .boundary import BoundaryWatch
-from .integrator import advance, free_flight
+from . import integrator
 
-__all__ = ["advance_split", "HANDOVER"]
+__all__ = ["advance_split", "make_advance_split", "HANDOVER"]
 
 #: How the particles outside the sub-stepped set are handed over (numerics as data; the key is
 #: the ``handover`` argument of :func:`advance_split` and of the coupled stepper).
@@ -57,8 +57,21 @@ HANDOVER = {
 }
 
 
-def advance_split(state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None,
-                  reuse_forces=False, handover="join"):
+def make_advance_split(advance, free_flight):
+    """:func:`advance_split` on a backend's ``advance`` and ``free_flight`` (those of
+    :mod:`.integrator` on the CPU; :mod:`turbagg.backends.cuda_dem` on the GPU)."""
+
+    def advance_split(state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
+                      handover="join"):
+        return _split(advance, free_flight, state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses, reuse_forces,
+                      handover)
+
+    advance_split.__doc__ = _split.__doc__
+    return advance_split
+
+
+def _split(advance, free_flight, state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
+           handover="join"):
     """One particle step ``dt_p``: the particles of ``sub`` (bool (N,), grown in place by the
     particles that join) by ``n_c`` sub-steps of ``dt_p / n_c`` with contacts, the others by
     one free-flight step, all under the fixed external loads ``f_ext``, ``m_ext`` ((N, 3) or
@@ -93,3 +106,7 @@ def advance_split(state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None,
     if not sub.all():
         free_flight(state, ~sub, dt_p, f_ext, m_ext, masses)
     return out
+
+
+#: The split particle step on the CPU.
+advance_split = make_advance_split(integrator.advance, integrator.free_flight)

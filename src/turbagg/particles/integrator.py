@@ -138,34 +138,38 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
     return m2
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def free_flight_one(p, x, v, omega, image, inv_m, inv_i, f_ext, m_ext, has_ext, dt, box):
+    """One velocity-Verlet step of ``dt`` of particle p under its external loads alone (no
+    contact force): the operations, in the order, of ``advance(k=1)`` for a particle with zero
+    contact force before and after the step (opening half kick, drift, closing half kick with
+    the same increment).  The loads are those of the Loads record of :mod:`.records`."""
+    zero = (0.0, 0.0, 0.0)
+    a0, a1, a2, b0, b1, b2 = half_kick(p, zero, zero, f_ext, m_ext, has_ext, inv_m, inv_i, 0.5 * dt)
+    v0 = v[p, 0] + a0
+    v1 = v[p, 1] + a1
+    v2 = v[p, 2] + a2
+    for c in range(3):
+        vc = v0 if c == 0 else (v1 if c == 1 else v2)
+        xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
+        image[p, c] += s
+        x[p, c] = xc
+    v[p, 0] = v0 + a0
+    v[p, 1] = v1 + a1
+    v[p, 2] = v2 + a2
+    omega[p, 0] = omega[p, 0] + b0 + b0
+    omega[p, 1] = omega[p, 1] + b1 + b1
+    omega[p, 2] = omega[p, 2] + b2 + b2
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def free_flight_kernel(b, ld, active, dt, box):
-    """One velocity-Verlet step of ``dt`` of the active particles under the external loads
-    alone (no contact force): the operations, in the order, of ``advance(k=1)`` for particles
-    with zero contact force before and after the step (opening half kick, drift, closing half
-    kick with the same increment)."""
-    h = 0.5 * dt
+    """:func:`free_flight_one` for every active particle."""
     x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
     f_ext, m_ext, has_ext = ld
-    zero = (0.0, 0.0, 0.0)
     for p in numba.prange(x.shape[0]):
-        if active[p] == 0:
-            continue
-        a0, a1, a2, b0, b1, b2 = half_kick(p, zero, zero, f_ext, m_ext, has_ext, inv_m, inv_i, h)
-        v0 = v[p, 0] + a0
-        v1 = v[p, 1] + a1
-        v2 = v[p, 2] + a2
-        for c in range(3):
-            vc = v0 if c == 0 else (v1 if c == 1 else v2)
-            xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
-            image[p, c] += s
-            x[p, c] = xc
-        v[p, 0] = v0 + a0
-        v[p, 1] = v1 + a1
-        v[p, 2] = v2 + a2
-        omega[p, 0] = omega[p, 0] + b0 + b0
-        omega[p, 1] = omega[p, 1] + b1 + b1
-        omega[p, 2] = omega[p, 2] + b2 + b2
+        if active[p] != 0:
+            free_flight_one(p, x, v, omega, image, inv_m, inv_i, f_ext, m_ext, has_ext, dt, box)
 
 
 def mass_terms(state):
@@ -209,29 +213,35 @@ def free_flight(state, subset, dt, f_ext, m_ext, masses=None):
 DONE, REBUILD, JOIN = 0, 1, 2
 
 
-@numba.njit(cache=True, error_model="numpy")
-def join_in_flight(idx, b, ld, t, dt, box):
-    """Bring the held particles ``idx`` to the state the sub-steps would have given them, at
-    time t since the start of the call, in free flight under the fixed loads: positions
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def join_one(p, x, v, omega, image, inv_m, inv_i, f_ext, m_ext, has_ext, t, dt, box):
+    """Bring the held particle p to the state the sub-steps would have given it, at time t
+    since the start of the call, in free flight under its fixed loads: position
     x + t (v + t a / 2), and the half-step velocity and spin the loop holds after a drift,
     v + (t - dt / 2) a and Omega + (t - dt / 2) alpha (a = F_ext / m, alpha = M_ext / I;
     velocity Verlet integrates a constant acceleration exactly, so this is the sub-steps' own
-    result up to round-off).  Positions are wrapped, crossings counted in ``image``."""
+    result up to round-off).  The position is wrapped, crossings counted in ``image``."""
     h = t - 0.5 * dt
-    x, v, omega, image = b.x, b.v, b.omega, b.image
+    for c in range(3):
+        a = 0.0
+        w = 0.0
+        if has_ext:
+            a = f_ext[p, c] * inv_m[p]
+            w = m_ext[p, c] * inv_i[p]
+        xc, sft = wrap_coordinate(x[p, c] + t * (v[p, c] + 0.5 * t * a), box)
+        image[p, c] += sft
+        x[p, c] = xc
+        v[p, c] += h * a
+        omega[p, c] += h * w
+
+
+@numba.njit(cache=True, error_model="numpy")
+def join_in_flight(idx, b, ld, t, dt, box):
+    """:func:`join_one` for the held particles ``idx``."""
+    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
+    f_ext, m_ext, has_ext = ld
     for q in range(idx.shape[0]):
-        p = idx[q]
-        for c in range(3):
-            a = 0.0
-            w = 0.0
-            if ld.has_ext:
-                a = ld.f_ext[p, c] * b.inv_m[p]
-                w = ld.m_ext[p, c] * b.inv_i[p]
-            xc, sft = wrap_coordinate(x[p, c] + t * (v[p, c] + 0.5 * t * a), box)
-            image[p, c] += sft
-            x[p, c] = xc
-            v[p, c] += h * a
-            omega[p, c] += h * w
+        join_one(idx[q], x, v, omega, image, inv_m, inv_i, f_ext, m_ext, has_ext, t, dt, box)
 
 
 def make_substep_loop(pair_loop_cached):
