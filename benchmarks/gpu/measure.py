@@ -3,10 +3,13 @@ one NVIDIA GPU): component timings, agreement with the CPU backend, and a real r
 
 Writes one JSON file (argument 1) with the keys the issue names, so that scripts can read it:
 ``device``, ``fluid_step_s``, ``dem_substep_s``, ``coupled_step_s`` (per state),
-``case2_two_way_minutes``, ``case2_run_minutes_per_time_unit``. A key whose part is not on the
-GPU yet holds null and is listed under ``not_on_gpu``. ``dem_substep_s`` times the sub-step
-kernels alone (turbagg.backends.cuda_particles), the neighbour list staying as built on the CPU. Every figure is a median over repeats
-of one process, with the device synchronised before each clock reading.
+``case2_two_way_minutes``, ``case2_run_minutes_per_time_unit``. ``dem_substep_s`` times the
+sub-step kernels alone (turbagg.backends.cuda_particles), the neighbour list staying as built on
+the CPU; ``coupled_step_s`` the whole coupled fluid step of ``turbagg bench coupled`` on the
+GPU, per stand-in state, and ``case2_two_way_minutes`` its projection of the full case 2
+(n_c = 40 and n_c = 12); ``case2_run_minutes_per_time_unit`` comes from a real two-way case-2 run
+from a random field for the time left. Every figure is a median over repeats of one process,
+with the device synchronised before each clock reading.
 """
 from __future__ import annotations
 
@@ -87,7 +90,8 @@ def dem_substep(repeats: int = 50, n_side: int = 36) -> dict:
 def coupling_pieces(repeats: int = 20, n: int = 128, n_side: int = 36) -> dict:
     """The coupling kernels of turbagg.backends.cuda_coupling at the full case 2's size
     (46,656 particles in the agglomerated-tree positions of ``bench coupled``, 128³ grid), each
-    timed alone: median seconds per call. The stepper does not call them yet."""
+    timed alone: median seconds per call (the coupled stepper calls them through
+    ``cuda_coupling.coupling_kernels``, which adds the particle arrays' copies)."""
     from turbagg.backends import cuda_coupling, get_backend
     from turbagg.bench.coupled import tree_agglomerates_state
     from turbagg.coupling.forces import FluidForceParams
@@ -128,6 +132,31 @@ def coupling_pieces(repeats: int = 20, n: int = 128, n_side: int = 36) -> dict:
     return res
 
 
+def coupled(n_c: int) -> dict:
+    """``turbagg bench coupled`` of the full case 2 on the GPU (two fluid steps per state after
+    one warm-up; the projection from the default profile, f = 1/2)."""
+    from turbagg.bench.coupled import bench_coupled
+    from turbagg.config import load_config
+
+    cfg = load_config("case2", ["run.backend=cuda", "fluid.init=random", f"time.collision_substeps={n_c}"])
+    return bench_coupled(cfg, steps=2, warmup=1)
+
+
+def case2_run(t_end: float, out_dir: Path) -> dict:
+    """A real two-way case-2 run (n_c = 12, phi held over the fluid step) on the GPU from a
+    random field to ``t_end``: wall minutes per unit of simulated time."""
+    from turbagg import Simulation
+
+    sim = Simulation.from_case("case2", set={"run.backend": "cuda", "fluid.init": "random", "time.t_end": t_end,
+                                             "coupling.mode": "two-way", "time.collision_substeps": 12,
+                                             "coupling.phi_update": "fluid_step", "output.progress": False},
+                               out=out_dir, overwrite=True)
+    t0 = time.perf_counter()
+    sim.run()
+    wall = time.perf_counter() - t0
+    return {"case": "case2 two-way n_c=12", "t_end": t_end, "wall_s": wall, "minutes_per_time_unit": wall / 60.0 / t_end}
+
+
 def real_run(t_end: float, out_dir: Path) -> dict:
     """hit128 (fluid only, the paper's grid) on the GPU from a random field to ``t_end``."""
     from turbagg import Simulation
@@ -146,9 +175,7 @@ def main(path: str) -> None:
 
     from turbagg.bench.fluid import bench_fluid
 
-    res: dict = {"device": None, "not_on_gpu": ["coupled_step_s", "case2_two_way_minutes",
-                                                "case2_run_minutes_per_time_unit"],
-                 "dem_substep_s": None, "coupled_step_s": {"dispersed": None, "agglomerated": None},
+    res: dict = {"device": None, "dem_substep_s": None, "coupled_step_s": {"dispersed": None, "agglomerated": None},
                  "case2_two_way_minutes": None, "case2_run_minutes_per_time_unit": None}
     for dtype in ("float64", "float32"):
         r = bench_fluid(n=128, dtype=dtype, repeats=50, backend="cuda")
@@ -166,6 +193,20 @@ def main(path: str) -> None:
     res["coupling_pieces"] = coupling_pieces()
     print(json.dumps(res["coupling_pieces"]), flush=True)
     Path(path).write_text(json.dumps(res, indent=2) + "\n")  # what is done so far survives a timeout
+    for n_c in (40, 12):
+        r = coupled(n_c)
+        res[f"coupled_nc{n_c}"] = r
+        print(json.dumps({f"coupled_nc{n_c}": r}), flush=True)
+        if n_c == 40:
+            two = r["states"]["two_way"]
+            res["coupled_step_s"] = {"dispersed": two["dispersed"]["step_s"], "agglomerated": two["agglomerated"]["step_s"],
+                                     "agglomerated_tree": two["agglomerated_tree"]["step_s"]}
+        res["case2_two_way_minutes" if n_c == 40 else "case2_two_way_minutes_nc12"] = 60.0 * r["projected_hours_two_way"]
+        Path(path).write_text(json.dumps(res, indent=2) + "\n")
+    res["case2_run"] = case2_run(2.0, Path("/tmp/gpu-case2"))
+    res["case2_run_minutes_per_time_unit"] = res["case2_run"]["minutes_per_time_unit"]
+    Path(path).write_text(json.dumps(res, indent=2) + "\n")
+    print(json.dumps(res["case2_run"]), flush=True)
     res["run"] = real_run(20.0, Path("/tmp/gpu-hit128"))
     res["run"]["fluid_minutes_per_time_unit"] = res["run"].pop("minutes_per_time_unit")
     free, total = cupy.cuda.runtime.memGetInfo()

@@ -9,6 +9,7 @@ import pytest
 
 from turbagg.analysis import agglomerate_table, analyze_snapshot, read_analysis, write_analysis
 from turbagg.analysis.snapshot import NOTES, SCALAR_KEYS
+from turbagg.backends import get_backend
 
 L = 2 * np.pi
 R_P = 0.02
@@ -139,7 +140,8 @@ def test_coupled_sample_writes_both_forms(tmp_path):
     part = CoupledPart.__new__(CoupledPart)
     part.stepper = SimpleNamespace(particle_fields=lambda fs: {"u_fluid": u})
     part.particles = SimpleNamespace(system=SimpleNamespace(state=state, bonded_pairs=lambda: c))
-    part.fluid = SimpleNamespace(state=SimpleNamespace(u_hat=np.zeros((3, 2, 2, 2), complex)))
+    part.fluid = SimpleNamespace(state=SimpleNamespace(u_hat=np.zeros((3, 2, 2, 2), complex)),
+                                 solver=SimpleNamespace(backend=get_backend("cpu")))
     part._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
     part._count = 0
     row = part.sample()

@@ -55,12 +55,19 @@ def test_a_run_sets_the_kernel_threads_once(tmp_path):
         numba.set_num_threads(before)
 
 
-def test_a_backend_runs_only_the_parts_it_has(cuda_backend):
+def test_a_backend_runs_only_the_parts_it_has():
+    """A run that needs a part its backend lacks is refused before it starts; one that needs
+    only the parts it has goes (an entry with the CPU's functions and two of its parts)."""
+    from types import SimpleNamespace
+
+    from turbagg.backends import Backend, cpu
     from turbagg.run.compose import compose
 
-    with pytest.raises(BackendError, match="'cuda' has no coupling kernels yet .it runs fluid, particles"):
-        compose(load_config("demo"), backend=cuda_backend)
-    compose(load_config("dem-gas"), backend=cuda_backend)  # a run without fluid goes
+    entry = SimpleNamespace(**{name: getattr(cpu, name) for name in cpu.__all__} | {"PARTS": ("fluid", "particles")})
+    partial = Backend("partial", entry)
+    with pytest.raises(BackendError, match="'partial' has no coupling kernels yet .it runs fluid, particles"):
+        compose(load_config("demo"), backend=partial)
+    compose(load_config("dem-gas"), backend=partial)  # a run without fluid goes
 
 
 def test_asking_for_a_missing_gpu_stack_is_a_clear_error(tmp_path, capsys):

@@ -152,6 +152,86 @@ def test_spreading_matches_the_cpu(cuda_backend, kernel):
     np.testing.assert_allclose(shuffled, got, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
+def _cradle_run(backend, steps=4):
+    """Two-way coupled steps of the Newton's-cradle triples of test_coupling_handover in a
+    random 8³ flow (lagrange4 interpolation, crowding, lift, Roma spreading; n_p = 4, n_c = 10,
+    adaptive sub-stepping with the exact hand-over) on ``backend``."""
+    from types import SimpleNamespace
+
+    from test_coupling_handover import ADHESIVE, _cradles, _momentum
+
+    from turbagg.coupling.settings import CouplingSettings
+    from turbagg.coupling.stepper import CoupledStepper
+    from turbagg.fluid import initial
+    from turbagg.fluid.solver import FluidSolver
+    from turbagg.particles.system import DEMSystem
+
+    solver = FluidSolver(8, 0.01, 0.005, threads=1, backend=backend,
+                         fft="numpy" if backend.name == "cpu" else "auto")
+    fs = solver.make_state(initial.random_field(solver.grid, 3, 0.02, 3.0))
+    ps = _cradles()
+    stepper = CoupledStepper(solver, DEMSystem(ps, ADHESIVE, backend=backend),
+                             CouplingSettings(mode="two-way", particle_substeps=4, collision_substeps=10))
+    def momentum():
+        return _momentum(SimpleNamespace(u_hat=backend.to_host(fs.u_hat)), ps)
+
+    p0 = momentum()
+    counts = {"handover_added": 0, "late_contacts": 0}
+    for _ in range(steps):
+        stats = stepper.step(fs)
+        for k in counts:
+            counts[k] += stats[k]
+    scale = float((ps.mass * np.linalg.norm(_cradles().v, axis=1)).sum())
+    return ps, backend.to_host(fs.u_hat), counts, float(np.abs(momentum() - p0).max()) / scale
+
+
+def test_coupled_steps_match_the_cpu(cuda_backend):
+    """The whole coupled step on the cuda backend against the CPU: the same hand-over events
+    (every C joins), the two-way momentum identity to 1e-12 (test_coupling_handover explains
+    the tolerance), and the particle and fluid states to round-off growth: 1e-9 of each
+    state's largest entry (the pair law's IEEE against fast-math round-off, 1e-11 per
+    evaluation, and the spreading's order of addition, grown over 160 sub-steps)."""
+    from turbagg.backends import get_backend
+
+    a, ua, ca, drift_a = _cradle_run(get_backend("cpu"))
+    b, ub, cb, drift_b = _cradle_run(cuda_backend)
+    assert ca == cb and ca["handover_added"] == 8 and ca["late_contacts"] == 0
+    assert drift_a < 1e-12 and drift_b < 1e-12, (drift_a, drift_b)
+    np.testing.assert_array_equal(a.image, b.image)
+    for want, got in ((a.x, b.x), (a.v, b.v), (a.omega, b.omega), (ua, ub)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+#: A coupled run of the demo preset small enough for the simulator: 27 particles in an 8³ flow,
+#: 4 fluid steps of 2 particle steps of 20 collision sub-steps, every output every 2 steps.
+TINY_COUPLED = {"fluid.n": "8", "fluid.dt": "0.01", "fluid.spinup": "0", "particles.n_per_side": "3",
+                "time.t_end": "0.04", "time.particle_substeps": "2", "time.collision_substeps": "20",
+                "output.interval": "0.02", "output.checkpoint_interval": "0.02", "output.spectrum_interval": "0.02",
+                "output.snapshot_interval": "0.02", "output.progress": "false"}
+
+
+@pytest.mark.parametrize("first,then", [("cpu", "cuda"), ("cuda", "cpu")])
+def test_coupled_checkpoints_move_between_backends(cuda_backend, monkeypatch, tmp_path, first, then):
+    """``run.backend = "cuda"`` runs a coupled case end to end (timeseries, spectra, snapshots,
+    checkpoints), and a coupled run checkpointed halfway on one backend and resumed on the other
+    ends where the CPU run ends: fluid and particles to round-off, 1e-12 of each state's largest
+    entry (the FFT libraries differ; test_cuda_fluid), the step count exactly."""
+    import turbagg.backends as backends
+    from turbagg import Simulation
+    from turbagg.io.checkpoint import read_checkpoint
+
+    monkeypatch.setitem(backends._LOADED, "cuda", cuda_backend)
+    Simulation.from_case("demo", set=TINY_COUPLED, out=tmp_path / "whole").run()
+    Simulation.from_case("demo", set=TINY_COUPLED | {"time.t_end": "0.02", "run.backend": first},
+                         out=tmp_path / "moved").run()
+    Simulation.resume(tmp_path / "moved", [("time.t_end", 0.04), ("run.backend", then)]).run()
+    (whole, wa), (moved, ma) = (read_checkpoint(tmp_path / d / "checkpoint.h5") for d in ("whole", "moved"))
+    assert int(ma["step"]) == int(wa["step"]) == 4
+    for key in ("fluid/u_hat", "fluid/rhs_prev", "particles/x", "particles/v", "particles/omega"):
+        np.testing.assert_allclose(moved[key], whole[key], rtol=0, atol=1e-12 * np.abs(whole[key]).max(), err_msg=key)
+    assert np.abs(whole["particles/v"]).max() > 0.1  # particles moving with a live flow
+
+
 PTX_CHECK = r"""
 import numba
 import numpy as np

@@ -6,15 +6,17 @@ Install with ``pip install -e '.[cuda]'``. :func:`load` (called by
 either is missing it raises ImportError, which the seam turns into a BackendError (``turbagg``
 exits with status 2). Nothing falls back to the CPU.
 
-What runs here now: the fluid (a fluid-only run) and the DEM (a run without fluid: the
-collision sub-steps on the device, the neighbour list on the host; :mod:`.cuda_dem`). The
-coupling kernels are the next step of the GPU work; a coupled run is refused before it starts
-(:meth:`turbagg.backends.Backend.require`).
+What runs here: the fluid, the DEM (:mod:`.cuda_dem`: the collision sub-steps, the free
+flight and the hand-over's watch and joins on the device, the neighbour list on the host) and
+the coupling (:mod:`.cuda_coupling`: interpolation, local volume fraction, fluid forces, the
+multiple-time-step selection and the spreading on the device).
 
 The fluid's state lives on the device for the whole run; copies to the host happen only for
 diagnostics samples, output fields and checkpoints. The particles' state and contact set come
-back to the host at the end of each DEM call (:mod:`.cuda_dem`). Checkpoints stay NumPy, so a
-checkpoint written on one backend resumes on the other.
+back to the host at the end of each DEM call (:mod:`.cuda_dem`), and each coupling call copies
+its particle arrays to the device and its results back (the next step of the GPU work keeps
+them on the device). Checkpoints stay NumPy, so a checkpoint written on one backend resumes
+on the other.
 
 Tests run this entry without a GPU: :class:`CudaEntry` takes its array namespace and FFT
 module, so ``CudaEntry(numpy, numpy.fft)`` under numba's CUDA simulator
@@ -34,7 +36,7 @@ class CudaEntry:
     """The CUDA entry of the backend table on the array library ``xp`` with FFT module ``fft``
     (CuPy and ``cupy.fft`` on a GPU)."""
 
-    PARTS = ("fluid", "particles")
+    PARTS = ("fluid", "particles", "coupling")
 
     def __init__(self, xp, fft, synchronize=None, device_name: str = "CUDA simulator"):
         self._xp, self._fft = xp, fft
@@ -61,8 +63,9 @@ class CudaEntry:
         return a if isinstance(a, np.ndarray) else a.get()
 
     def to_device(self, a):
-        """The device array of ``a`` (C-contiguous)."""
-        return self._xp.ascontiguousarray(self._xp.asarray(a))
+        """A device copy of ``a`` (C-contiguous; a copy with NumPy standing in for CuPy too, so
+        that the tests see the device's separate memory)."""
+        return self._xp.array(a, order="C", copy=True)
 
     def xp(self):
         return self._xp
@@ -78,7 +81,9 @@ class CudaEntry:
         return partial(_make_fft, ArrayFFT, self._xp, self._fft)
 
     def coupling(self):
-        _not_yet("coupling kernels")()
+        from turbagg.backends.cuda_coupling import coupling_kernels
+
+        return coupling_kernels(self)
 
     def particles(self):
         from turbagg.backends import ParticleKernels
@@ -92,15 +97,6 @@ class CudaEntry:
             advance_split=make_advance_split(advance, make_free_flight(self)),
             cover_flight=contacts.cover_flight, listed_pairs=contacts.listed_pairs, evaluated=contacts.evaluated,
         )
-
-
-def _not_yet(what: str):
-    from turbagg.backends import BackendError
-
-    def refuse(*args, **kwargs):
-        raise BackendError(f"the cuda backend has no {what} yet; run it with run.backend = \"cpu\"")
-
-    return refuse
 
 
 def _make_fft(cls, xp, fft, library: str, n: int, dtype, threads, wisdom):

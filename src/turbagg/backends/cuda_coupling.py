@@ -27,8 +27,10 @@ on the GPU, one thread per particle:
   depend on the launch (a repeat gives the same bits), and within a node the particles are
   summed in index order, so a run is reproducible.
 
-Not yet here (the next step of the GPU work, so the cuda entry still refuses a coupled run):
-the hand-over, and the stepper that calls these kernels.
+:func:`coupling_kernels` gives the coupled stepper (:mod:`turbagg.coupling.stepper`) these
+kernels with the signatures of the CPU functions: the particle state stays on the host between
+the DEM's calls for now (:mod:`turbagg.backends.cuda_dem`), so each call copies its particle
+arrays to the device and its results back; the grid fields stay on the device.
 """
 from __future__ import annotations
 
@@ -38,7 +40,7 @@ from numba import cuda
 from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
 from turbagg.coupling.mts import pair_selection
-from turbagg.coupling.stencil import locate_axis
+from turbagg.coupling.stencil import check_positions, locate_axis
 from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.particles.neighbors import cell_of
@@ -46,7 +48,7 @@ from turbagg.particles.neighbors import cell_of
 from .cuda_launch import BLOCK, THREADS, blocks as _blocks, blocks3, device_function as _device
 
 __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
-           "make_local_volume_fraction", "make_spread_add"]
+           "make_local_volume_fraction", "make_spread_add", "coupling_kernels"]
 
 _gather_one, _gather6_one = _device(gather_one), _device(gather6_one)
 
@@ -250,3 +252,74 @@ def make_spread_add(xp):
         return grid
 
     return spread_add
+
+
+def coupling_kernels(entry):
+    """The :class:`~turbagg.backends.CouplingKernels` of the cuda entry ``entry``, with the
+    signatures of the CPU functions: the grid fields and the spreading grid live on the device,
+    and the particle arrays, which the DEM keeps on the host between its calls
+    (:mod:`turbagg.backends.cuda_dem`), travel to the device and their results back to the
+    host in each call (the inputs are checked on the host by the CPU's own checks)."""
+    from functools import partial
+
+    from turbagg.backends import CouplingKernels
+    from turbagg.coupling import interpolation
+    from turbagg.coupling.forces import check_force_inputs
+
+    xp, up, down = entry.xp(), entry.to_device, entry.to_host
+    phi_on_device, spread_on_device = make_local_volume_fraction(xp), make_spread_add(xp)
+
+    def interpolate(fields, x, scheme, out=None):
+        st = interpolation.get_scheme(scheme)
+        interpolation.check_fields(fields)
+        x = check_positions(x)
+        n, m, nc = fields.shape[1], x.shape[0], fields.shape[0]
+        out = interpolation.check_out(out, m, nc)
+        base, w = xp.empty((m, 3), dtype=xp.int64), xp.empty((m, 3, st.width))
+        locate(up(x), n, st, base, w)
+        vals = xp.empty((m, nc))
+        nm = xp.moveaxis(fields, 0, -1)
+        if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]
+            gather6_node_major(nm, base, w, vals)
+        else:  # component-major memory (a copy for other layouts: snapshots, not the step)
+            gather(xp.ascontiguousarray(fields), base, w, vals)
+        out[...] = down(vals)
+        return out
+
+    def fluid_forces(params, u, vorticity, v, omega, diameter, phi=None, force=None, moment=None):
+        u, vorticity, v, omega, diameter, phi, force, moment = check_force_inputs(
+            params, u, vorticity, v, omega, diameter, phi, force, moment)
+        f_dev, m_dev = up(force), up(moment)
+        fluid_forces_kernel(up(u), up(vorticity), up(v), up(omega), up(diameter), up(phi), params.model(), f_dev,
+                            m_dev)
+        force[...] = down(f_dev)
+        moment[...] = down(m_dev)
+        return force, moment
+
+    def local_volume_fraction(x, radius, r_phi_factor=R_PHI_FACTOR, box=BOX_LENGTH):
+        return down(phi_on_device(up(check_positions(x)), up(np.asarray(radius, dtype=np.float64)), r_phi_factor,
+                                  box))
+
+    def select(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety, mask):
+        mask_dev = up(mask)
+        counts = substep_mask(up(pi), up(pj), up(bonded), up(x), up(v), up(accel), up(radius), box, dt_p, delta_sep,
+                              safety, mask_dev)
+        mask[...] = down(mask_dev)
+        return counts
+
+    def spread_add(grid, x, force, kernel="roma", scale=1.0):
+        return spread_on_device(grid, up(check_positions(x)), up(np.asarray(force, dtype=np.float64)), kernel, scale)
+
+    def store_pair(phys_a, phys_b, fields_nm, comp):
+        fields_nm[..., comp] = phys_a
+        fields_nm[..., comp + 1] = phys_b
+
+    def fill_zero(grid):
+        grid.fill(0.0)
+
+    return CouplingKernels(
+        interpolate=interpolate, sample_flow=partial(interpolation.sample_flow, interpolate=interpolate),
+        velocity_gradient_fields=partial(interpolation.velocity_gradient_fields, xp=xp), fluid_forces=fluid_forces,
+        local_volume_fraction=local_volume_fraction, substep_mask=select, store_pair=store_pair,
+        spread_add=spread_add, fill_zero=fill_zero,
+    )

@@ -169,7 +169,8 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     from turbagg.run.coupled import coupling_settings
     from turbagg.run.particles import dem_system
 
-    dem = dem_system(cfg, state)
+    be = solver.backend
+    dem = dem_system(cfg, state, backend=be)
     stepper = CoupledStepper(solver, dem, replace(coupling_settings(cfg), mode=mode, substepping=substepping))
     fs = fluid_state.copy()
     stepper.init_particles_from_fluid(fs)
@@ -177,8 +178,10 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
         stepper.step(fs)
     totals, splits, sub = [], [], []
     for _ in range(steps):
+        be.synchronize()
         t0 = time.perf_counter()
         stats = stepper.step(fs)
+        be.synchronize()
         totals.append(time.perf_counter() - t0)
         splits.append([stats["timing"].get(k, 0.0) for k in TIMING_KEYS])
         sub.append(stats["substepped_fraction"])
@@ -188,16 +191,16 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
             "contacts": dem.n_bonded()}
 
 
-def bench_states(cfg):
-    """The fluid part of case ``cfg`` started (its initial field) and the three particle states
-    of the benchmark (module docstring): ``(fluid, {"dispersed", "agglomerated",
-    "agglomerated_tree": ParticleState})``."""
+def bench_states(cfg, backend=None):
+    """The fluid part of case ``cfg`` started (its initial field) on ``backend`` (default CPU)
+    and the three particle states of the benchmark (module docstring): ``(fluid, {"dispersed",
+    "agglomerated", "agglomerated_tree": ParticleState})``."""
     from turbagg.fluid.grid import BOX_LENGTH
     from turbagg.particles.material import stiffest_pair_scales
     from turbagg.run.fluid import FluidPart
     from turbagg.run.particles import DEMPart, material_from_config
 
-    fluid = FluidPart(cfg)
+    fluid = FluidPart(cfg, backend=backend)
     fluid.start(progress=False)
     p = cfg.particles
     particles = DEMPart(cfg)
@@ -221,15 +224,17 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     f = float(profile.get("substepped_fraction", 0.5))
     if not 0.0 <= f <= 1.0:
         raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
-    get_backend("cpu").set_threads(cfg.fluid.threads)  # the kernels' threads, as a run sets them
-    fluid, states = bench_states(cfg)
+    backend = get_backend(cfg.run.backend)  # run.backend, as a run chooses it
+    backend.set_threads(cfg.fluid.threads)  # the kernels' threads, as a run sets them
+    fluid, states = bench_states(cfg, backend)
     fluid_state = fluid.state
     dispersed = states["dispersed"]
     n_steps = int(round(cfg.time.t_end / cfg.fluid.dt))
     out: dict = {"n": cfg.fluid.n, "n_particles": int(dispersed.n), "fluid_steps_to_t_end": n_steps,
                  "t_end": cfg.time.t_end, "threads": fluid.solver.threads,
                  "collision_substeps": cfg.time.collision_substeps,
-                 "interpolation": cfg.coupling.interpolation, "states": {}}
+                 "interpolation": cfg.coupling.interpolation, "run_backend": backend.name,
+                 "device": backend.device(), "states": {}}
     for mode in ("one-way", "two-way"):
         key = mode.replace("-", "_")
         per_state = {}

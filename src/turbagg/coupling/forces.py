@@ -171,15 +171,10 @@ def _vec(a, m, name):
     return a
 
 
-def fluid_forces(params: FluidForceParams, u, vorticity, v, omega, diameter, phi=None,
-                 force=None, moment=None) -> tuple[np.ndarray, np.ndarray]:
-    """Fluid force F_F and torque M_F on M particles (eqs. 6-8 with Saffman and Magnus lift).
-
-    u, vorticity : fluid velocity and vorticity at the centres (M, 3).
-    v, omega : particle velocity and rotation rate (M, 3).   diameter : (M,) or scalar.
-    phi : local volume fraction (M,) in [0, 1); ``None`` means 0 (isolated particles).
-    force, moment : optional (M, 3) float64 outputs.   Returns (force, moment).
-    """
+def check_force_inputs(params: FluidForceParams, u, vorticity, v, omega, diameter, phi=None, force=None,
+                       moment=None):
+    """The inputs of :func:`fluid_forces` checked and made C-contiguous float64 (NumPy), with
+    ``phi`` None as zeros and missing outputs allocated; returns them in the same order."""
     u = np.ascontiguousarray(u, dtype=np.float64)
     m = u.shape[0]
     u = _vec(u, m, "u")
@@ -198,5 +193,19 @@ def fluid_forces(params: FluidForceParams, u, vorticity, v, omega, diameter, phi
     for a, name in ((force, "force"), (moment, "moment")):
         if a.shape != (m, 3) or a.dtype != np.float64 or not a.flags.c_contiguous:
             raise ValueError(f"{name} must be C-contiguous float64 ({m}, 3)")
+    return u, vorticity, v, omega, diameter, phi, force, moment
+
+
+def fluid_forces(params: FluidForceParams, u, vorticity, v, omega, diameter, phi=None,
+                 force=None, moment=None) -> tuple[np.ndarray, np.ndarray]:
+    """Fluid force F_F and torque M_F on M particles (eqs. 6-8 with Saffman and Magnus lift).
+
+    u, vorticity : fluid velocity and vorticity at the centres (M, 3).
+    v, omega : particle velocity and rotation rate (M, 3).   diameter : (M,) or scalar.
+    phi : local volume fraction (M,) in [0, 1); ``None`` means 0 (isolated particles).
+    force, moment : optional (M, 3) float64 outputs.   Returns (force, moment).
+    """
+    u, vorticity, v, omega, diameter, phi, force, moment = check_force_inputs(
+        params, u, vorticity, v, omega, diameter, phi, force, moment)
     fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, params.model(), force, moment)
     return force, moment

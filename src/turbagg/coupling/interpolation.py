@@ -72,14 +72,11 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
     for 6 node-major fields), parallel over particles.
     """
     st = get_scheme(scheme)
-    _check_fields(fields)
+    check_fields(fields)
     n = fields.shape[1]
     base, w = locate(x, n, st)
     m, nc = base.shape[0], fields.shape[0]
-    if out is None:
-        out = np.empty((m, nc), dtype=np.float64)
-    elif out.shape != (m, nc) or out.dtype != np.float64 or not out.flags.c_contiguous:
-        raise ValueError(f"out must be C-contiguous float64 of shape {(m, nc)}")
+    out = check_out(out, m, nc)
     order, _ = kernels.column_order(base, n, n, 1)
     nm = np.moveaxis(fields, 0, -1)
     if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]: same bits, sums in registers
@@ -89,7 +86,16 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
     return out
 
 
-def _check_fields(fields):
+def check_out(out, m: int, nc: int) -> np.ndarray:
+    """The output of :func:`interpolate`: ``out`` checked, or a new (M, c) float64 array."""
+    if out is None:
+        return np.empty((m, nc), dtype=np.float64)
+    if out.shape != (m, nc) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be C-contiguous float64 of shape {(m, nc)}")
+    return out
+
+
+def check_fields(fields):
     if fields.ndim != 4 or not (fields.shape[1] == fields.shape[2] == fields.shape[3]):
         raise ValueError(f"fields must have shape (c, N, N, N), got {fields.shape}")
     if fields.dtype not in (np.float32, np.float64):
@@ -103,7 +109,7 @@ def to_node_major(fields: np.ndarray) -> np.ndarray:
     share cache lines and pages (docs/performance.md).  One copy, worth it when the fields are
     sampled at several particle steps.
     """
-    _check_fields(fields)
+    check_fields(fields)
     return np.moveaxis(np.ascontiguousarray(np.moveaxis(fields, 0, -1)), -1, 0)
 
 
@@ -141,21 +147,21 @@ def velocity_vorticity_fields(u_hat: np.ndarray, backward: Backward) -> np.ndarr
     return np.moveaxis(out, -1, 0)
 
 
-def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward) -> np.ndarray:
+def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward, xp=np) -> np.ndarray:
     """Physical ``[u; grad u]``, (12, N, N, N) float64 with node-major memory, from the velocity
-    spectrum (12 inverse FFTs).
+    spectrum (12 inverse FFTs), in the array library ``xp`` of ``u_hat`` and ``backward``.
 
     Entry ``3 + 3*i + j`` is ``du_i/dx_j``, computed spectrally as ``i k_j u_hat_i`` (exact for
     the retained modes; Nyquist derivatives set to 0).
     """
     n = _check_spectrum(u_hat)
-    kvec = _wavenumbers(n)
-    out = np.empty((n, n, n, 12), dtype=np.float64)
+    kvec = [xp.asarray(k) for k in _wavenumbers(n)]
+    out = xp.empty((n, n, n, 12), dtype=np.float64)
     for i in range(3):
         out[..., i] = backward(u_hat[i])
         for j in range(3):
             out[..., 3 + 3 * i + j] = backward(1j * kvec[j] * u_hat[i])
-    return np.moveaxis(out, -1, 0)
+    return xp.moveaxis(out, -1, 0)
 
 
 class FlowAtParticles(NamedTuple):
@@ -172,8 +178,9 @@ class FlowAtParticles(NamedTuple):
     s: np.ndarray
 
 
-def sample_flow(gradient_fields: np.ndarray, x: np.ndarray, scheme: str) -> FlowAtParticles:
-    """u, omega, D and S at the points ``x`` from :func:`velocity_gradient_fields` output.
+def sample_flow(gradient_fields: np.ndarray, x: np.ndarray, scheme: str, interpolate=interpolate) -> FlowAtParticles:
+    """u, omega, D and S at the points ``x`` from :func:`velocity_gradient_fields` output, with
+    a backend's ``interpolate`` (this module's by default); the results are NumPy arrays.
 
     The 12 fields are interpolated (linear), then omega, D and S are formed at each particle
     from the interpolated gradient: omega and D are exactly the interpolants of the grid

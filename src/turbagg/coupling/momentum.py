@@ -54,7 +54,7 @@ class Reaction:
             self._density = fft.empty_real(3)
             self._fft_in = self._density
         else:  # spreading accumulates in float64; the transform runs in the solver's dtype
-            self._density = np.empty((3, n, n, n), dtype=np.float64)
+            self._density = solver.xp.empty((3, n, n, n), dtype=np.float64)
             self._fft_in = fft.empty_real(3)
         k_max = grid.k_keep_max
         plan = ((lambda a, b: fft.plan_forward_truncated(a, b, k_max)) if solver.dealias == "2/3"
@@ -70,7 +70,7 @@ class Reaction:
         if len(x):
             self._ck.spread_add(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
         if self._fft_in is not self._density:
-            np.copyto(self._fft_in, self._density, casting="same_kind")
+            self._fft_in[...] = self._density
         self._executor.run(self._fwd_groups)
         self._fp_hat *= self._fp_scale
         return self._fp_hat

@@ -214,15 +214,16 @@ class CoupledStepper:
         # inverse transform for particle_fields
         fft, grid = solver.fft, solver.grid
         n = self.n = solver.n
-        self._keep = grid.dealias_mask()
+        xp = self._xp = solver.xp  # grid arrays live where the fluid state does
+        self._keep = solver.backend.to_device(grid.dealias_mask())
         workers = min(int(solver.fft_workers), 2)
         pruned = solver.dealias == "2/3"
         k_max = grid.k_keep_max
         self._spec1, self._phys1 = fft.empty_spectral(), fft.empty_real()
         self._bwd1 = (fft.plan_backward_truncated(self._spec1, self._phys1, k_max) if pruned
                       else fft.plan_backward(self._spec1, self._phys1))
-        self._fields_nm = np.empty((n, n, n, 6), dtype=fft.real_dtype)
-        self._fields = np.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
+        self._fields_nm = xp.empty((n, n, n, 6), dtype=fft.real_dtype)
+        self._fields = xp.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
         if self.two_way:
             self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers)
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
@@ -258,7 +259,7 @@ class CoupledStepper:
     def _backward(self, x_hat):
         """Normalised inverse transform of the retained modes of one spectrum, on the planned
         buffers, for the interpolation primitives; the result is overwritten by the next call."""
-        np.multiply(x_hat, self._keep, out=self._spec1, casting="same_kind")
+        self._xp.multiply(x_hat, self._keep, out=self._spec1, casting="same_kind")
         self._bwd1()
         return self._phys1
 

@@ -110,7 +110,8 @@ class CoupledPart(Part):
                   "v_par", "v_rel", "penetration"):
             v = res.get(k)
             row[k] = np.nan if v is None else float(v)
-        row["momentum_fluid"] = fluid_momentum(self.fluid.state.u_hat)
+        mean_mode = self.fluid.solver.backend.to_host(self.fluid.state.u_hat[:, :1, :1, :1])  # k = 0 only
+        row["momentum_fluid"] = fluid_momentum(mean_mode)
         return row
 
     def snapshot(self) -> dict[str, np.ndarray]:
