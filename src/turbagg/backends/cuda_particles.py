@@ -8,11 +8,15 @@ A sub-step is two kernels, as on the CPU (:func:`turbagg.particles.integrator.ma
   separation (:func:`turbagg.particles.neighbors.separation`), with the skip rules of
   :func:`~turbagg.particles.contact.compose.make_pair_loop` (inactive pairs, held particles as
   obstacles, far unbonded pairs rejected); each pair writes only its own rows, so no race;
-* the particle pass, one thread per particle: the CSR gather of the pair results in their fixed
-  order (:func:`~turbagg.particles.contact.compose.gather_one`), the closing half kick, the
-  opening half kick and drift of the next sub-step (:func:`~turbagg.particles.integrator.half_kick`,
-  :func:`~turbagg.particles.integrator.wrap_coordinate`), and each particle's squared
-  displacement since the list was built (the rebuild test reads their maximum).
+* the particle pass, one thread per particle (:func:`turbagg.particles.integrator.pass_one`,
+  the body of the CPU's parallel loop): the CSR gather of the pair results in their fixed
+  order, the closing half kick, the opening half kick and drift of the next sub-step, and each
+  particle's squared displacement since the list was built (the rebuild test reads their
+  maximum).
+
+The free flight, the hand-over's watch of the boundary pairs and the joins in flight are one
+thread per particle or pair too (:func:`~turbagg.particles.integrator.free_flight_one`,
+:func:`turbagg.particles.boundary.partner_hit`, :func:`~turbagg.particles.integrator.join_one`).
 
 The gather needs no atomic additions, so a sub-step is deterministic and does not depend on
 the launch configuration. The contact law is compiled with the CPU's fast-math subset
@@ -26,13 +30,11 @@ the host for now). These kernels are checked against the CPU ones
 """
 from __future__ import annotations
 
-import math
-
 from numba import cuda
 
 from turbagg.particles.boundary import partner_hit
-from turbagg.particles.contact.compose import H_BONDED, HIST_SIZE, gather_one
-from turbagg.particles.integrator import free_flight_one, half_kick, join_one, wrap_coordinate
+from turbagg.particles.contact.compose import H_BONDED, HIST_SIZE
+from turbagg.particles.integrator import free_flight_one, join_one, pass_one
 from turbagg.particles.neighbors import separation
 
 from .cuda_launch import THREADS, blocks as _blocks, device_function
@@ -90,65 +92,15 @@ def pair_kernel(law):
     return _PAIR_KERNELS[law.key]
 
 
+_partner_hit, _pass_one = device_function(partner_hit), device_function(pass_one)
+
+
 def _gather_kick_drift_kernel(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
-    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
-    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
-    row_ptr, col_ptr, col_pair, x_ref = pl.row_ptr, pl.col_ptr, pl.col_pair, pl.x_ref
-    f_ext, m_ext, has_ext = ld
     p = cuda.grid(1)
-    if p >= force.shape[0]:
-        return
-    h = 0.5 * dt
-    if active[p] != 0:
-        f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
-    else:
-        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
-    force[p, 0] = f0
-    force[p, 1] = f1
-    force[p, 2] = f2
-    torque[p, 0] = t0
-    torque[p, 1] = t1
-    torque[p, 2] = t2
-    disp2[p] = 0.0
-    if active[p] == 0:
-        return
-    a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), f_ext, m_ext, has_ext, inv_m, inv_i, h)
-    v0 = v[p, 0]
-    v1 = v[p, 1]
-    v2 = v[p, 2]
-    w0 = omega[p, 0]
-    w1 = omega[p, 1]
-    w2 = omega[p, 2]
-    if close_kick:
-        v0 += a0
-        v1 += a1
-        v2 += a2
-        w0 += b0
-        w1 += b1
-        w2 += b2
-    if drift:
-        v0 += a0
-        v1 += a1
-        v2 += a2
-        w0 += b0
-        w1 += b1
-        w2 += b2
-        dd = 0.0
-        for c in range(3):
-            vc = v0 if c == 0 else (v1 if c == 1 else v2)
-            xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
-            image[p, c] += s
-            x[p, c] = xc
-            d = xc - x_ref[p, c]
-            d -= box * math.floor(d / box + 0.5)
-            dd += d * d
-        disp2[p] = dd
-    v[p, 0] = v0
-    v[p, 1] = v1
-    v[p, 2] = v2
-    omega[p, 0] = w0
-    omega[p, 1] = w1
-    omega[p, 2] = w2
+    if p < b.x.shape[0]:
+        disp2[p] = _pass_one(p, active, pl.row_ptr, pl.col_ptr, pl.col_pair, pa.f_pair, pa.ti_pair, pa.tj_pair,
+                             pa.force, pa.torque, b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i, pl.x_ref, ld.f_ext,
+                             ld.m_ext, ld.has_ext, dt, box, close_kick, drift)
 
 
 def _free_flight_kernel(b, ld, active, dt, box):
@@ -156,9 +108,6 @@ def _free_flight_kernel(b, ld, active, dt, box):
     if p < b.x.shape[0] and active[p] != 0:
         f_ext, m_ext, has_ext = ld
         free_flight_one(p, b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i, f_ext, m_ext, has_ext, dt, box)
-
-
-_partner_hit = device_function(partner_hit)
 
 
 def _partner_hits_kernel(boundary, pl, active, b, ld, box, t, obstacles, touched, counts):

@@ -70,35 +70,32 @@ def half_kick(p, f, t, f_ext, m_ext, has_ext, inv_m, inv_i, h):
             h * t0 * inv_i[p], h * t1 * inv_i[p], h * t2 * inv_i[p])
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
-    """One pass over the particles between two pair evaluations (records of :mod:`.records`):
-    the gather of compose.gather into pa.force/pa.torque (zero rows for inactive particles);
-    with ``close_kick`` the closing half kick of the sub-step just evaluated; with ``drift`` the
-    opening half kick and drift of the next sub-step. Returns the largest squared minimum-image
-    displacement |x - x_ref|^2 of an active particle after the drift (0 without drift)."""
-    h = 0.5 * dt
-    m2 = 0.0
-    # the records are unpacked outside the parallel loop (a field read inside it costs a
-    # reference-count update per particle)
-    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
-    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
-    row_ptr, col_ptr, col_pair, x_ref = pl.row_ptr, pl.col_ptr, pl.col_pair, pl.x_ref
-    f_ext, m_ext, has_ext = ld
-    for p in numba.prange(force.shape[0]):
-        if active[p] != 0:
-            f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
-        else:
-            f0 = f1 = f2 = t0 = t1 = t2 = 0.0
-        force[p, 0] = f0
-        force[p, 1] = f1
-        force[p, 2] = f2
-        torque[p, 0] = t0
-        torque[p, 1] = t1
-        torque[p, 2] = t2
-        if active[p] == 0:
-            continue
-        a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), f_ext, m_ext, has_ext, inv_m, inv_i, h)
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def pass_one(p, active, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair, force, torque, x, v, omega, image,
+             inv_m, inv_i, x_ref, f_ext, m_ext, has_ext, dt, box, close_kick, drift):
+    """The particle pass (:func:`gather_kick_drift`) for particle p: the gather of its pair
+    results into its force and torque rows (zero rows for an inactive particle); for an active
+    one, with ``close_kick`` the closing half kick of the sub-step just evaluated, with
+    ``drift`` the opening half kick and drift of the next sub-step.  Returns its squared
+    minimum-image displacement |x - x_ref|^2 after the drift (0 without drift or inactive).
+    The arrays are the fields of the records of :mod:`.records` (PairList, PairArrays, Bodies,
+    Loads), passed one by one: a record field read inside a parallel loop costs a reference
+    count per particle, and with the arrays grouped in tuples the loop's writes were lost
+    (observed with numba 0.68; the same bits as before are tested)."""
+    if active[p] != 0:
+        f0, f1, f2, t0, t1, t2 = gather_one(p, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair)
+    else:
+        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+    force[p, 0] = f0
+    force[p, 1] = f1
+    force[p, 2] = f2
+    torque[p, 0] = t0
+    torque[p, 1] = t1
+    torque[p, 2] = t2
+    dd = 0.0
+    if active[p] != 0:
+        a0, a1, a2, b0, b1, b2 = half_kick(p, (f0, f1, f2), (t0, t1, t2), f_ext, m_ext, has_ext, inv_m, inv_i,
+                                           0.5 * dt)
         v0 = v[p, 0]
         v1 = v[p, 1]
         v2 = v[p, 2]
@@ -119,7 +116,6 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
             w0 += b0
             w1 += b1
             w2 += b2
-            dd = 0.0
             for c in range(3):
                 vc = v0 if c == 0 else (v1 if c == 1 else v2)
                 xc, s = wrap_coordinate(x[p, c] + dt * vc, box)
@@ -128,13 +124,30 @@ def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
                 d = xc - x_ref[p, c]
                 d -= box * math.floor(d / box + 0.5)
                 dd += d * d
-            m2 = max(m2, dd)
         v[p, 0] = v0
         v[p, 1] = v1
         v[p, 2] = v2
         omega[p, 0] = w0
         omega[p, 1] = w1
         omega[p, 2] = w2
+    return dd
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift):
+    """One pass over the particles between two pair evaluations (records of :mod:`.records`):
+    :func:`pass_one` for every particle.  Returns the largest squared minimum-image
+    displacement |x - x_ref|^2 of an active particle after the drift (0 without drift)."""
+    m2 = 0.0
+    # the records are unpacked outside the parallel loop (pass_one)
+    force, torque, f_pair, ti_pair, tj_pair = pa.force, pa.torque, pa.f_pair, pa.ti_pair, pa.tj_pair
+    x, v, omega, image, inv_m, inv_i = b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i
+    row_ptr, col_ptr, col_pair, x_ref = pl.row_ptr, pl.col_ptr, pl.col_pair, pl.x_ref
+    f_ext, m_ext, has_ext = ld
+    for p in numba.prange(force.shape[0]):
+        dd = pass_one(p, active, row_ptr, col_ptr, col_pair, f_pair, ti_pair, tj_pair, force, torque, x, v, omega,
+                      image, inv_m, inv_i, x_ref, f_ext, m_ext, has_ext, dt, box, close_kick, drift)
+        m2 = max(m2, dd)
     return m2
 
 
