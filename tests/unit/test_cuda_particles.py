@@ -149,7 +149,7 @@ pa = PairArrays(law.params, np.zeros((4, 9)), np.zeros((4, 4)), f3, f3, f3, f3, 
 ld = Loads(np.zeros((0, 3)), np.zeros((0, 3)), False)
 act = np.ones(4, np.uint8)
 t = numba.typeof
-compile_ptx(cuda_particles._pair_body(law.pair_scaled), tuple(map(t, (b, 1.0, pl, act, pa, 1.0, True))), cc=(9, 0))
+compile_ptx(cuda_particles._pair_body(law.pair_one), tuple(map(t, (b, 1.0, pl, act, pa, 1.0, True))), cc=(9, 0))
 ld_ext = Loads(f3, f3, True)
 args = {"gather_kick_drift": (pl, pa, b, ld, act, 1.0, 1.0, True, True, f1),
         "free_flight": (b, ld_ext, act, 1.0, 1.0),

@@ -3,10 +3,10 @@
 
 A sub-step is two kernels, as on the CPU (:func:`turbagg.particles.integrator.make_substep_loop`):
 
-* the pair kernel, one thread per listed pair: the composed contact law's ``pair_scaled``
-  (:func:`turbagg.particles.contact.compose.make_pair_function`) on the pair's minimum-image
-  separation (:func:`turbagg.particles.neighbors.separation`), with the skip rules of
-  :func:`~turbagg.particles.contact.compose.make_pair_loop` (inactive pairs, held particles as
+* the pair kernel, one thread per listed pair: the composed contact law's ``pair_one``
+  (:func:`turbagg.particles.contact.compose.make_pair_one`, the body of the CPU's parallel
+  pair loop: the law on the pair's minimum-image separation, with the skip rules of
+  :func:`~turbagg.particles.contact.compose.make_pair_loop`: inactive pairs, held particles as
   obstacles, far unbonded pairs rejected); each pair writes only its own rows, so no race;
 * the particle pass, one thread per particle (:func:`turbagg.particles.integrator.pass_one`,
   the body of the CPU's parallel loop): the CSR gather of the pair results in their fixed
@@ -33,9 +33,7 @@ from __future__ import annotations
 from numba import cuda
 
 from turbagg.particles.boundary import partner_hit
-from turbagg.particles.contact.compose import H_BONDED, HIST_SIZE
 from turbagg.particles.integrator import free_flight_one, join_one, pass_one
-from turbagg.particles.neighbors import separation
 
 from .cuda_launch import THREADS, blocks as _blocks, device_function
 
@@ -44,42 +42,14 @@ __all__ = ["pair_kernel", "pairs", "gather_kick_drift", "substep", "free_flight"
 _PAIR_KERNELS: dict = {}
 
 
-def _pair_body(pair_scaled):
+def _pair_body(pair_one):
     def kernel(b, box, pl, active, pa, dt, obstacles):
-        x, v, omega, radius, mass = b.x, b.v, b.omega, b.radius, b.mass
-        pi, pj, params, scales = pl.pi, pl.pj, pa.params, pa.scales
-        hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
         k = cuda.grid(1)
-        if k >= pi.shape[0]:
-            return
-        i = pi[k]
-        j = pj[k]
-        for c in range(3):
-            f_out[k, c] = 0.0
-            ti_out[k, c] = 0.0
-            tj_out[k, c] = 0.0
-        if active[i] == 0 or active[j] == 0:
-            if not obstacles or (active[i] == 0 and active[j] == 0):
-                return
-        d0, d1, d2 = separation(x, i, x, j, box)
-        ri = radius[i]
-        rj = radius[j]
-        rr = ri + rj
-        if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
-            return
-        jkr = (scales[k, 0], scales[k, 1], scales[k, 2], scales[k, 3])
-        h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5], hist[k, 6], hist[k, 7],
-             hist[k, 8])
-        f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]), (v[j, 0], v[j, 1], v[j, 2]),
-                                    (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
-                                    (ri, rj, mass[i], mass[j]), jkr, params, h, dt)
-        for c in range(3):
-            f_out[k, c] = f[c]
-            ti_out[k, c] = ti[c]
-            tj_out[k, c] = tj[c]
-        for c in range(HIST_SIZE):
-            hist[k, c] = hn[c]
+        if k < pl.pi.shape[0]:
+            pair_one(k, pl.pi[k], pl.pj[k], active, b.x, b.v, b.omega, b.radius, b.mass, pa.params, pa.scales, pa.hist,
+                     pa.f_pair, pa.ti_pair, pa.tj_pair, box, dt, obstacles)
 
+    pair_one = device_function(pair_one)
     return kernel
 
 
@@ -88,7 +58,7 @@ def pair_kernel(law):
     one per combination of models, ``kernel[blocks, THREADS](b, box, pl, active, pa, dt,
     obstacles)`` on the records of :mod:`turbagg.particles.records`."""
     if law.key not in _PAIR_KERNELS:
-        _PAIR_KERNELS[law.key] = cuda.jit(_pair_body(law.pair_scaled))
+        _PAIR_KERNELS[law.key] = cuda.jit(_pair_body(law.pair_one))
     return _PAIR_KERNELS[law.key]
 
 

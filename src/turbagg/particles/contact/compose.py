@@ -192,20 +192,66 @@ def pair_scales(radius, pi, pj, params, out):
         out[k, 3] = delta_c
 
 
-def make_pair_loop(pair_scaled, cached):
+def make_pair_one(pair_scaled, cached):
+    """The work of one listed pair k = (i, j) of a pair loop (:func:`make_pair_loop`), the body
+    of the CPU's parallel loop and of the CUDA pair kernel
+    (:mod:`turbagg.backends.cuda_particles`):
+    ``pair_one(k, i, j, active, x, v, omega, radius, mass, params, scales, hist, f_out, ti_out,
+    tj_out, box, dt, obstacles)`` on the fields of the records of
+    :mod:`turbagg.particles.records`.  Its results go to row k of the outputs and the history
+    only; the skip rules are :func:`make_pair_loop`'s."""
+
+    @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
+    def pair_one(k, i, j, active, x, v, omega, radius, mass, params, scales, hist, f_out, ti_out, tj_out, box, dt,
+                 obstacles):
+        for c in range(3):
+            f_out[k, c] = 0.0
+            ti_out[k, c] = 0.0
+            tj_out[k, c] = 0.0
+        skipped = (active[i] == 0 or active[j] == 0) and (not obstacles or (active[i] == 0 and active[j] == 0))
+        if not skipped:
+            d0, d1, d2 = separation(x, i, x, j, box)
+            ri = radius[i]
+            rj = radius[j]
+            rr = ri + rj
+            if hist[k, H_BONDED] != 0.0 or d0 * d0 + d1 * d1 + d2 * d2 <= rr * rr:
+                if cached:
+                    jkr = (scales[k, 0], scales[k, 1], scales[k, 2], scales[k, 3])
+                else:
+                    r_eff = ri * rj / (ri + rj)
+                    f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
+                    jkr = (r_eff, f_c, a0, delta_c)
+                h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
+                     hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
+                f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
+                                            (v[j, 0], v[j, 1], v[j, 2]),
+                                            (omega[i, 0], omega[i, 1], omega[i, 2]),
+                                            (omega[j, 0], omega[j, 1], omega[j, 2]),
+                                            (ri, rj, mass[i], mass[j]), jkr, params, h, dt)
+                for c in range(3):
+                    f_out[k, c] = f[c]
+                    ti_out[k, c] = ti[c]
+                    tj_out[k, c] = tj[c]
+                for c in range(HIST_SIZE):
+                    hist[k, c] = hn[c]
+
+    return pair_one
+
+
+def make_pair_loop(pair_one):
     """Parallel loop over a pair list, ``loop(b, box, pl, active, pa, dt, obstacles=True)`` on
     the records of :mod:`turbagg.particles.records` (Bodies b: x, v, omega, radius, mass;
     PairList pl: pi, pj; PairArrays pa: params, hist, scales and the outputs f_pair, ti_pair,
-    tj_pair). Each pair writes only its own rows of the output and history arrays (no scatter,
-    so no race). Pairs with neither particle active are skipped and keep their history. A pair
-    with one inactive particle is evaluated against it as a fixed obstacle (``obstacles=True``,
-    the default) or skipped like the first kind (False: the inactive particles are absent for
-    the active ones). A far, unbonded pair is rejected before the law is called. A skipped or
-    rejected pair gets zero results.
+    tj_pair), ``pair_one`` (:func:`make_pair_one`) per pair. Each pair writes only its own rows
+    of the output and history arrays (no scatter, so no race). Pairs with neither particle
+    active are skipped and keep their history. A pair with one inactive particle is evaluated
+    against it as a fixed obstacle (``obstacles=True``, the default) or skipped like the first
+    kind (False: the inactive particles are absent for the active ones). A far, unbonded pair is
+    rejected before the law is called. A skipped or rejected pair gets zero results.
 
-    ``cached`` (fixed at build): the loop reads the radius-only constants from ``pa.scales``
-    (:func:`pair_scales`, the engine's path); otherwise it computes them per pair (the point
-    tests' path, where ``pa.scales`` is not read)."""
+    With ``pair_one`` made ``cached`` the loop reads the radius-only constants from
+    ``pa.scales`` (:func:`pair_scales`, the engine's path); otherwise it computes them per pair
+    (the point tests' path, where ``pa.scales`` is not read)."""
 
     @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
     def pair_loop(b, box, pl, active, pa, dt, obstacles=True):
@@ -215,40 +261,8 @@ def make_pair_loop(pair_scaled, cached):
         pi, pj, params, scales = pl.pi, pl.pj, pa.params, pa.scales
         hist, f_out, ti_out, tj_out = pa.hist, pa.f_pair, pa.ti_pair, pa.tj_pair
         for k in numba.prange(pi.shape[0]):
-            i = pi[k]
-            j = pj[k]
-            for c in range(3):
-                f_out[k, c] = 0.0
-                ti_out[k, c] = 0.0
-                tj_out[k, c] = 0.0
-            if active[i] == 0 or active[j] == 0:
-                if not obstacles or (active[i] == 0 and active[j] == 0):
-                    continue
-            d0, d1, d2 = separation(x, i, x, j, box)
-            ri = radius[i]
-            rj = radius[j]
-            rr = ri + rj
-            if hist[k, H_BONDED] == 0.0 and d0 * d0 + d1 * d1 + d2 * d2 > rr * rr:
-                continue
-            if cached:
-                jkr = (scales[k, 0], scales[k, 1], scales[k, 2], scales[k, 3])
-            else:
-                r_eff = ri * rj / (ri + rj)
-                f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
-                jkr = (r_eff, f_c, a0, delta_c)
-            h = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
-                 hist[k, 6], hist[k, 7], hist[k, 8])  # the whole row, HIST_SIZE = 9
-            f, ti, tj, hn = pair_scaled((d0, d1, d2), (v[i, 0], v[i, 1], v[i, 2]),
-                                        (v[j, 0], v[j, 1], v[j, 2]),
-                                        (omega[i, 0], omega[i, 1], omega[i, 2]),
-                                        (omega[j, 0], omega[j, 1], omega[j, 2]),
-                                        (ri, rj, mass[i], mass[j]), jkr, params, h, dt)
-            for c in range(3):
-                f_out[k, c] = f[c]
-                ti_out[k, c] = ti[c]
-                tj_out[k, c] = tj[c]
-            for c in range(HIST_SIZE):
-                hist[k, c] = hn[c]
+            pair_one(k, pi[k], pj[k], active, x, v, omega, radius, mass, params, scales, hist, f_out, ti_out, tj_out,
+                     box, dt, obstacles)
 
     return pair_loop
 
@@ -311,10 +325,11 @@ _CACHE = {}
 class ContactLaw:
     """A composed contact law: model names, material, parameter record and compiled kernels.
 
-    ``pair`` is the compiled point law (see :func:`make_pair_function`), ``pair_scaled`` the
-    same law taking the per-pair constants of :func:`pair_scales` (what every loop calls, on
-    the CPU and on the GPU); ``pair_loop`` the parallel loop over a pair list,
-    ``pair_loop_cached`` the same loop taking the constants (used by the engine); ``key``
+    ``pair`` is the compiled point law (see :func:`make_pair_function`); ``pair_one`` the work
+    of one listed pair with the per-pair constants of :func:`pair_scales`
+    (:func:`make_pair_one`: what the engine's loop runs per pair, on the CPU and on the GPU);
+    ``pair_loop`` the parallel loop over a pair list, ``pair_loop_cached`` the same loop
+    taking the constants (used by the engine); ``key``
     identifies the compiled combination. ``separation_gap(radius)`` is the largest gap at which a
     bonded pair is still in contact (the neighbour search must cover it).
     """
@@ -332,7 +347,7 @@ class ContactLaw:
     pair_loop: object = field(repr=False, compare=False)
     pair_loop_cached: object = field(default=None, repr=False, compare=False)
     key: tuple = field(default=(), repr=False, compare=False)
-    pair_scaled: object = field(default=None, repr=False, compare=False)
+    pair_one: object = field(default=None, repr=False, compare=False)
 
     @property
     def names(self):
@@ -372,9 +387,9 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
         pair, pair_scaled = make_pair_function(NORMAL[normal].fn, DAMPING[damping].fn,
                                                SLIDING[sliding].fn, ROLLING[rolling].fn,
                                                TWISTING[twisting].fn, key[-1])
-        _CACHE[key] = (pair, make_pair_loop(pair_scaled, False),
-                       make_pair_loop(pair_scaled, True), pair_scaled)
-    pair, loop, loop_cached, pair_scaled = _CACHE[key]
+        pair_one = make_pair_one(pair_scaled, True)
+        _CACHE[key] = (pair, make_pair_loop(make_pair_one(pair_scaled, False)), make_pair_loop(pair_one), pair_one)
+    pair, loop, loop_cached, pair_one = _CACHE[key]
     alpha = tsuji_alpha(material.restitution)
     values = {"e_eff": material.e_eff, "g_eff": material.g_eff, "surface_energy": material.surface_energy,
               "friction": material.friction, "alpha": alpha, "rolling_angle_crit": material.rolling_angle_crit,
@@ -382,7 +397,7 @@ def build_contact_law(material, normal="jkr", damping="tsuji", sliding="marshall
     params = np.array([values[k] for k in PARAM_FIELDS], dtype=np.float64)
     params.setflags(write=False)
     return ContactLaw(normal, damping, sliding, rolling, twisting, jkr_break, lever_arm,
-                      material, params, pair, loop, loop_cached, key, pair_scaled)
+                      material, params, pair, loop, loop_cached, key, pair_one)
 
 
 def validate_setup(law, radius, density, search_gap, dt_c=None, v_impact=None,
