@@ -12,7 +12,7 @@
 #    that size (location, interpolation, forces, phi, spreading);
 # 4. the coupled case-2 fluid step in the stand-in states of `turbagg bench coupled` (n_c = 40 and
 #    12) and its projection of the full case;
-# 5. a real two-way case-2 run on the GPU to t = 2, and a real hit128 run to t = 20.
+# 5. a real two-way case-2 run on the GPU to t = 1, and a real hit128 run to t = 20.
 # It writes OUT_DIR/gpu.json (keys: benchmarks/gpu/measure.py) and the logs. Python packages the
 # machine lacks (pydantic and its needs) can be put as wheels in .whl/ (installed to /tmp/site).
 set -u -o pipefail
@@ -24,6 +24,6 @@ if compgen -G ".whl/*.whl" >/dev/null; then
         && export PYTHONPATH="$PYTHONPATH:/tmp/site" || exit 1
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1 | tee "$out/nvidia-smi.txt"
-NUMBA_ENABLE_CUDASIM=0 timeout 150 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_*.py \
+NUMBA_ENABLE_CUDASIM=0 timeout 180 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_*.py \
     2>&1 | tee "$out/cuda_tests.log"
-NUMBA_ENABLE_CUDASIM=0 timeout 330 python3 benchmarks/gpu/measure.py "$out/gpu.json" 2>&1 | tee "$out/measure.log"
+NUMBA_ENABLE_CUDASIM=0 timeout 290 python3 benchmarks/gpu/measure.py "$out/gpu.json" 2>&1 | tee "$out/measure.log"

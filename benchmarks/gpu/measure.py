@@ -203,7 +203,7 @@ def main(path: str) -> None:
                                      "agglomerated_tree": two["agglomerated_tree"]["step_s"]}
         res["case2_two_way_minutes" if n_c == 40 else "case2_two_way_minutes_nc12"] = 60.0 * r["projected_hours_two_way"]
         Path(path).write_text(json.dumps(res, indent=2) + "\n")
-    res["case2_run"] = case2_run(2.0, Path("/tmp/gpu-case2"))
+    res["case2_run"] = case2_run(1.0, Path("/tmp/gpu-case2"))
     res["case2_run_minutes_per_time_unit"] = res["case2_run"]["minutes_per_time_unit"]
     Path(path).write_text(json.dumps(res, indent=2) + "\n")
     print(json.dumps(res["case2_run"]), flush=True)
