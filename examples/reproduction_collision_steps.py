@@ -132,8 +132,8 @@ def main(argv=None) -> None:
     if args.csv:
         with open(args.csv, "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(["field", "k"] + [f"{s}_nc{n}" for n in RUNS for s in ("mean", "se")]
-                       + [f"{s}_nc{n}_minus_nc{BASE}" for n in others for s in ("diff", "se", "z")])
+            w.writerow(["field", "k"] + [f"nc{n}{s}" for n in RUNS for s in ("", "_se")]
+                       + [f"nc{n}_minus_nc{BASE}{s}" for n in others for s in ("", "_se", "_z")])
             for r in rows:
                 e, d = r["estimates"], r["differences"]
                 w.writerow([r["field"], e[BASE].n] + [x for n in RUNS for x in (e[n].mean, e[n].se)]

@@ -54,4 +54,4 @@ def test_table_over_three_realisations(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "3 realisation(s)" in out and "+3.5 SE, resolved" in out
     lines = (tmp_path / "t.csv").read_text().splitlines()
-    assert lines[0].startswith("field,k,mean_nc10,se_nc10") and any(row.startswith("d_f,3,2.05") for row in lines)
+    assert lines[0].startswith("field,k,nc10,nc10_se,nc20") and any(row.startswith("d_f,3,2.05") for row in lines)
