@@ -154,7 +154,8 @@ def case2_run(t_end: float, out_dir: Path) -> dict:
     t0 = time.perf_counter()
     sim.run()
     wall = time.perf_counter() - t0
-    return {"case": "case2 two-way n_c=12", "t_end": t_end, "wall_s": wall, "minutes_per_time_unit": wall / 60.0 / t_end}
+    return {"case": "case2 two-way n_c=12", "t_end": t_end, "wall_s": wall,
+            "minutes_per_time_unit": wall / 60.0 / t_end}
 
 
 def real_run(t_end: float, out_dir: Path) -> dict:
@@ -199,9 +200,9 @@ def main(path: str) -> None:
         print(json.dumps({f"coupled_nc{n_c}": r}), flush=True)
         if n_c == 40:
             two = r["states"]["two_way"]
-            res["coupled_step_s"] = {"dispersed": two["dispersed"]["step_s"], "agglomerated": two["agglomerated"]["step_s"],
-                                     "agglomerated_tree": two["agglomerated_tree"]["step_s"]}
-        res["case2_two_way_minutes" if n_c == 40 else "case2_two_way_minutes_nc12"] = 60.0 * r["projected_hours_two_way"]
+            res["coupled_step_s"] = {k: two[k]["step_s"] for k in ("dispersed", "agglomerated", "agglomerated_tree")}
+        key = "case2_two_way_minutes" if n_c == 40 else "case2_two_way_minutes_nc12"
+        res[key] = 60.0 * r["projected_hours_two_way"]
         Path(path).write_text(json.dumps(res, indent=2) + "\n")
     res["case2_run"] = case2_run(1.0, Path("/tmp/gpu-case2"))
     res["case2_run_minutes_per_time_unit"] = res["case2_run"]["minutes_per_time_unit"]
