@@ -46,7 +46,7 @@ def test_table_over_three_realisations(tmp_path, capsys):
     d20, d40 = np.subtract(D_F[20], D_F[10]), np.subtract(D_F[40], D_F[10])  # 0.02, 0.03, 0.01; 0.3, 0.3, 0.31
     assert r["differences"][20].mean == pytest.approx(d20.mean()) and r["differences"][20].se == pytest.approx(se(d20))
     assert mod.z_score(r["differences"][20]) == pytest.approx(d20.mean() / se(d20))  # 3.5 SE: resolved
-    assert r["differences"][40].mean == pytest.approx(d40.mean())  # 25 SE
+    assert r["differences"][40].mean == pytest.approx(d40.mean())
     assert mod.z_score(r["differences"][40]) == pytest.approx(d40.mean() / se(d40))
     assert rows["q"]["estimates"][10].mean == pytest.approx(0.1)
     assert rows["drag_share"]["estimates"][40].mean == pytest.approx(np.mean(DRAG[40]) / 0.01)
