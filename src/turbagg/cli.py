@@ -95,6 +95,8 @@ def cmd_run(args) -> int:
         sim = Simulation.create(cfg, args.out, overwrite=args.overwrite, progress=False if args.quiet else None)
         out = Path(args.out)
     summary = sim.run()
+    if not sim.ranks.root:
+        return 130 if summary["interrupted"] else 0
     state = "finished" if summary["finished"] else "interrupted" if summary["interrupted"] else "stopped"
     print(f"{state} at t = {summary['t']:.6g} after {summary['steps']} steps "
           f"({summary['wall_s']:.1f} s wall, {summary['s_per_step'] or 0:.4g} s/step); output in {out}/")
@@ -189,16 +191,23 @@ def cmd_study(args) -> int:
 
 def cmd_bench(args) -> int:
     if args.what == "fluid":
+        from turbagg.backends.mpi import world_rank
         from turbagg.bench.fluid import bench_fluid
+        from turbagg.run.compose import backend_name
 
         res = bench_fluid(n=args.n, dtype=args.dtype, threads=args.threads or None, fft=args.fft,
-                          repeats=args.repeats or 20, backend=args.backend)
+                          repeats=args.repeats or 20, backend=backend_name(args.backend))
+        if world_rank() != 0:  # on MPI ranks, rank 0 reports
+            return 0
         print(f"fluid step at N={res['n']} {res['dtype']} threads={res['threads']} fft={res['backend']} on "
               f"{res['run_backend']} ({res['device']}):")
         print(f"  step_s      {res['step_s'] * 1e3:9.2f} ms (median)")
         print(f"  fft_floor_s {res['fft_floor_s'] * 1e3:9.2f} ms (9 transforms, median)")
         print(f"  ratio       {res['ratio']:9.2f}")
-        print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}")
+        print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}" + (f" (largest of {res['ranks']} ranks)" if res["ranks"] > 1 else ""))
+        if "comm_bytes_per_step" in res:
+            print(f"  sent per rank and step {res['comm_bytes_per_step'] / 2**20:.2f} MiB "
+                  f"(model {res['comm_bytes_per_step_model'] / 2**20:.2f} MiB)")
         _write_json(args.json, res)
         return 0
     if args.what == "dem":
@@ -357,20 +366,53 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        return _on_ranks(args.func, args)
     except BrokenPipeError:  # the reader went away (``turbagg show hit128 | head``): end quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush must not fail again
         return 0
     except (ConfigError, BackendError) as err:
-        print(f"turbagg: error: {err}", file=sys.stderr)
+        _say(f"turbagg: error: {err}")
         return 2
     except RunError as err:
-        print(f"turbagg: run stopped: {err}", file=sys.stderr)
+        _say(f"turbagg: run stopped: {err}")
         return 3
     except OutputError as err:
-        print(f"turbagg: output failed: {err}", file=sys.stderr)
+        _say(f"turbagg: output failed: {err}")
         return EXIT_OUTPUT
+
+
+def _say(message: str) -> None:
+    """An error on stderr: once for a run on MPI ranks (where every rank has the same one), from
+    rank 0."""
+    from turbagg.backends.mpi import world_rank
+
+    if world_rank() == 0:
+        print(message, file=sys.stderr)
+
+
+def _on_ranks(func, args) -> int:
+    """``func(args)``; on R > 1 MPI ranks an error that is not one of turbagg's own (which every
+    rank raises together) prints its traceback and aborts every rank (exit status 1), instead of
+    leaving the other ranks waiting for this one."""
+    from turbagg.backends import BackendError
+    from turbagg.backends.mpi import world_size
+    from turbagg.run.simulation import OutputError, RunError
+
+    if world_size() == 1:
+        return func(args)
+    try:
+        return func(args)
+    except (ConfigError, BackendError, RunError, OutputError, BrokenPipeError):
+        raise
+    except BaseException:
+        import traceback
+        from mpi4py import MPI
+
+        traceback.print_exc()
+        sys.stderr.flush()
+        MPI.COMM_WORLD.Abort(1)
+        raise
 
 
 if __name__ == "__main__":

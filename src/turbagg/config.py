@@ -95,9 +95,10 @@ class FluidConfig(_Section):
     dtype: Literal["float64", "float32"] = Field("float64", description="Floating-point precision of the fields.")
     fft: Literal["auto", "pyfftw", "scipy", "numpy"] = Field(
         "auto", description="FFT library; one that is asked for and missing raises. With run.backend = \"cuda\" "
-        "only \"auto\" (cuFFT)."
+        "only \"auto\" (cuFFT), on MPI ranks only \"auto\" (mpi4py-fft's FFTW)."
     )
-    threads: int = Field(0, ge=0, description="Threads for FFTs and kernels; 0 = all cores.")
+    threads: int = Field(0, ge=0, description="Threads for FFTs and kernels; 0 = all cores (on MPI ranks: of "
+                         "each rank, 0 = the cores shared out among the ranks).")
     cfl_max: float = Field(1.0, gt=0, description="The run stops with an error when the CFL number exceeds this.")
     spinup: float = Field(
         0.0, ge=0, description="Coupled runs: particle-free spin-up time before the particles are inserted at "
@@ -250,9 +251,11 @@ class ExecutionConfig(_Section):
     """Where the run executes; it does not change what is simulated."""
 
     backend: Literal[tuple(BACKENDS)] = Field(
-        "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW) or "cuda" (one GPU: '
-        "CuPy, cuFFT, numba-cuda; install the [cuda] extra; so far runs of the fluid alone or of the particles alone). "
-        "A backend that is asked for and missing is an error."
+        "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW), "cuda" (one GPU: '
+        'CuPy, cuFFT, numba-cuda; install the [cuda] extra) or "mpi" (the CPU kernels on MPI ranks, each holding a '
+        'slab of the fields, with mpi4py-fft; install the [mpi] extra; so far runs of the fluid alone). A run '
+        'started by mpiexec on more than one rank takes "mpi" for "cpu". A backend that is asked for and missing '
+        "is an error."
     )
 
 

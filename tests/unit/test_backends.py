@@ -89,3 +89,51 @@ def test_asking_for_a_missing_gpu_stack_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(ConfigError, match="run.backend"):
         load_config("tgv", ["run.backend=opencl"])
 
+
+
+@pytest.mark.parametrize("launcher", ["PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"])
+def test_a_run_on_mpi_ranks_takes_the_distributed_entry(monkeypatch, launcher):
+    """Started by mpiexec on R > 1 ranks (the launcher's variable), run.backend = "cpu" means the
+    distributed entry; one GPU cannot span ranks; without mpiexec nothing changes."""
+    from turbagg.run.compose import backend_name
+
+    for name in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
+        monkeypatch.delenv(name, raising=False)
+    assert (backend_name("cpu"), backend_name("cuda")) == ("cpu", "cuda")
+    monkeypatch.setenv(launcher, "1")
+    assert backend_name("cpu") == "cpu"
+    monkeypatch.setenv(launcher, "2")
+    assert (backend_name("cpu"), backend_name("mpi")) == ("mpi", "mpi")
+    with pytest.raises(BackendError, match='run.backend = "cuda" runs in one process, but this run was started '
+                                           'on 2 MPI ranks'):
+        backend_name("cuda")
+
+
+def test_asking_for_a_missing_mpi_stack_is_a_clear_error(monkeypatch, tmp_path, capsys):
+    """Without mpi4py-fft a run on ranks exits with status 2 and names what to install: R serial
+    copies of the run never start."""
+    import sys
+
+    from turbagg import backends
+    from turbagg.cli import main
+
+    for module in ("mpi4py", "mpi4py.MPI", "mpi4py_fft"):  # imports fail as if not installed
+        monkeypatch.setitem(sys.modules, module, None)
+    monkeypatch.delitem(backends._LOADED, "mpi", raising=False)
+    monkeypatch.setenv("PMI_SIZE", "2")
+    assert main(["run", "tgv", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "backend 'mpi' cannot run here" in err and "pip install -e '.[mpi]'" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_serial_layout_holds_the_whole_grid():
+    """The layout of the serial FFTs: the whole grid, and sums, gathers and blocks that return
+    their argument itself (the serial solver's numbers cannot change through them)."""
+    from turbagg.fluid.fft import make_backend
+
+    layout = make_backend("numpy", 16).layout
+    assert (layout.ranks, layout.real_shape, layout.spectral_shape) == (1, (16, 16, 16), (16, 16, 9))
+    a = np.ones((3, 16, 16, 9))
+    assert layout.local(a) is a and layout.gather(a) is a and layout.sum(a) is a and layout.max(2.5) == 2.5
+    assert layout.owns_origin()

@@ -24,9 +24,11 @@ from turbagg.bench.fluid import bench_fft_backends, bench_fluid
 from turbagg.fluid import initial
 from turbagg.fluid.solver import FluidSolver
 
-#: documented keys of bench_fluid (docstring; docs/output.md lists the CLI's JSON)
+#: documented keys of bench_fluid (docstring; docs/performance_fluid.md lists the CLI's JSON);
+#: on MPI ranks comm_bytes_per_step and comm_bytes_per_step_model join them (tests/mpi)
 KEYS = {"n", "dtype", "threads", "backend", "repeats", "step_s", "fft_floor_s", "ratio",
-        "fft_step_s", "ratio_step_ffts", "fft_floor_internal_s", "peak_rss_mb", "setup_s", "run_backend", "device"}
+        "fft_step_s", "ratio_step_ffts", "fft_floor_internal_s", "peak_rss_mb", "setup_s", "run_backend", "device",
+        "ranks"}
 
 
 class _Ledger:

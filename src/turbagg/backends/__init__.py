@@ -83,13 +83,17 @@ class Backend:
         object on the CPU); outputs and checkpoints cross the seam through them only.
     synchronize : ``synchronize()`` waits for the work queued on the device (benchmarks call it
         before reading a clock).    device : ``device()`` → the processor's or card's name.
+    default_threads : ``default_threads()`` → the FFT threads of a run with ``fluid.threads = 0``
+        (all cores on the CPU, the cores shared out among the ranks of a distributed run).
+    comm : the MPI communicator of a distributed entry, whose ranks share the fields; None for
+        an entry that runs in one process.
     parts : the parts this entry provides, of ("fluid", "particles", "coupling"); a run that
         needs another one is refused before it starts (:meth:`require`).
 
     The entry (:data:`BACKENDS`) is a module, or the object its ``load()`` returns, that
     defines one function per part (``xp()``, ``fluid()``, ``make_fft()``, ``coupling()``,
-    ``particles()``), ``set_threads(n)``, ``to_host(a)``, ``to_device(a)``, ``synchronize()``,
-    ``device()`` and ``PARTS``.
+    ``particles()``), ``set_threads(n)``, ``default_threads()``, ``to_host(a)``, ``to_device(a)``,
+    ``synchronize()``, ``device()``, ``comm`` and ``PARTS``.
     """
 
     def __init__(self, name: str, entry):
@@ -100,6 +104,8 @@ class Backend:
         self.to_device: Callable = entry.to_device
         self.synchronize: Callable[[], None] = entry.synchronize
         self.device: Callable[[], str] = entry.device
+        self.default_threads: Callable[[], int] = entry.default_threads
+        self.comm = entry.comm
         self.parts: tuple[str, ...] = tuple(entry.PARTS)
 
     def require(self, parts) -> None:
@@ -134,7 +140,7 @@ class Backend:
 
 
 #: Backend name → the module of that entry (see :class:`Backend`).
-BACKENDS = {"cpu": "turbagg.backends.cpu", "cuda": "turbagg.backends.cuda"}
+BACKENDS = {"cpu": "turbagg.backends.cpu", "cuda": "turbagg.backends.cuda", "mpi": "turbagg.backends.mpi"}
 
 
 _LOADED: dict[str, Backend] = {}

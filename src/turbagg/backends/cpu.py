@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["PARTS", "set_threads", "to_host", "to_device", "synchronize", "device", "xp", "fluid", "make_fft", "coupling", "particles"]
+__all__ = ["PARTS", "comm", "set_threads", "default_threads", "to_host", "to_device", "synchronize", "device", "xp", "fluid", "make_fft", "coupling", "particles"]
 
 #: Every part of a run runs here.
 PARTS = ("fluid", "particles", "coupling")
+
+#: One process: no communicator.
+comm = None
 
 
 def set_threads(n: int) -> int:
@@ -23,6 +26,13 @@ def set_threads(n: int) -> int:
     n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(n)
     return n
+
+
+def default_threads() -> int:
+    """All cores (:func:`turbagg.fluid.fft.default_threads`)."""
+    from turbagg.fluid.fft import default_threads as all_cores
+
+    return all_cores()
 
 
 def to_host(a):

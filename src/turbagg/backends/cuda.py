@@ -37,6 +37,7 @@ class CudaEntry:
     (CuPy and ``cupy.fft`` on a GPU)."""
 
     PARTS = ("fluid", "particles", "coupling")
+    comm = None  # one process, one card
 
     def __init__(self, xp, fft, synchronize=None, device_name: str = "CUDA simulator"):
         self._xp, self._fft = xp, fft
@@ -54,6 +55,10 @@ class CudaEntry:
 
     def set_threads(self, n: int) -> int:
         """The GPU's kernels take no host threads: 1."""
+        return 1
+
+    def default_threads(self) -> int:
+        """cuFFT takes no host threads: 1."""
         return 1
 
     def to_host(self, a):

@@ -200,7 +200,9 @@ def bench_states(cfg, backend=None):
     from turbagg.run.fluid import FluidPart
     from turbagg.run.particles import DEMPart, material_from_config
 
-    fluid = FluidPart(cfg, backend=backend)
+    from turbagg.backends import get_backend
+
+    fluid = FluidPart(cfg, None, backend or get_backend("cpu"))
     fluid.start(progress=False)
     p = cfg.particles
     particles = DEMPart(cfg)

@@ -43,7 +43,8 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     one after the other, each plan using all threads internally; equals fft_floor_s when the
     step uses one worker, see turbagg.fluid.executor), ``peak_rss_mb`` (peak resident
     memory of the process so far, from getrusage, taken after the timed steps), ``setup_s``
-    (solver construction including FFTW planning), and ``n``, ``dtype``, ``threads``,
+    (solver construction including FFTW planning), ``ranks`` (and on MPI ranks the bytes each
+    sends per step, see :func:`_ranks`), and ``n``, ``dtype``, ``threads``,
     ``backend`` (the FFT library), ``repeats``, ``run_backend`` (``run.backend``: where the
     step ran) and ``device`` (its processor or card). On a GPU every timed interval ends by
     waiting for the device (:attr:`turbagg.backends.Backend.synchronize`).
@@ -60,7 +61,7 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     sync = be.synchronize
     t0 = time.perf_counter()
     solver = FluidSolver(n, 0.001, 0.005, dtype=dtype, forcing_power=0.015, k_f=5.0, fft=fft,
-                         threads=threads, backend=be)
+                         threads=threads or be.default_threads(), backend=be)
     setup_s = time.perf_counter() - t0
     state = solver.make_state(initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0))
     for _ in range(3):
@@ -129,7 +130,8 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     floor_s = float(np.median(floor_t))
     ffts_s = float(np.median(ffts_t))
     internal_s = float(np.median(internal_t))
-    return {
+    out = _ranks(s, peak_rss_mb)
+    return out | {
         "n": int(n),
         "dtype": solver.dtype,
         "threads": solver.threads,
@@ -141,11 +143,26 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
         "fft_step_s": ffts_s,
         "ratio_step_ffts": step_s / ffts_s,
         "fft_floor_internal_s": internal_s,
-        "peak_rss_mb": peak_rss_mb,
+        "peak_rss_mb": out["peak_rss_mb"],
         "setup_s": setup_s,
         "run_backend": be.name,
         "device": be.device(),
     }
+
+
+def _ranks(solver, peak_rss_mb: float) -> dict:
+    """On MPI ranks: ``ranks``, ``peak_rss_mb`` (the largest rank's), and the bytes each rank
+    sends per step in the 9 transforms (6 backward, 3 forward; the step's transforms are full
+    ones on ranks), ``comm_bytes_per_step`` from the transposes' MPI datatypes and
+    ``comm_bytes_per_step_model`` from the slab model (:mod:`turbagg.backends.mpi_fft`). One
+    process: ``ranks`` = 1 and its own peak memory."""
+    layout = solver.layout
+    out = {"ranks": layout.ranks, "peak_rss_mb": layout.max(float(peak_rss_mb))}
+    if layout.distributed:
+        forward, backward = solver.fft.sent_bytes()
+        out["comm_bytes_per_step"] = 6 * backward + 3 * forward
+        out["comm_bytes_per_step_model"] = 9 * solver.fft.modelled_bytes()
+    return out
 
 
 def bench_fft_backends(n: int = 128, dtype: str = "float64", threads: int | None = None,

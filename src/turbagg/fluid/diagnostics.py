@@ -42,17 +42,19 @@ def kinetic_energy(grid: Grid, u_hat: np.ndarray) -> float:
     return float(mode_energy(grid, u_hat).sum())
 
 
-def shell_spectrum(grid: Grid, u_hat: np.ndarray, weights=None, shell=None, xp=np) -> tuple[np.ndarray, np.ndarray]:
+def shell_spectrum(grid: Grid, u_hat: np.ndarray, weights=None, shell=None, xp=np,
+                   n_shells: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Shell-summed spectrum: ``k = 0, 1, .., k_max`` (float) and ``e(k)`` with sum e = q.
 
     Shell k holds the modes with ``round(|k|) == k``; k = 0 is the mean flow. ``weights``,
     ``shell`` (the grid's counting weights and shell indices) and ``xp``: the array library of
     ``u_hat`` and its copies of them (the grid's NumPy ones when None), so the sums run where
-    ``u_hat`` lives; e(k) comes back in that library.
+    ``u_hat`` lives; e(k) comes back in that library. ``n_shells``: at least this many shells
+    (a block of the spectrum, whose shells a distributed run adds up over its ranks).
     """
     e = mode_energy(grid, u_hat, weights)
     shell = grid.shell_index() if shell is None else shell
-    spec = xp.bincount(shell.ravel(), weights=e.ravel())
+    spec = xp.bincount(shell.ravel(), weights=e.ravel(), minlength=n_shells)
     return np.arange(spec.shape[0], dtype=np.float64), spec
 
 

@@ -27,6 +27,10 @@ Interface (every backend)
 ``export_wisdom()``
     Planner state that reproduces the same plans in another process (``None`` where the
     backend has no planner).
+``layout``
+    The block of the global grid this process holds (:mod:`turbagg.fluid.layout`): the whole
+    grid for the backends here, one slab per rank for the distributed FFTs of the mpi backend
+    entry (:mod:`turbagg.backends.mpi_fft`), whose shapes and buffers are the local ones.
 
 Backends (table ``BACKENDS``; ``"auto"`` = ``"pyfftw"``)
 --------------------------------------------------------
@@ -67,6 +71,7 @@ from typing import Callable
 import numpy as np
 
 from .grid import _resolve_dtype
+from .layout import Layout
 
 BACKEND_NAMES = ("pyfftw", "scipy", "numpy")
 AUTO_BACKEND = "pyfftw"
@@ -103,6 +108,7 @@ class _Backend:
         self.real_shape = (self.n,) * 3
         self.spectral_shape = (self.n, self.n, self.n // 2 + 1)
         self.scale = 1.0 / float(self.n) ** 3  # forward normalisation 1/N^3
+        self.layout = Layout(self.n)  # one process holds the whole grid (see layout.py)
 
     def empty_real(self, *lead: int) -> np.ndarray:
         return np.empty(tuple(lead) + self.real_shape, dtype=self.real_dtype)

@@ -134,13 +134,16 @@ class FluidSolver:
                           make_fft(fft, n, grid.dtype, self.threads // self.fft_workers))
         self._executor = ComponentExecutor(self.fft_workers)
         rt, ct = grid.real_dtype.type, grid.complex_dtype.type
+        # the block of the grid this process holds (the whole grid in a serial run, see layout.py)
+        self.layout = layout = self.fft.layout
+        sx, sy, sz = layout.spectral_slice
 
         # kernel constants, cast to the working dtype (float32 runs stay float32), on the device
-        self._modes = Modes(dev(grid.kx), dev(grid.ky), dev(grid.kz), dev(grid.keep_x), dev(grid.keep_y),
-                            int(grid.keep_z.sum()))
-        self._weight_z = dev(grid.weight_z)
+        self._modes = Modes(dev(grid.kx[sx]), dev(grid.ky[sy]), dev(grid.kz[sz]), dev(grid.keep_x[sx]),
+                            dev(grid.keep_y[sy]), int(grid.keep_z[sz].sum()))
+        self._weight_z = dev(grid.weight_z[sz])
         ex, ey, ez = [dev(np.exp(-self.nu * self.dt * k.astype(np.float64) ** 2).astype(grid.real_dtype))
-                      for k in (grid.kx, grid.ky, grid.kz)]
+                      for k in (grid.kx[sx], grid.ky[sy], grid.kz[sz])]
         self._factors = StepFactors(ex, ey, ez, rt(1.0 / float(grid.n) ** 3), rt(self.dt), rt(1.5 * self.dt),
                                     rt(0.5 * self.dt))
         self._iu = ct(1j)
@@ -166,7 +169,7 @@ class FluidSolver:
             b = self._step_fft
             self._bwd = [b.plan_backward(self._spec[c], self._phys[c]) for c in range(6)]
             self._fwd = [b.plan_forward(self._lamb[c], self._fhat[c]) for c in range(3)]
-            self._nz_end = grid.spectral_shape[2]
+            self._nz_end = layout.spectral_shape[2]
         self._spec[...] = 0
         self._bwd_groups = split(self._bwd, self.fft_workers)
         self._fwd_groups = split(self._fwd, self.fft_workers)
@@ -174,12 +177,13 @@ class FluidSolver:
         self._fields_of = None  # (id(state), step) whose [u; omega] _phys holds
         self._diag_cache = None
         self._shell = None  # the grid's shell indices on the backend's arrays, for spectrum()
+        self._finite_idx = None  # the local indices of check_finite's low-wavenumber block
 
     # ------------------------------------------------------------------ state handling
     def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
-        """A fresh state from a velocity spectrum (NumPy): cast, truncated to the retained
-        modes, projected onto k.u_hat = 0 (exactly solenoidal fields are unchanged) and moved
-        to the backend's arrays."""
+        """A fresh state from a velocity spectrum (NumPy, the whole grid): cast, truncated to
+        the retained modes, projected onto k.u_hat = 0 (exactly solenoidal fields are
+        unchanged) and moved to the backend's arrays (this process's block of it)."""
         shape = (3,) + self.grid.spectral_shape
         if u_hat.shape != shape:
             raise ValueError(f"u_hat must have shape {shape}, got {u_hat.shape}")
@@ -192,12 +196,15 @@ class FluidSolver:
         u[0] -= kx * s
         u[1] -= ky * s
         u[2] -= kz * s
-        return FluidState(u_hat=self.backend.to_device(u), rhs_prev=None, t=float(t), step=int(step))
+        return FluidState(u_hat=self.backend.to_device(self.layout.local(u)), rhs_prev=None, t=float(t),
+                          step=int(step))
 
     def restore_state(self, u_hat: np.ndarray, rhs_prev: np.ndarray | None, t: float, step: int) -> FluidState:
-        """The state of a checkpoint's arrays (NumPy, any backend wrote them), as they are, on
-        the backend's arrays (see :meth:`host_arrays`)."""
-        dev = self.backend.to_device
+        """The state of a checkpoint's arrays (NumPy, the whole grid, any backend and any
+        number of ranks wrote them), as they are, on the backend's arrays (see
+        :meth:`host_arrays`)."""
+        def dev(a):
+            return self.backend.to_device(self.layout.local(a))
         state = FluidState(u_hat=dev(u_hat), rhs_prev=None if rhs_prev is None else dev(rhs_prev), t=t,
                            step=step)
         self._check_state(state)
@@ -205,14 +212,19 @@ class FluidSolver:
 
     def host_arrays(self, state: FluidState) -> dict[str, np.ndarray]:
         """``u_hat`` and (after the first step) ``rhs_prev`` of ``state`` as NumPy arrays, what
-        a checkpoint stores and :meth:`restore_state` takes back bit for bit."""
-        out = {"u_hat": self.to_host(state.u_hat)}
+        a checkpoint stores and :meth:`restore_state` takes back bit for bit (the whole grid, on
+        every rank of a distributed run)."""
+        out = {"u_hat": self._gather(state.u_hat)}
         if state.rhs_prev is not None:
-            out["rhs_prev"] = self.to_host(state.rhs_prev)
+            out["rhs_prev"] = self._gather(state.rhs_prev)
         return out
 
+    def _gather(self, a, spectral: bool = True) -> np.ndarray:
+        """The whole-grid NumPy array of a field this process holds its block of."""
+        return self.layout.gather(self.to_host(a), spectral)
+
     def _check_state(self, state: FluidState):
-        shape = (3,) + self.grid.spectral_shape
+        shape = (3,) + self.layout.spectral_shape
         u = state.u_hat
         if u.shape != shape or u.dtype != self.grid.complex_dtype or not u.flags.c_contiguous:
             raise ValueError(f"state.u_hat must be C-contiguous {self.grid.complex_dtype} of "
@@ -229,7 +241,7 @@ class FluidSolver:
         return forcing_coefficient(self.forcing_power, self._e_low(state.u_hat))
 
     def _e_low(self, u_hat) -> float:
-        return self._k.low_mode_energy(u_hat, self._modes, self._weight_z, self._kf2)
+        return self.layout.sum(self._k.low_mode_energy(u_hat, self._modes, self._weight_z, self._kf2))
 
     def physical_fields(self, state: FluidState) -> np.ndarray:
         """[u; omega] of ``state`` on the grid, (6, N, N, N) in the solver's real dtype: the
@@ -300,27 +312,34 @@ class FluidSolver:
         Cheap: inspects only the low-wavenumber block (|k_i| <= 2) of u_hat and rhs_prev, and
         t.  A NaN/Inf in any retained mode reaches every
         retained mode within one step (the FFTs mix all modes), so checking after each step
-        catches a blow-up at most one step late.
+        catches a blow-up at most one step late.  In a distributed run each rank inspects the
+        part of that block it holds, and all ranks raise together.
         """
-        idx = self.xp.asarray(np.r_[0:3, self.n - 2:self.n])
+        if self._finite_idx is None:
+            low = np.r_[0:3, self.n - 2:self.n]
+            sx, sy, _ = self.layout.spectral_slice
+            self._finite_idx = [self.xp.asarray(low[(low >= s.start) & (low < s.stop)] - s.start)
+                                for s in (sx, sy)]
+        ix, iy = self._finite_idx
         for name, a in (("u_hat", state.u_hat), ("rhs_prev", state.rhs_prev)):
             if a is None:
                 continue
-            block = a[:, idx][:, :, idx][..., :3]
-            if not bool(self.xp.isfinite(block).all()):
+            block = a[:, ix][:, :, iy][..., :3]
+            if self.layout.max(int(not bool(self.xp.isfinite(block).all()))):
                 raise FluidInstabilityError(state.step, state.t, f"{name} has NaN/Inf")
         if not np.isfinite(state.t):
             raise FluidInstabilityError(state.step, state.t, "time t")
 
     # ------------------------------------------------------------------ fields
     def _to_physical(self, fields_hat) -> np.ndarray:
-        """The backward transforms of ``fields_hat`` (m, N, N, N//2+1), on the backend's arrays."""
+        """The backward transforms of ``fields_hat`` (m, N, N, N//2+1; this process's block of
+        them), on the backend's arrays (the block of the grid points this process holds)."""
         if self._out_plan is None:
             spec, phys = self.fft.empty_spectral(), self.fft.empty_real()
             self._out_plan = (spec, phys, self.fft.plan_backward(spec, phys))
         spec, phys, run = self._out_plan
         m = fields_hat.shape[0]
-        out = self.xp.empty((m,) + self.grid.real_shape, dtype=self.grid.real_dtype)
+        out = self.xp.empty((m,) + self.layout.real_shape, dtype=self.grid.real_dtype)
         fields_hat = self.backend.to_device(fields_hat)
         for c in range(m):
             spec[...] = fields_hat[c]
@@ -330,12 +349,12 @@ class FluidSolver:
 
     def velocity(self, state: FluidState) -> np.ndarray:
         """Physical velocity u, (3, N, N, N) real NumPy (the full state, no truncation applied)."""
-        return self.to_host(self._to_physical(state.u_hat))
+        return self._gather(self._to_physical(state.u_hat), spectral=False)
 
     def vorticity_hat(self, state: FluidState) -> np.ndarray:
         """omega_hat = i k x u_hat, (3, N, N, N//2+1), NumPy."""
         kx, ky, kz = self.grid.k_vectors()
-        u = self.to_host(state.u_hat)
+        u = self._gather(state.u_hat)
         iu = self._iu
         return np.stack([iu * (ky * u[2] - kz * u[1]),
                          iu * (kz * u[0] - kx * u[2]),
@@ -343,7 +362,7 @@ class FluidSolver:
 
     def vorticity(self, state: FluidState) -> np.ndarray:
         """Physical vorticity omega = curl u, (3, N, N, N) real NumPy."""
-        return self.to_host(self._to_physical(self.vorticity_hat(state)))
+        return self._gather(self._to_physical(self.layout.local(self.vorticity_hat(state))), spectral=False)
 
     def cfl(self, state: FluidState) -> float:
         """CFL number ``max_x (|u| + |v| + |w|) dt / dx`` (dx = 2*pi/N), over grid points.
@@ -352,21 +371,23 @@ class FluidSolver:
         ``|u| dt/dx`` along any direction).  Keep it well below 1: AB2 is only weakly stable for
         pure advection and relies on viscous damping at the grid scale.
         """
-        return float(self._k.max_abs_sum(self._to_physical(state.u_hat))) * self.dt / self.grid.dx
+        return self.layout.max(float(self._k.max_abs_sum(self._to_physical(state.u_hat)))) * self.dt / self.grid.dx
 
     # ------------------------------------------------------------------ diagnostics
     def energy(self, state: FluidState) -> float:
         """q = <u.u>/2 (Parseval over the half-spectrum with counting weights)."""
-        return diag.kinetic_energy(self.grid, self.to_host(state.u_hat))
+        return diag.kinetic_energy(self.grid, self._gather(state.u_hat))
 
     def spectrum(self, state: FluidState) -> tuple[np.ndarray, np.ndarray]:
         """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q (NumPy; the sums run
         where the state lives)."""
         _, _, weights = self._diagnostic_arrays()
         if self._shell is None:
-            self._shell = self.backend.to_device(self.grid.shell_index())
-        k, e = diag.shell_spectrum(self.grid, state.u_hat, weights, self._shell, self.xp)
-        return k, self.to_host(e)
+            shell = self.grid.shell_index()
+            self._shell = (self.backend.to_device(self.layout.local(shell)), int(shell.max()) + 1)
+        shell, n_shells = self._shell
+        k, e = diag.shell_spectrum(self.grid, state.u_hat, weights, shell, self.xp, n_shells)
+        return k, self.layout.sum(self.to_host(e))
 
     def diagnostics(self, state: FluidState) -> dict:
         """q, epsilon, u0, l0, lambda, eta, re_lambda, re_lambda_q, t_l, tau_eta, u_eta, e_low,
@@ -379,17 +400,20 @@ class FluidSolver:
         g = self.grid
         k2, band, weights = self._diagnostic_arrays()
         e = diag.mode_energy(g, state.u_hat, weights)  # the sums run where the state lives
-        q = float(e.sum())
-        eps = float(2.0 * self.nu * (k2 * e).sum())
+        total = self.layout.sum
+        q = total(float(e.sum()))
+        eps = total(float(2.0 * self.nu * (k2 * e).sum()))
         out = diag.turbulence_scales(q, eps, self.nu)
-        e_low = float(e[band].sum())
+        e_low = total(float(e[band].sum()))
         c = self.forcing_coefficient(state)
+        origin = self.layout.owns_origin()  # the k = 0 mode, on one rank (the sums add zeros)
+        mean = self.to_host(state.u_hat[:, 0, 0, 0]).real.astype(np.float64) if origin else np.zeros(3)
         out.update({
             "e_low": e_low,
             "forcing_c": c,
             "power_in": 2.0 * c * e_low,
-            "e_mean": float(e[0, 0, 0]),
-            "mean_velocity": self.to_host(state.u_hat[:, 0, 0, 0]).real.astype(np.float64).copy(),
+            "e_mean": total(float(e[0, 0, 0]) if origin else 0.0),
+            "mean_velocity": total(mean.copy()),
             "t": float(state.t),
             "step": int(state.step),
         })
@@ -401,7 +425,8 @@ class FluidSolver:
         if self._diag_cache is None:
             g = self.grid
             k2 = g.k2().astype(np.float64)
-            dev = self.backend.to_device
+            def dev(a):
+                return self.backend.to_device(self.layout.local(a))
             self._diag_cache = (dev(k2), dev((k2 > 0) & (k2 < self._kf2) & g.dealias_mask()),
                                 dev(g.weights().astype(np.float64)))
         return self._diag_cache

@@ -39,15 +39,15 @@ class FluidPart(Part):
     series = FLUID_SERIES
     writes_fields = True
 
-    def __init__(self, cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None, backend=None):
+    def __init__(self, cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None, backend):
         from turbagg.fluid.solver import FluidSolver
 
         fc = cfg.fluid
         self.cfg = cfg
         self.solver = FluidSolver(
             fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
-            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or None, wisdom=_wisdom(checkpoint, cfg.run.backend),
-            backend=backend,
+            k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or backend.default_threads(),
+            wisdom=_wisdom(checkpoint, backend.name), backend=backend,
         )
         self.state = None
 

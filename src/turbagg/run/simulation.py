@@ -15,6 +15,11 @@ a line on stderr says why, the run continues from ``checkpoint.prev.h5`` and the
 kept as ``checkpoint.bad.h5``. Every write goes through :meth:`Simulation._writing`: a write that
 fails (a full disk, any OSError), or that would leave less than :data:`SPACE_MARGIN` bytes free,
 stops the run with :class:`OutputError`, naming the file and what is kept.
+
+On R MPI ranks (:mod:`turbagg.run.ranks`) every rank runs this loop and takes part in the
+gathers of the outputs and checkpoints; the root rank alone writes the files, which are those
+of a serial run (the whole grid), and shows the progress bar. A failed write stops every rank
+with the same error, and a stop request stops them at the same step.
 """
 from __future__ import annotations
 
@@ -39,6 +44,7 @@ from turbagg.io.xdmf import write_xdmf
 from turbagg.io.provenance import provenance_attrs
 from turbagg.io.schedule import StepSchedule, WallSchedule, steps_for
 from turbagg.run.compose import compose
+from turbagg.run.ranks import Ranks
 
 __all__ = ["Simulation", "RunError", "OutputError", "RESUMABLE_KEYS", "SPACE_MARGIN"]
 
@@ -110,6 +116,9 @@ class Simulation:
         self._target = self.n_end
         run = compose(cfg, checkpoint)
         self.parts, self._driver = run.parts, run.driver
+        self.ranks = Ranks(run.backend.comm)
+        if not self.ranks.root:
+            self.progress = progress = False
         for part in self.parts:
             if checkpoint is None:
                 part.start(progress)
@@ -257,19 +266,15 @@ class Simulation:
         cfg = self.cfg
         text = to_toml(cfg)
         attrs = provenance_attrs(text)
-        with self._writing(self.out):
-            self.out.mkdir(parents=True, exist_ok=True)
-        with self._writing(self.out / "config.toml", len(text)):
-            write_text_atomic(self.out / "config.toml", text)
+        self._write(self.out, lambda: self.out.mkdir(parents=True, exist_ok=True))
+        self._write(self.out / "config.toml", lambda: write_text_atomic(self.out / "config.toml", text), len(text))
         if not self.append:  # a folder being overwritten must not fall back to the old run's checkpoints
-            with self._writing(self.out / "checkpoint.h5"):
-                remove_checkpoints(self.out / "checkpoint.h5")
-        with self._writing(self.out / "run.h5"):
-            writer = RunWriter(self.out / "run.h5", attrs, append=self.append)
+            self._write(self.out / "checkpoint.h5", lambda: remove_checkpoints(self.out / "checkpoint.h5"))
+        writer = self._write(self.out / "run.h5", lambda: RunWriter(self.out / "run.h5", attrs, append=self.append))
         self._fields = None
         if any(p.writes_fields for p in self.parts):
-            with self._writing(self.out / "fields.h5"):
-                self._fields = FieldWriter(self.out / "fields.h5", attrs, append=self.append)
+            self._fields = self._write(self.out / "fields.h5",
+                                       lambda: FieldWriter(self.out / "fields.h5", attrs, append=self.append))
         if self.append:
             self._prepare_append(writer)
         self.append = True  # from here on the files hold this run: a later call continues them
@@ -280,13 +285,10 @@ class Simulation:
         rotation cannot push the sound one out), and drop outputs later than the state."""
         newest = self.out / "checkpoint.h5"
         if self._last_good is not None and self._last_good.path != newest and newest.exists():
-            with self._writing(bad_path(newest)):
-                os.replace(newest, bad_path(newest))
-        with self._writing(writer.path):
-            writer.truncate_after(self.t)
-        if self._fields is not None:
-            with self._writing(self._fields.path):
-                self._fields.truncate_after(self.t)
+            self._write(bad_path(newest), lambda: os.replace(newest, bad_path(newest)))
+        self._write(self.out / "run.h5", lambda: writer.truncate_after(self.t))
+        if any(p.writes_fields for p in self.parts):
+            self._write(self.out / "fields.h5", lambda: self._fields.truncate_after(self.t))
 
     def _loop(self, writer: RunWriter, attrs: dict[str, str]) -> dict[str, Any]:
         cfg, dt = self.cfg, self.dt
@@ -319,7 +321,7 @@ class Simulation:
                     bar.update(1)
                     if every_ts.due(self.step):
                         bar.set_postfix_str(f"t={self.t:.3f}/{cfg.time.t_end:g}", refresh=False)
-                if self._stop_requested:
+                if self.ranks.any(self._stop_requested):
                     interrupted = True
                     self._checkpoint(attrs, clock)
                     break
@@ -328,10 +330,11 @@ class Simulation:
                 signal.signal(signal.SIGINT, previous)
             if bar is not None:
                 bar.close()
-        with self._writing(self.out / "summary.json"):
+        def summarize():
             summary = self._summary(clock, interrupted)
             write_text_atomic(self.out / "summary.json", json.dumps(summary, indent=2) + "\n")
-        return summary
+            return summary
+        return self.ranks.agree(self._write(self.out / "summary.json", summarize))
 
     def _call_back(self) -> None:
         for schedule, fn in self._callbacks:
@@ -372,6 +375,23 @@ class Simulation:
         return f"the last good checkpoint is {good.path}{note}, t = {good.t:.6g}"
 
     # -- writes -----------------------------------------------------------------------------
+    def _write(self, target: Path, write: Callable[[], Any], nbytes: int = 0):
+        """``write()`` of ``target`` under :meth:`_writing`, on the root rank only (None on the
+        others); a failure there raises the same :class:`OutputError` on every rank."""
+        result, message = None, None
+        if self.ranks.root:
+            try:
+                with self._writing(target, nbytes):
+                    result = write()
+            except OutputError as err:
+                if self.ranks.size == 1:
+                    raise
+                message = str(err)
+        message = self.ranks.agree(message)
+        if message is not None:
+            raise OutputError(message)
+        return result
+
     @contextmanager
     def _writing(self, target: Path, nbytes: int = 0):
         """Run a write of ``target``: first check that ``nbytes`` plus :data:`SPACE_MARGIN` are
@@ -407,33 +427,32 @@ class Simulation:
                 if msg:
                     raise RunError(f"{msg}; {self._where()}")
                 row.update({k: sample[k] for k in part.series})
-            with self._writing(writer.path, 8 * sum(np.size(v) for v in row.values())):
-                writer.append_timeseries(row)
+            self._write(self.out / "run.h5", lambda: writer.append_timeseries(row),
+                        8 * sum(np.size(v) for v in row.values()))
         sidecar = False
         if force or last or every_spec.due(self.step):
             for part in self.parts:
                 spectrum = part.spectrum()
                 if spectrum is not None:
-                    with self._writing(writer.path, 8 * np.size(spectrum[1])):
-                        writer.append_spectrum(self.t, *spectrum)
+                    self._write(self.out / "run.h5", lambda: writer.append_spectrum(self.t, *spectrum),
+                                8 * np.size(spectrum[1]))
         if force or last or every_snap.due(self.step):
             snap: dict[str, np.ndarray] = {}
             for part in self.parts:
                 snap.update(part.snapshot())
             if snap:
-                with self._writing(writer.path, sum(np.asarray(v).nbytes for v in snap.values())):
-                    writer.write_snapshot(self.t, snap)
+                self._write(self.out / "run.h5", lambda: writer.write_snapshot(self.t, snap),
+                            sum(np.asarray(v).nbytes for v in snap.values()))
                 sidecar = True
-        if self._fields is not None and (force or last or self._every_field.due(self.step)):
+        fields = any(p.writes_fields for p in self.parts)
+        if fields and (force or last or self._every_field.due(self.step)):
             for part in self.parts:
                 if part.writes_fields:
                     u = part.velocity_field()
-                    with self._writing(self._fields.path, np.size(u) * 4):
-                        self._fields.write(self.t, u)
+                    self._write(self.out / "fields.h5", lambda: self._fields.write(self.t, u), np.size(u) * 4)
             sidecar = True
         if sidecar:
-            with self._writing(self.out / "run.xdmf"):
-                write_xdmf(self.out)
+            self._write(self.out / "run.xdmf", lambda: write_xdmf(self.out))
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
         arrays: dict[str, np.ndarray] = {}
@@ -445,8 +464,8 @@ class Simulation:
         ck_attrs = dict(attrs)
         ck_attrs.update(step=self.step, t=self.t, dt=self.dt, wall_s=self.wall_before + clock.elapsed())
         target = self.out / "checkpoint.h5"
-        with self._writing(target, sum(np.asarray(a).nbytes for a in arrays.values())):
-            write_checkpoint(target, arrays, ck_attrs)
+        self._write(target, lambda: write_checkpoint(target, arrays, ck_attrs),
+                    sum(np.asarray(a).nbytes for a in arrays.values()))
         self._last_good = _GoodCheckpoint(target, self.t)
 
     def _summary(self, clock: _Clock, interrupted: bool) -> dict[str, Any]:

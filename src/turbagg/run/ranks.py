@@ -1,0 +1,42 @@
+"""The processes one run spans: one, or the MPI ranks of a distributed backend
+(:mod:`turbagg.backends.mpi`).
+
+Every rank runs the same loop and takes part in every collective step (the gathers of the
+outputs and checkpoints, the reductions of the diagnostics); only the root rank writes files
+and draws the progress bar. What the ranks decide apart they decide together: a write that
+fails on the root stops every rank with the root's message (:meth:`Ranks.agree`), and a stop
+request (Ctrl-C, which the launcher passes to every rank) takes effect at the same step on all
+of them (:meth:`Ranks.any`). A single process has none of this cost: every method returns its
+argument.
+"""
+from __future__ import annotations
+
+__all__ = ["Ranks"]
+
+
+class Ranks:
+    """The ranks of the communicator ``comm`` (None: one process)."""
+
+    def __init__(self, comm=None):
+        self.comm = comm
+        self.size = 1 if comm is None else comm.Get_size()
+        self.rank = 0 if comm is None else comm.Get_rank()
+
+    @property
+    def root(self) -> bool:
+        """Whether this process writes the run's files (rank 0)."""
+        return self.rank == 0
+
+    def agree(self, value):
+        """The root's ``value`` on every rank."""
+        return value if self.size == 1 else self.comm.bcast(value, root=0)
+
+    def any(self, flag: bool) -> bool:
+        """Whether ``flag`` holds on any rank."""
+        return bool(flag) if self.size == 1 else bool(self.comm.allreduce(bool(flag), op=_lor()))
+
+
+def _lor():
+    from mpi4py import MPI
+
+    return MPI.LOR

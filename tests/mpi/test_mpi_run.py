@@ -1,0 +1,102 @@
+"""``mpiexec -n 2 turbagg run``: a whole fluid run on 2 ranks, its files, and its checkpoints
+moving between 2 ranks and 1 (issue: distributed runs with MPI).
+
+The run is the hit64 preset at 32^3 (forced turbulence), 100 steps to t = 1, checkpointed at
+t = 0.5. Tolerances: the same 1e-12 of the largest entry as tests/mpi/test_mpi_fluid.py (the
+ranks and the serial run differ in FFT round-off and the order of global sums only); a run
+resumed on the ranks that wrote its checkpoint continues bit for bit (the distributed FFTs
+plan without timing, so the same plans come back).
+"""
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from test_mpi_fluid import RTOL, mpiexec_or_skip, run_env
+from turbagg.io.h5 import read_timeseries
+
+PRESET = ["hit64", "--set", "fluid.n=32", "--set", "output.checkpoint_interval=0.5", "--quiet"]
+
+
+def turbagg(ranks: int, *args):
+    """``turbagg ARGS`` in a new process, on ``ranks`` MPI ranks (plain, without mpiexec, for 1)."""
+    cmd = [sys.executable, "-m", "turbagg", *map(str, args)]
+    if ranks > 1:
+        cmd = [mpiexec_or_skip(), "-n", str(ranks)] + cmd
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, f"{' '.join(cmd)} failed:\n{done.stdout}\n{done.stderr}"
+    return done
+
+
+def run(ranks, out, t_end, resume_ranks=None, t_first=0.5):
+    """A run to ``t_end``; with ``resume_ranks``, to ``t_first`` on ``ranks`` ranks, then resumed
+    on ``resume_ranks``."""
+    if resume_ranks is None:
+        return turbagg(ranks, "run", *PRESET, "--out", out, "--set", f"time.t_end={t_end}")
+    turbagg(ranks, "run", *PRESET, "--out", out, "--set", f"time.t_end={t_first}")
+    return turbagg(resume_ranks, "run", "--resume", out, "--set", f"time.t_end={t_end}")
+
+
+def state(out):
+    with h5py.File(out / "checkpoint.h5") as f:
+        return {k: f[f"fluid/{k}"][...] for k in ("u_hat", "rhs_prev")}
+
+
+def assert_close(a, b, what):
+    scale = np.abs(b).max()
+    assert np.abs(a - b).max() <= RTOL * scale, f"{what}: {np.abs(a - b).max() / scale:.3e} of its largest entry"
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    mpiexec_or_skip()
+    out = tmp_path_factory.mktemp("serial") / "run"
+    run(1, out, 1.0)
+    return out
+
+
+def test_a_run_on_two_ranks_writes_the_serial_run_files(serial, tmp_path):
+    out = tmp_path / "ranks"
+    done = run(2, out, 1.0)
+    assert done.stdout.count("finished at t = 1") == 1  # one report, from rank 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in serial.iterdir())
+    a, b = read_timeseries(out / "run.h5"), read_timeseries(serial / "run.h5")
+    np.testing.assert_array_equal(a["t"], b["t"])
+    for key in ("q", "epsilon", "power_in", "cfl", "re_lambda"):
+        assert_close(a[key], b[key], key)
+    for key, value in state(serial).items():
+        assert_close(state(out)[key], value, key)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["finished"] and summary["steps"] == 100
+
+
+@pytest.mark.parametrize("ranks, resume_ranks", [(2, 1), (1, 2)], ids=["2-to-1", "1-to-2"])
+def test_a_checkpoint_resumes_on_another_number_of_ranks(serial, tmp_path, ranks, resume_ranks):
+    out = tmp_path / "moved"
+    run(ranks, out, 1.0, resume_ranks)
+    for key, value in state(serial).items():
+        assert_close(state(out)[key], value, key)
+    ts = read_timeseries(out / "run.h5")
+    np.testing.assert_array_equal(ts["t"], read_timeseries(serial / "run.h5")["t"])
+
+
+def test_a_resume_on_the_same_ranks_continues_bit_for_bit(tmp_path):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    run(2, straight, 1.0)
+    run(2, resumed, 1.0, resume_ranks=2)
+    for key, value in state(straight).items():
+        np.testing.assert_array_equal(state(resumed)[key], value, err_msg=key)
+
+
+def test_a_particle_run_on_ranks_is_refused_once(tmp_path):
+    """The distributed entry has no particle kernels yet: a DEM run on 2 ranks exits with status
+    2, says so once (from rank 0), and writes nothing."""
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", "dem-gas", "--out",
+           str(tmp_path / "r"), "--quiet"]
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("backend 'mpi' has no particles kernels yet") == 1, done.stderr
+    assert not (tmp_path / "r").exists()
