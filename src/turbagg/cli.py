@@ -177,7 +177,7 @@ def cmd_study(args) -> int:
     args.out = out
     res = run_study(STUDIES[args.name], out, progress=False if args.quiet else None,
                     figures=FIGURES.get(args.name, "figures"), realisations=getattr(args, "realisations", 1),
-                    seed=getattr(args, "seed", None), jobs=getattr(args, "jobs", 1))
+                    seed=getattr(args, "seed", None), jobs=getattr(args, "jobs", 1), keep=getattr(args, "keep", None))
     if res["interrupted"]:
         print(f"interrupted; run the same command again to continue ({args.out})")
         return 130
@@ -292,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first spin-up seed (default: the presets' own; other seeds go to OUT/seed-S)")
     s.add_argument("--jobs", type=_positive, default=1, metavar="N",
                    help="runs side by side, each in its own process at one thread (default 1: one after another)")
+    s.add_argument("--keep", default=None, metavar="DIR",
+                   help="keep the small results of each finished run in DIR (timeseries, spectra, analysis; "
+                   "the spin-ups' final fields), and restore the runs kept there instead of running them again")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_study)
 

@@ -148,3 +148,53 @@ def test_a_terminated_side_by_side_study_stops_its_runs_with_checkpoints(tmp_pat
     for n in "ab":
         summary = json.loads((out / n / "summary.json").read_text())
         assert summary["interrupted"] and not summary["finished"] and summary["t"] < 50.0
+
+
+def test_kept_results_outlive_the_study_folder(tmp_path, tiny_case, capsys):
+    """``keep``: each finished run's small results go to the kept folder (run.h5 without
+    snapshots, analysis.h5, summary and config; a spin-up's final field); with the study folder
+    lost, the next call restores them instead of running them again, the comparisons read the
+    restored runs as they read the originals, and a new run starts from the kept spin-up with
+    the same bits as from the original."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    import h5py
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).parents[2] / "examples"))
+    from reproduction_table import claims
+
+    from turbagg.io.checkpoint import read_checkpoint
+
+    study = _two_step_study(tmp_path, tiny_case)
+    out, kept = tmp_path / "study", tmp_path / "kept"
+    assert not run_study(study, out, progress=False, keep=kept)["interrupted"]
+    assert sorted(p.name for p in (kept / "two-way").iterdir()) == ["analysis.h5", "config.toml", "run.h5",
+                                                                     "summary.json"]
+    with h5py.File(kept / "two-way" / "run.h5") as k, h5py.File(out / "two-way" / "run.h5") as o:
+        assert "snapshots" in o and "snapshots" not in k and k.attrs["kept"] == "without snapshots"
+        np.testing.assert_array_equal(k["timeseries/q"][()], o["timeseries/q"][()])
+    final = read_checkpoint(out / "spinup" / "checkpoint.h5")[0]["fluid/u_hat"]
+    with h5py.File(kept / "spinup" / "checkpoint.h5") as f:
+        np.testing.assert_array_equal(f["fluid/u_hat"][()], final)
+    original = claims(out / "two-way")
+
+    shutil.rmtree(out)
+    later = study + (StudyRun("two-way-b", study[1].case, study[1].overrides),)
+    capsys.readouterr()
+    assert not run_study(later, out, progress=False, keep=kept)["interrupted"]
+    err = capsys.readouterr().err
+    assert err.count("restored from the kept results") == 2 and err.count("finished earlier, kept") == 2
+    assert json.dumps(claims(out / "two-way"), sort_keys=True) == json.dumps(original, sort_keys=True)  # NaN too
+    with h5py.File(out / "two-way" / "run.h5") as a, h5py.File(out / "two-way-b" / "run.h5") as b:
+        np.testing.assert_array_equal(b["timeseries/q"][()], a["timeseries/q"][()])  # the same start: same run
+    assert (kept / "two-way-b" / "analysis.h5").is_file()
+    import pytest
+
+    from turbagg.config import ConfigError
+    from turbagg.run.simulation import Simulation
+
+    with pytest.raises(ConfigError, match="kept final field of a finished run"):
+        Simulation.resume(out / "spinup", [("time.t_end", 1.0)])

@@ -497,6 +497,9 @@ def _load_for_resume(out: Path):
         loaded = load_sound_checkpoint(newest)
     except CheckpointError as err:
         raise ConfigError(f"cannot resume {out}: {err}") from None
+    if "kept" in loaded.attrs:
+        raise ConfigError(f"cannot resume {out}: {loaded.path} is the kept final field of a finished run "
+                          "(turbagg.run.keep), which can start new runs (fluid.init) but holds no state to continue")
     t = int(loaded.attrs["step"]) * float(loaded.attrs["dt"])
     for problem in loaded.problems:
         aside = f"; it is kept as {bad_path(newest).name}" if newest.exists() else ""

@@ -181,14 +181,16 @@ def _say(i: int, n: int, p: _Planned, what: str) -> None:
     print(f"[{i}/{n}] {p.dir}: {what}", file=sys.stderr)
 
 
-def _run_here(plan: list[_Planned], progress) -> bool:
-    """Run the planned runs one after another in this process; False when one was interrupted."""
+def _run_here(plan: list[_Planned], progress, on_finished) -> bool:
+    """Run the planned runs one after another in this process, calling ``on_finished(dir)``
+    after each finished one; False when one was interrupted."""
     from turbagg.config import load_config
     from turbagg.run.simulation import Simulation
 
     for i, p in enumerate(plan, 1):
         if finished(p.dir):
             _say(i, len(plan), p, "finished earlier, kept")
+            on_finished(p.dir)
             continue
         if _resumable(p.dir):
             _say(i, len(plan), p, "resuming from its checkpoint")
@@ -199,6 +201,7 @@ def _run_here(plan: list[_Planned], progress) -> bool:
                                     progress=progress)
         if sim.run()["interrupted"]:
             return False
+        on_finished(p.dir)
     return True
 
 
@@ -211,10 +214,10 @@ def _command(p: _Planned) -> list[str]:
     return base + [p.entry.case, "--out", str(p.dir), "--overwrite", *sets]
 
 
-def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
+def _run_side_by_side(plan: list[_Planned], jobs: int, on_finished) -> bool:
     """Run the planned runs in up to ``jobs`` processes at a time, each waiting for the runs it
-    starts from; each process writes its log to ``<run>/study.log``. False when one was
-    interrupted; a run that fails stops the study (RunError) after the others end. However this
+    starts from; each process writes its log to ``<run>/study.log``; ``on_finished(dir)``
+    follows each finished run. False when one was interrupted; a run that fails stops the study (RunError) after the others end. However this
     function ends (Ctrl-C, SIGTERM, SIGHUP, an error), every run still going gets one SIGINT,
     writes its checkpoint and is waited for: no run outlives the study to meet a second writer
     when the study is started again."""
@@ -226,6 +229,7 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
     for i, p in enumerate(plan, 1):
         if p not in todo:
             _say(i, len(plan), p, "finished earlier, kept")
+            on_finished(p.dir)
     running: dict = {}
     failed, interrupted = [], False
     handlers = _interrupt_on_termination()
@@ -240,6 +244,8 @@ def _run_side_by_side(plan: list[_Planned], jobs: int) -> bool:
                     interrupted = True
                 elif rc != 0 or not finished(p.dir):
                     failed.append(f"{p.dir} (exit {rc}; see {p.dir / 'study.log'})")
+                else:
+                    on_finished(p.dir)
             if failed or interrupted:
                 todo = []
             ready = [p for p in todo if all(finished(a) for a in p.after)]
@@ -286,20 +292,39 @@ def _interrupt_on_termination() -> dict:
 
 
 def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | None = None,
-              figures: str = "figures", realisations: int = 1, seed: int | None = None, jobs: int = 1) -> dict:
+              figures: str = "figures", realisations: int = 1, seed: int | None = None, jobs: int = 1,
+              keep: str | Path | None = None) -> dict:
     """Run, analyse and plot ``realisations`` realisations of the study (spin-up seeds ``seed``,
     ``seed + 1``, …; default: the presets' own seed first), ``jobs`` runs at a time; returns
     {"runs": [dirs], "figures": dir, "written": [...], "skipped": [...], "interrupted": bool}.
     Safe to call again after an interruption: finished runs are kept, interrupted ones continue
     from their checkpoints. ``figures``: sub-folder of ``out`` for the figures, drawn from the
-    runs of every realisation (the realisations of a case as their mean ± 1 SE)."""
+    runs of every realisation (the realisations of a case as their mean ± 1 SE).
+
+    ``keep``: a folder for the kept results of the runs (:mod:`turbagg.run.keep`). Kept runs
+    missing from ``out`` are restored into it first (and so not run again); each run, once
+    finished (and analysed, if it has particles), is kept there."""
     from turbagg.plots import plot_all
+    from turbagg.run.keep import keep_run, restore
     from turbagg.run.postprocess import analyze_run
 
     out = Path(out)
+    if keep is not None:
+        for d in restore(keep, out):
+            print(f"{d}: restored from the kept results in {keep}", file=sys.stderr)
+
+    def on_finished(d: Path) -> None:
+        if keep is None:
+            return
+        if has_particles(d) and not _analysed(d):
+            analyze_run(d)
+        dest = Path(keep) / d.relative_to(out)
+        if not (dest / "summary.json").is_file() or (dest / "summary.json").read_bytes() != (d / "summary.json").read_bytes():
+            keep_run(d, dest)
+
     plan = _plan(runs, out, realisations, seed)
     dirs = [p.dir for p in plan]
-    done = _run_here(plan, progress) if jobs <= 1 else _run_side_by_side(plan, jobs)
+    done = _run_here(plan, progress, on_finished) if jobs <= 1 else _run_side_by_side(plan, jobs, on_finished)
     if not done:
         return {"runs": dirs, "interrupted": True}
     particle_runs = [d for d in dirs if has_particles(d)]
