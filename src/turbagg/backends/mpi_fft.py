@@ -37,6 +37,8 @@ class SlabLayout(Layout):
         super().__init__(n, tuple(real_slice), tuple(spectral_slice))
         self.comm = comm
         self.ranks, self.rank = comm.Get_size(), comm.Get_rank()
+        #: every rank's (real_slice, spectral_slice)
+        self.blocks = comm.allgather((self.real_slice, self.spectral_slice))
 
     def sum(self, x):
         from mpi4py import MPI
@@ -55,13 +57,42 @@ class SlabLayout(Layout):
     def local(self, a, spectral: bool = True):
         return as_block(a, self.spectral_slice if spectral else self.real_slice)
 
-    def gather(self, a, spectral: bool = True):
+    def _slices(self, rank: int, spectral: bool):
+        return self.blocks[rank][1 if spectral else 0]
+
+    def gather(self, a, spectral: bool = True, root: bool = False):
         shape = self.global_spectral_shape if spectral else self.global_real_shape
-        blocks = self.comm.allgather((self.spectral_slice if spectral else self.real_slice, a))
+        if not root:
+            blocks = self.comm.allgather((self._slices(self.rank, spectral), a))
+            out = np.empty(a.shape[:-3] + shape, dtype=a.dtype)
+            for slices, block in blocks:
+                out[block_index(shape, slices)] = block
+            return out
+        a = np.ascontiguousarray(a)
+        if self.rank != 0:
+            self.comm.Send(a, dest=0)
+            return None
         out = np.empty(a.shape[:-3] + shape, dtype=a.dtype)
-        for slices, block in blocks:
+        out[block_index(shape, self._slices(0, spectral))] = a
+        for r in range(1, self.ranks):
+            slices = self._slices(r, spectral)
+            block = np.empty(a.shape[:-3] + tuple(s.stop - s.start for s in slices), dtype=a.dtype)
+            self.comm.Recv(block, source=r)
             out[block_index(shape, slices)] = block
         return out
+
+    def scatter(self, a, spectral: bool = True):
+        lead, dtype = self.comm.bcast((a.shape[:-3], a.dtype.str) if self.rank == 0 else None, root=0)
+        if self.rank == 0:
+            for r in range(1, self.ranks):
+                self.comm.Send(as_block(a, self._slices(r, spectral)), dest=r)
+            return self.local(a, spectral)
+        local = np.empty(lead + (self.spectral_shape if spectral else self.real_shape), dtype=np.dtype(dtype))
+        self.comm.Recv(local, source=0)
+        return local
+
+    def bcast(self, value):
+        return self.comm.bcast(value, root=0)
 
 
 class DistributedFFT(_Backend):

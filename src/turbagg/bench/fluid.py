@@ -63,7 +63,9 @@ def bench_fluid(n: int = 128, dtype: str = "float64", threads: int | None = None
     solver = FluidSolver(n, 0.001, 0.005, dtype=dtype, forcing_power=0.015, k_f=5.0, fft=fft,
                          threads=threads or be.default_threads(), backend=be)
     setup_s = time.perf_counter() - t0
-    state = solver.make_state(initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0))
+    # on MPI ranks rank 0 builds the initial field and sends each rank its block
+    u_hat = initial.random_field(solver.grid, seed=1, energy=0.1, k_peak=3.0) if solver.layout.rank == 0 else None
+    state = solver.make_state(u_hat)
     for _ in range(3):
         solver.step(state)
 

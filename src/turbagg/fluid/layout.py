@@ -66,10 +66,20 @@ class Layout:
         and is kept whole."""
         return a
 
-    def gather(self, a, spectral: bool = True):
-        """The global array of every rank's local block ``a``, on every rank (serial: ``a``
-        itself)."""
+    def gather(self, a, spectral: bool = True, root: bool = False):
+        """The global array of every rank's local block ``a``, on every rank, or with ``root``
+        on rank 0 only (None on the others; the blocks arrive one at a time, so no rank holds
+        more than the whole array and one block). Serial: ``a`` itself."""
         return a
+
+    def scatter(self, a, spectral: bool = True):
+        """The local block of the global array ``a`` that rank 0 holds (the other ranks pass
+        None; rank 0 sends each its block). Serial: ``a`` itself."""
+        return a
+
+    def bcast(self, value):
+        """Rank 0's ``value`` on every rank (serial: ``value`` itself)."""
+        return value
 
     def __repr__(self):
         return f"{type(self).__name__}(n={self.n}, ranks={self.ranks})"

@@ -183,45 +183,50 @@ class FluidSolver:
     def make_state(self, u_hat: np.ndarray, t: float = 0.0, step: int = 0) -> FluidState:
         """A fresh state from a velocity spectrum (NumPy, the whole grid): cast, truncated to
         the retained modes, projected onto k.u_hat = 0 (exactly solenoidal fields are
-        unchanged) and moved to the backend's arrays (this process's block of it)."""
-        shape = (3,) + self.grid.spectral_shape
-        if u_hat.shape != shape:
-            raise ValueError(f"u_hat must have shape {shape}, got {u_hat.shape}")
-        u = np.array(self.to_host(u_hat), dtype=self.grid.complex_dtype, order="C", copy=True)
-        u *= self.grid.dealias_mask()
-        kx, ky, kz = self.grid.k_vectors()
-        k2 = self.grid.k2()
-        k2[0, 0, 0] = 1
-        s = (kx * u[0] + ky * u[1] + kz * u[2]) / k2
-        u[0] -= kx * s
-        u[1] -= ky * s
-        u[2] -= kz * s
-        return FluidState(u_hat=self.backend.to_device(self.layout.local(u)), rhs_prev=None, t=float(t),
+        unchanged) and moved to the backend's arrays (this process's block of it). In a
+        distributed run rank 0's ``u_hat`` counts and is sent out in blocks; the other ranks may
+        pass None."""
+        u = None
+        if self.layout.rank == 0:
+            shape = (3,) + self.grid.spectral_shape
+            if u_hat.shape != shape:
+                raise ValueError(f"u_hat must have shape {shape}, got {u_hat.shape}")
+            u = np.array(self.to_host(u_hat), dtype=self.grid.complex_dtype, order="C", copy=True)
+            u *= self.grid.dealias_mask()
+            kx, ky, kz = self.grid.k_vectors()
+            k2 = self.grid.k2()
+            k2[0, 0, 0] = 1
+            s = (kx * u[0] + ky * u[1] + kz * u[2]) / k2
+            u[0] -= kx * s
+            u[1] -= ky * s
+            u[2] -= kz * s
+        return FluidState(u_hat=self.backend.to_device(self.layout.scatter(u)), rhs_prev=None, t=float(t),
                           step=int(step))
 
     def restore_state(self, u_hat: np.ndarray, rhs_prev: np.ndarray | None, t: float, step: int) -> FluidState:
         """The state of a checkpoint's arrays (NumPy, the whole grid, any backend and any
         number of ranks wrote them), as they are, on the backend's arrays (see
-        :meth:`host_arrays`)."""
+        :meth:`host_arrays`). In a distributed run rank 0's arrays count and are sent out in
+        blocks; the other ranks may pass None."""
         def dev(a):
-            return self.backend.to_device(self.layout.local(a))
-        state = FluidState(u_hat=dev(u_hat), rhs_prev=None if rhs_prev is None else dev(rhs_prev), t=t,
-                           step=step)
+            return self.backend.to_device(self.layout.scatter(a))
+        has_rhs = self.layout.bcast(rhs_prev is not None)
+        state = FluidState(u_hat=dev(u_hat), rhs_prev=dev(rhs_prev) if has_rhs else None, t=t, step=step)
         self._check_state(state)
         return state
 
-    def host_arrays(self, state: FluidState) -> dict[str, np.ndarray]:
+    def host_arrays(self, state: FluidState, root: bool = False) -> dict[str, np.ndarray]:
         """``u_hat`` and (after the first step) ``rhs_prev`` of ``state`` as NumPy arrays, what
         a checkpoint stores and :meth:`restore_state` takes back bit for bit (the whole grid, on
-        every rank of a distributed run)."""
-        out = {"u_hat": self._gather(state.u_hat)}
+        every rank of a distributed run, or with ``root`` on rank 0 only: None on the others)."""
+        out = {"u_hat": self._gather(state.u_hat, root=root)}
         if state.rhs_prev is not None:
-            out["rhs_prev"] = self._gather(state.rhs_prev)
+            out["rhs_prev"] = self._gather(state.rhs_prev, root=root)
         return out
 
-    def _gather(self, a, spectral: bool = True) -> np.ndarray:
+    def _gather(self, a, spectral: bool = True, root: bool = False) -> np.ndarray:
         """The whole-grid NumPy array of a field this process holds its block of."""
-        return self.layout.gather(self.to_host(a), spectral)
+        return self.layout.gather(self.to_host(a), spectral, root)
 
     def _check_state(self, state: FluidState):
         shape = (3,) + self.layout.spectral_shape
@@ -347,9 +352,10 @@ class FluidSolver:
             out[c] = phys
         return out
 
-    def velocity(self, state: FluidState) -> np.ndarray:
-        """Physical velocity u, (3, N, N, N) real NumPy (the full state, no truncation applied)."""
-        return self._gather(self._to_physical(state.u_hat), spectral=False)
+    def velocity(self, state: FluidState, root: bool = False) -> np.ndarray:
+        """Physical velocity u, (3, N, N, N) real NumPy (the full state, no truncation applied);
+        in a distributed run on every rank, or with ``root`` on rank 0 only (None elsewhere)."""
+        return self._gather(self._to_physical(state.u_hat), spectral=False, root=root)
 
     def vorticity_hat(self, state: FluidState) -> np.ndarray:
         """omega_hat = i k x u_hat, (3, N, N, N//2+1), NumPy."""

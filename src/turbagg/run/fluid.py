@@ -58,7 +58,8 @@ class FluidPart(Part):
 
     # -- initial state ----------------------------------------------------------------------
     def start(self, progress: bool | None) -> None:
-        self.state = self.solver.make_state(self._initial_field())
+        # on MPI ranks rank 0 builds the initial field and sends each rank its block
+        self.state = self.solver.make_state(self._initial_field() if self.solver.layout.rank == 0 else None)
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         self.state = self.solver.restore_state(arrays["fluid/u_hat"], arrays.get("fluid/rhs_prev"),
@@ -155,10 +156,12 @@ class FluidPart(Part):
         return self.solver.spectrum(self.state)
 
     def velocity_field(self) -> np.ndarray:
-        return self.solver.velocity(self.state)
+        # on MPI ranks on rank 0, which writes fields.h5 (None on the others)
+        return self.solver.velocity(self.state, root=True)
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        out = {f"fluid/{k}": v for k, v in self.solver.host_arrays(self.state).items()}
+        # the whole grid on the rank that writes the checkpoint (rank 0), None on the others
+        out = {f"fluid/{k}": v for k, v in self.solver.host_arrays(self.state, root=True).items()}
         for i, w in enumerate(self.solver.export_wisdom() or ()):
             out[f"fft/wisdom{i}"] = np.frombuffer(w, dtype=np.uint8)
         return out

@@ -68,5 +68,7 @@ class Part:
         return None
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """Everything :meth:`restore` needs to continue bit for bit."""
+        """Everything :meth:`restore` needs to continue bit for bit. On MPI ranks the arrays
+        are needed on rank 0, which writes the checkpoint (the others may hold None), and
+        :meth:`restore` gets them there (None on the other ranks)."""
         return {}

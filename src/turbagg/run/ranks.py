@@ -22,6 +22,18 @@ class Ranks:
         self.size = 1 if comm is None else comm.Get_size()
         self.rank = 0 if comm is None else comm.Get_rank()
 
+    @classmethod
+    def launched(cls) -> "Ranks":
+        """The ranks this process was started on (one process without mpiexec; BackendError
+        where mpiexec started several and the MPI stack is missing)."""
+        from turbagg.backends.mpi import world_size
+
+        if world_size() == 1:
+            return cls(None)
+        from turbagg.backends import get_backend
+
+        return cls(get_backend("mpi").comm)
+
     @property
     def root(self) -> bool:
         """Whether this process writes the run's files (rank 0)."""

@@ -145,8 +145,10 @@ class Simulation:
         return {k: float(v) for k, v in self.part("fluid").sample().items() if np.ndim(v) == 0}
 
     def fluid_velocity(self) -> np.ndarray:
-        """The fluid velocity u(x) on the grid now, shape (3, n, n, n), in box units (x_j = j·2π/n)."""
-        return np.array(self.part("fluid").velocity_field())
+        """The fluid velocity u(x) on the grid now, shape (3, n, n, n), in box units (x_j = j·2π/n)
+        (on MPI ranks on rank 0; None on the others)."""
+        u = self.part("fluid").velocity_field()
+        return None if u is None else np.array(u)
 
     def spectrum(self) -> tuple[np.ndarray, np.ndarray]:
         """(k, e(k)): the shell spectrum now, k = 0 … round(√3 n/2), with Σ_k e(k) = q."""
@@ -228,12 +230,11 @@ class Simulation:
         from turbagg.config import validate_config
 
         cfg = validate_config(apply_overrides(data, overrides), str(cfg_path))
-        loaded = _load_for_resume(out)
-        arrays, attrs = loaded.arrays, loaded.attrs
+        arrays, attrs, path, verified = _load_on_root(out, Ranks.launched())
         step = int(attrs["step"])
         if float(attrs["dt"]) != cfg.fluid.dt:
-            raise ConfigError(f"{loaded.path}: checkpoint dt differs from config fluid.dt")
-        good = _GoodCheckpoint(loaded.path, step * cfg.fluid.dt, loaded.verified)
+            raise ConfigError(f"{path}: checkpoint dt differs from config fluid.dt")
+        good = _GoodCheckpoint(path, step * cfg.fluid.dt, verified)
         return cls(cfg, out, checkpoint=arrays, step=step, append=True,
                    wall_before=float(attrs.get("wall_s", 0.0)), resumed_from=good, **kw)
 
@@ -488,6 +489,28 @@ class Simulation:
             "wall_total_s": self.wall_before + wall,
             "s_per_step": wall / clock.steps if clock.steps else None,
         }
+
+
+def _load_on_root(out: Path, ranks: Ranks):
+    """(arrays, attrs, path, verified) of :func:`_load_for_resume`, read and checked on rank 0
+    only: the other ranks get the attributes and None for every array (the parts take their
+    blocks from rank 0), and a checkpoint that fails there fails on every rank."""
+    loaded, message = None, None
+    if ranks.root:
+        try:
+            loaded = _load_for_resume(out)
+        except ConfigError as err:
+            if ranks.size == 1:
+                raise
+            message = str(err)
+    message = ranks.agree(message)
+    if message is not None:
+        raise ConfigError(message)
+    if ranks.size == 1:
+        return loaded.arrays, loaded.attrs, loaded.path, loaded.verified
+    attrs, names, path, verified = ranks.agree(
+        (loaded.attrs, list(loaded.arrays), loaded.path, loaded.verified) if ranks.root else None)
+    return (loaded.arrays if ranks.root else dict.fromkeys(names)), attrs, path, verified
 
 
 def _load_for_resume(out: Path):
