@@ -100,3 +100,43 @@ def test_a_particle_run_on_ranks_is_refused_once(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("backend 'mpi' has no particles kernels yet") == 1, done.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_failed_write_stops_every_rank_with_one_message(tmp_path):
+    """A write that fails on rank 0 (the run folder's parent is a file) raises the same error on
+    both ranks: exit status 74 and the message once, instead of a rank left waiting."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", "tgv", "--out", str(blocker / "r"),
+           "--quiet", "--set", "time.t_end=0.1"]
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 74, done.stderr
+    assert done.stderr.count("turbagg: output failed: could not write") == 1, done.stderr
+
+
+def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
+    """Ctrl-C reaches both ranks (the launcher passes it on); they stop at the same step with a
+    checkpoint (exit 130, one message), and the resumed run ends with the bits of a run that was
+    never stopped."""
+    import signal
+    import time
+
+    straight, cut = tmp_path / "straight", tmp_path / "cut"
+    args = ["hit64", "--set", "fluid.n=32", "--set", "output.checkpoint_interval=100", "--quiet"]
+    run_to = ["--set", "time.t_end=10"]
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", *args, *run_to, "--out", str(cut)]
+    proc = subprocess.Popen(cmd, env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (cut / "run.h5").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert err.count("interrupt: finishing the current step") == 1, err
+    summary = json.loads((cut / "summary.json").read_text())
+    assert summary["interrupted"] and 0 < summary["steps"] < 1000
+    turbagg(2, "run", "--resume", cut)
+    turbagg(2, "run", *args, *run_to, "--out", straight)
+    for key, value in state(straight).items():
+        np.testing.assert_array_equal(state(cut)[key], value, err_msg=key)

@@ -346,7 +346,8 @@ class Simulation:
         if self._stop_requested:  # a second Ctrl-C: stop at once
             raise KeyboardInterrupt
         self._stop_requested = True
-        print("\ninterrupt: finishing the current step and writing a checkpoint...", file=sys.stderr)
+        if self.ranks.root:  # the launcher passes Ctrl-C to every rank: say it once
+            print("\ninterrupt: finishing the current step and writing a checkpoint...", file=sys.stderr)
 
     def _progress_bar(self):
         if not self.progress or self.step >= self._target:
