@@ -127,9 +127,9 @@ def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
     cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", *args, *run_to, "--out", str(cut)]
     proc = subprocess.Popen(cmd, env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while not (cut / "run.h5").exists() and time.time() < deadline:
-        time.sleep(0.2)
-    time.sleep(3.0)
+    while not (cut / "checkpoint.h5").exists() and time.time() < deadline:  # written just before the
+        time.sleep(0.2)                                                       # loop takes Ctrl-C
+    time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err

@@ -91,7 +91,7 @@ def restore(kept: str | Path, out: str | Path) -> list[Path]:
         target = out / src.relative_to(kept)
         if (target / "run.h5").exists() or (target / "config.toml").exists():
             continue
-        shutil.copytree(src, target)
+        shutil.copytree(src, target, dirs_exist_ok=True)
         if (target / "analysis.h5").is_file():
             t = (target / "run.h5").stat().st_mtime + 1.0
             os.utime(target / "analysis.h5", (t, t))
