@@ -165,3 +165,29 @@ def test_summary_is_strict_json_without_nan(coupled_case, tmp_path):
         v = f["timeseries/v_par"][:]
     finite = v[np.isfinite(v)]
     assert s["mean"]["v_par"] == (pytest.approx(finite.mean()) if finite.size else None)
+
+
+def test_a_run_from_a_checkpoint_plans_its_ffts_with_the_checkpoints_wisdom(coupled_case, tmp_path, monkeypatch):
+    """A run started from a spin-up checkpoint (fluid.init) imports the FFT plans the checkpoint
+    carries, so every run started from it transforms with the spin-up's plans whatever the
+    planner's timings in its own process (two processes from one start measured 3.5e-18 apart
+    in epsilon after 100 steps without it: round-off that grows into another realisation)."""
+    import pyfftw
+
+    from turbagg.config import load_config
+    from turbagg.run.compose import compose
+    from turbagg.run.simulation import Simulation
+
+    fluid_only = load_config("tgv", ["fluid.n=16", "time.t_end=0.02"])
+    Simulation.create(fluid_only, tmp_path / "f", progress=False).run()
+    ck = tmp_path / "f" / "checkpoint.h5"
+    with h5py.File(ck) as f:
+        stored = tuple(bytes(f[f"fft/wisdom{i}"][()].tobytes()) for i in range(3))
+    imported = []
+    real = pyfftw.import_wisdom
+    monkeypatch.setattr(pyfftw, "import_wisdom", lambda w: imported.append(tuple(w)) or real(w))
+    compose(load_config(str(coupled_case), [f"fluid.init='{ck}'", "fluid.n=16"]))
+    assert stored in imported
+    imported.clear()
+    compose(load_config(str(coupled_case)))  # a random start: nothing to import
+    assert imported == []

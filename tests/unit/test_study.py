@@ -176,9 +176,10 @@ def test_kept_results_outlive_the_study_folder(tmp_path, tiny_case, capsys):
     with h5py.File(kept / "two-way" / "run.h5") as k, h5py.File(out / "two-way" / "run.h5") as o:
         assert "snapshots" in o and "snapshots" not in k and k.attrs["kept"] == "without snapshots"
         np.testing.assert_array_equal(k["timeseries/q"][()], o["timeseries/q"][()])
-    final = read_checkpoint(out / "spinup" / "checkpoint.h5")[0]["fluid/u_hat"]
+    final = read_checkpoint(out / "spinup" / "checkpoint.h5")[0]
     with h5py.File(kept / "spinup" / "checkpoint.h5") as f:
-        np.testing.assert_array_equal(f["fluid/u_hat"][()], final)
+        for name in ("fluid/u_hat", "fft/wisdom0"):  # the field and the FFT plans the cases import
+            np.testing.assert_array_equal(f[name][()], final[name])
     original = claims(out / "two-way")
 
     shutil.rmtree(out)

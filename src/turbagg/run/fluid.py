@@ -24,12 +24,37 @@ FLUID_SERIES = ("q", "epsilon", "u0", "l0", "lambda", "eta", "re_lambda", "re_la
                 "u_eta", "power_in", "cfl")
 
 
+#: The datasets of a checkpoint holding its FFT plans (pyFFTW wisdom: double, single, long double).
+WISDOM_KEYS = tuple(f"fft/wisdom{i}" for i in range(3))
+
+
 def _wisdom(arrays: dict[str, np.ndarray] | None, backend: str):
     """The FFT plans a checkpoint carries (pyFFTW wisdom), or None; only the CPU's FFTs plan
     (a CPU checkpoint resumed on the GPU leaves them)."""
-    if arrays is None or "fft/wisdom0" not in arrays or backend != "cpu":
+    if arrays is None or WISDOM_KEYS[0] not in arrays or backend != "cpu":
         return None
-    return tuple(bytes(arrays[f"fft/wisdom{i}"].tobytes()) for i in range(3))
+    return tuple(bytes(arrays[k].tobytes()) for k in WISDOM_KEYS)
+
+
+def _init_wisdom(cfg: RunConfig) -> dict[str, np.ndarray] | None:
+    """The FFT wisdom of the checkpoint a new run starts from (``fluid.init``), when it has any
+    and the run plans with pyFFTW: planned from it, the run's transforms are the spin-up's,
+    whatever the planner's timings in this process, so runs started from one spin-up (in one
+    process or another, on this machine or one like it) take the same round-off."""
+    import h5py
+
+    from turbagg.fluid.fft import resolve_backend
+
+    init = cfg.fluid.init
+    if not init.endswith((".h5", ".hdf5")) or not Path(init).is_file() or resolve_backend(cfg.fluid.fft) != "pyfftw":
+        return None
+    try:
+        with h5py.File(init, "r") as f:
+            if not all(k in f for k in WISDOM_KEYS):
+                return None
+            return {k: f[k][()] for k in WISDOM_KEYS}
+    except OSError:  # an unreadable file: reported with its reason when the field is read
+        return None
 
 
 class FluidPart(Part):
@@ -47,7 +72,8 @@ class FluidPart(Part):
         self.solver = FluidSolver(
             fc.n, fc.nu, fc.dt, dealias=fc.dealias, dtype=fc.dtype, forcing_power=cfg.forcing.power,
             k_f=cfg.forcing.k_f, fft=fc.fft, threads=fc.threads or backend.default_threads(),
-            wisdom=_wisdom(checkpoint, backend.name), backend=backend,
+            wisdom=_wisdom(checkpoint if checkpoint is not None else _init_wisdom(cfg), backend.name),
+            backend=backend,
         )
         self.state = None
 

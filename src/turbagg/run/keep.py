@@ -11,8 +11,9 @@ holds what the comparisons and the series figures read (examples/reproduction_*.
   the attribute ``kept`` says what was left out);
 - a finished run without particles (a spin-up that other runs start from): also
   ``checkpoint.h5`` with the final velocity field ``fluid/u_hat`` alone (compressed; the bits
-  of the run's own), which is all ``fluid.init`` reads, so a run started later from the kept
-  spin-up starts from the same turbulence as the runs kept with it.
+  of the run's own) and its FFT plans (``fft/wisdom*``), which is all ``fluid.init`` reads, so
+  a run started later from the kept spin-up starts from the same turbulence as the runs kept
+  with it.
 
 The kept tree mirrors the study folder (``DIR/case2-two-way``, ``DIR/seed-2/...``).
 :func:`restore` copies each kept run into the study folder where that folder holds no run yet;
@@ -67,9 +68,14 @@ def _keep_final_field(checkpoint: Path, dest: Path) -> None:
 
     from turbagg.io.checkpoint import read_checkpoint
 
+    from turbagg.run.fluid import WISDOM_KEYS
+
     arrays, attrs = read_checkpoint(checkpoint)
     with h5py.File(dest, "w") as f:
         f.create_dataset("fluid/u_hat", data=arrays["fluid/u_hat"], compression="gzip", shuffle=True)
+        for k in WISDOM_KEYS:  # the FFT plans, which the runs started from it plan with
+            if k in arrays:
+                f.create_dataset(k, data=arrays[k])
         for k in ("t", "step", "dt", "version"):
             if k in attrs:
                 f.attrs[k] = attrs[k]
