@@ -92,13 +92,13 @@ def test_a_resume_on_the_same_ranks_continues_bit_for_bit(tmp_path):
 
 
 def test_a_particle_run_on_ranks_is_refused_once(tmp_path):
-    """The distributed entry has no particle kernels yet: a DEM run on 2 ranks exits with status
-    2, says so once (from rank 0), and writes nothing."""
+    """Every rank holds all particles, so a DEM run on 2 ranks would run twice: it exits with
+    status 2, says so once (from rank 0), and writes nothing."""
     cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", "dem-gas", "--out",
            str(tmp_path / "r"), "--quiet"]
     done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr
-    assert done.stderr.count("backend 'mpi' has no particles kernels yet") == 1, done.stderr
+    assert done.stderr.count("a run of particles alone has no fields to share out") == 1, done.stderr
     assert not (tmp_path / "r").exists()
 
 

@@ -55,13 +55,13 @@ def world_rank() -> int:
 class MPIEntry:
     """The ``mpi`` entry of the backend table on the communicator ``comm``."""
 
-    PARTS = ("fluid",)
+    PARTS = ("fluid", "particles", "coupling")
 
     def __init__(self, comm):
         self.comm = comm
         self.ranks, self.rank = comm.Get_size(), comm.Get_rank()
         self.to_host, self.to_device = cpu.to_host, cpu.to_device
-        self.xp, self.fluid = cpu.xp, cpu.fluid
+        self.xp, self.fluid, self.particles = cpu.xp, cpu.fluid, cpu.particles
 
     def set_threads(self, n: int) -> int:
         """numba's threads on each rank: ``n``, or with n = 0 the cores shared out among the
@@ -79,6 +79,11 @@ class MPIEntry:
 
     def device(self) -> str:
         return f"{cpu.device()}, {self.ranks} MPI ranks"
+
+    def coupling(self):
+        from .mpi_coupling import coupling_kernels
+
+        return coupling_kernels(self.comm)
 
     def make_fft(self):
         from .mpi_fft import DistributedFFT

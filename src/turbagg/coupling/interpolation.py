@@ -147,18 +147,26 @@ def velocity_vorticity_fields(u_hat: np.ndarray, backward: Backward) -> np.ndarr
     return np.moveaxis(out, -1, 0)
 
 
-def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward, xp=np) -> np.ndarray:
+def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward, xp=np, k_slices=None) -> np.ndarray:
     """Physical ``[u; grad u]``, (12, N, N, N) float64 with node-major memory, from the velocity
     spectrum (12 inverse FFTs), in the array library ``xp`` of ``u_hat`` and ``backward``.
 
     Entry ``3 + 3*i + j`` is ``du_i/dx_j``, computed spectrally as ``i k_j u_hat_i`` (exact for
-    the retained modes; Nyquist derivatives set to 0).
+    the retained modes; Nyquist derivatives set to 0). ``k_slices``: ``u_hat`` is the block
+    ``k_slices`` (a slice per axis) of the spectrum and ``backward`` gives the matching block of
+    the grid (a rank's share in a distributed run).
     """
-    n = _check_spectrum(u_hat)
-    kvec = [xp.asarray(k) for k in _wavenumbers(n)]
-    out = xp.empty((n, n, n, 12), dtype=np.float64)
+    if k_slices is None:
+        kvec = [xp.asarray(k) for k in _wavenumbers(_check_spectrum(u_hat))]
+    else:
+        kvec = [xp.asarray(k[(slice(None),) * a + (s,)])
+                for a, (k, s) in enumerate(zip(_wavenumbers(u_hat.shape[1]), k_slices))]
+    out = None
     for i in range(3):
-        out[..., i] = backward(u_hat[i])
+        u_i = backward(u_hat[i])
+        if out is None:
+            out = xp.empty(u_i.shape + (12,), dtype=np.float64)
+        out[..., i] = u_i
         for j in range(3):
             out[..., 3 + 3 * i + j] = backward(1j * kvec[j] * u_hat[i])
     return xp.moveaxis(out, -1, 0)

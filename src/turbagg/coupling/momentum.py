@@ -54,7 +54,7 @@ class Reaction:
             self._density = fft.empty_real(3)
             self._fft_in = self._density
         else:  # spreading accumulates in float64; the transform runs in the solver's dtype
-            self._density = solver.xp.empty((3, n, n, n), dtype=np.float64)
+            self._density = solver.xp.empty((3,) + fft.real_shape, dtype=np.float64)
             self._fft_in = fft.empty_real(3)
         k_max = grid.k_keep_max
         plan = ((lambda a, b: fft.plan_forward_truncated(a, b, k_max)) if solver.dealias == "2/3"

@@ -215,14 +215,15 @@ class CoupledStepper:
         fft, grid = solver.fft, solver.grid
         n = self.n = solver.n
         xp = self._xp = solver.xp  # grid arrays live where the fluid state does
-        self._keep = solver.backend.to_device(grid.dealias_mask())
+        # the fields are this process's block of the grid (all of it but on MPI ranks)
+        self._keep = solver.backend.to_device(solver.layout.local(grid.dealias_mask()))
         workers = min(int(solver.fft_workers), 2)
         pruned = solver.dealias == "2/3"
         k_max = grid.k_keep_max
         self._spec1, self._phys1 = fft.empty_spectral(), fft.empty_real()
         self._bwd1 = (fft.plan_backward_truncated(self._spec1, self._phys1, k_max) if pruned
                       else fft.plan_backward(self._spec1, self._phys1))
-        self._fields_nm = xp.empty((n, n, n, 6), dtype=fft.real_dtype)
+        self._fields_nm = xp.empty(fft.real_shape + (6,), dtype=fft.real_dtype)
         self._fields = xp.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
         if self.two_way:
             self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers)
@@ -242,7 +243,7 @@ class CoupledStepper:
 
     def _check_fluid(self, fluid_state):
         u = fluid_state.u_hat
-        shape = (3,) + self.solver.grid.spectral_shape
+        shape = (3,) + self.solver.layout.spectral_shape
         if u.shape != shape:
             raise ValueError(f"fluid_state.u_hat must have shape {shape}, got {u.shape}")
         if self.dem.state.n != self._m:

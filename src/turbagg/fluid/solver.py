@@ -413,13 +413,12 @@ class FluidSolver:
         e_low = total(float(e[band].sum()))
         c = self.forcing_coefficient(state)
         origin = self.layout.owns_origin()  # the k = 0 mode, on one rank (the sums add zeros)
-        mean = self.to_host(state.u_hat[:, 0, 0, 0]).real.astype(np.float64) if origin else np.zeros(3)
         out.update({
             "e_low": e_low,
             "forcing_c": c,
             "power_in": 2.0 * c * e_low,
             "e_mean": total(float(e[0, 0, 0]) if origin else 0.0),
-            "mean_velocity": total(mean.copy()),
+            "mean_velocity": self.mean_mode(state).real.copy(),
             "t": float(state.t),
             "step": int(state.step),
         })
@@ -436,6 +435,13 @@ class FluidSolver:
             self._diag_cache = (dev(k2), dev((k2 > 0) & (k2 < self._kf2) & g.dealias_mask()),
                                 dev(g.weights().astype(np.float64)))
         return self._diag_cache
+
+    def mean_mode(self, state: FluidState) -> np.ndarray:
+        """``u_hat[:, 0, 0, 0]``, the mean velocity (3,) complex NumPy, on every rank of a
+        distributed run (the rank holding k = 0 has it; the sum adds zeros)."""
+        if self.layout.owns_origin():
+            return self.layout.sum(np.array(self.to_host(state.u_hat[:, 0, 0, 0]), dtype=np.complex128))
+        return self.layout.sum(np.zeros(3, dtype=np.complex128))
 
     def export_wisdom(self):
         """FFT planner wisdom to hand to a resumed run (see turbagg.fluid.fft)."""

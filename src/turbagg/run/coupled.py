@@ -110,8 +110,8 @@ class CoupledPart(Part):
                   "v_par", "v_rel", "penetration"):
             v = res.get(k)
             row[k] = np.nan if v is None else float(v)
-        mean_mode = self.fluid.solver.backend.to_host(self.fluid.state.u_hat[:, :1, :1, :1])  # k = 0 only
-        row["momentum_fluid"] = fluid_momentum(mean_mode)
+        mean_mode = self.fluid.solver.mean_mode(self.fluid.state)  # k = 0 only
+        row["momentum_fluid"] = fluid_momentum(mean_mode.reshape(3, 1, 1, 1))
         return row
 
     def snapshot(self) -> dict[str, np.ndarray]:

@@ -109,10 +109,12 @@ class FluidPart(Part):
         steps = int(round(duration / self.cfg.fluid.dt))
         if steps <= 0:
             return
-        print(f"spinning up the fluid without particles for t = {duration:g} ({steps} steps) before inserting "
-              "the particles", file=sys.stderr)
+        root = self.solver.layout.rank == 0  # on MPI ranks, rank 0 reports
+        if root:
+            print(f"spinning up the fluid without particles for t = {duration:g} ({steps} steps) before "
+                  "inserting the particles", file=sys.stderr)
         bar = None
-        if progress is not False and self.cfg.output.progress:
+        if root and progress is not False and self.cfg.output.progress:
             from tqdm import tqdm
 
             bar = tqdm(total=steps, unit="step", desc="spin-up", mininterval=1.0, file=sys.stderr)

@@ -494,8 +494,9 @@ class Simulation:
 
 def _load_on_root(out: Path, ranks: Ranks):
     """(arrays, attrs, path, verified) of :func:`_load_for_resume`, read and checked on rank 0
-    only: the other ranks get the attributes and None for every array (the parts take their
-    blocks from rank 0), and a checkpoint that fails there fails on every rank."""
+    only: the other ranks get the attributes, the arrays of the particles and None for the
+    fields (the fluid takes its blocks from rank 0), and a checkpoint that fails there fails on
+    every rank."""
     loaded, message = None, None
     if ranks.root:
         try:
@@ -511,7 +512,10 @@ def _load_on_root(out: Path, ranks: Ranks):
         return loaded.arrays, loaded.attrs, loaded.path, loaded.verified
     attrs, names, path, verified = ranks.agree(
         (loaded.attrs, list(loaded.arrays), loaded.path, loaded.verified) if ranks.root else None)
-    return (loaded.arrays if ranks.root else dict.fromkeys(names)), attrs, path, verified
+    # the fields stay on rank 0, which sends each rank its block; the particles' arrays (every
+    # rank holds all particles) go to every rank
+    rest = ranks.agree({k: v for k, v in loaded.arrays.items() if not k.startswith("fluid/")} if ranks.root else None)
+    return (loaded.arrays if ranks.root else dict.fromkeys(names) | rest), attrs, path, verified
 
 
 def _load_for_resume(out: Path):

@@ -1,0 +1,153 @@
+"""The coupling on MPI ranks: interpolation and spreading on x-slabs of the grid, with one
+exchange of ghost planes each (the rest of the coupling is the CPU's, on the particles).
+
+Each rank holds the grid planes ``x0 <= i < x0 + nx`` of every field (mpi4py-fft's real slabs,
+:mod:`turbagg.backends.mpi_fft`) and every particle (the particles are replicated: every rank
+runs the same DEM on the same inputs, so their states stay the same bits). A particle belongs
+to the rank whose slab holds the base node of its stencil (:func:`turbagg.coupling.stencil.locate`,
+P nodes per direction, the base the lowest), so its stencil reaches at most P - 1 planes into
+the next rank's slab:
+
+- **Interpolation**: each rank appends the first P - 1 planes of the next rank's slab (periodic
+  in x) to its own, sums the stencils of its particles with the CPU's gather kernels on that
+  block (the same terms in the same order as a serial gather), and the values of all particles
+  are added over the ranks (``MPI_Allreduce``; every value but one owner's is zero, so the sum
+  is exact and the same bits on every rank).
+- **Spreading**: each rank spreads its particles' forces into its slab and P - 1 ghost planes
+  above it with the CPU's scatter kernel, sends the ghost planes to the next rank and adds the
+  ones it receives to its first planes (another order of the same additions as the serial
+  scatter: the same sums to round-off, and the same total exactly as far as addition is exact).
+
+Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
+hold as in a serial run. What the ranks share per call: P - 1 planes of each field and the
+interpolated values of all particles.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from turbagg.coupling import interpolation, kernels, spreading
+from turbagg.coupling.stencil import locate
+from turbagg.fluid.grid import BOX_LENGTH
+
+__all__ = ["coupling_kernels"]
+
+
+def coupling_kernels(comm):
+    """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
+    (module docstring): the CPU's functions except interpolate, sample_flow,
+    velocity_gradient_fields and spread_add."""
+    from turbagg.backends import cpu
+
+    base = cpu.coupling()
+    slabs = _Slabs(comm)
+
+    def interpolate(fields, x, scheme, out=None):
+        """:func:`turbagg.coupling.interpolation.interpolate` of fields held in x-slabs:
+        fields (c, nx, N, N) this rank's planes; x (M, 3) every particle."""
+        st = interpolation.get_scheme(scheme)
+        nc, nx, n = fields.shape[0], fields.shape[1], fields.shape[2]
+        x0 = slabs.start(nx)
+        pts, w = locate(x, n, st)
+        out = interpolation.check_out(out, pts.shape[0], nc)
+        mine, local = _owned(pts, x0, nx)
+        block = np.empty((nx + st.width - 1, n, n, nc), dtype=fields.dtype)
+        block[:nx] = np.moveaxis(fields, 0, -1)
+        slabs.fill_ghosts(block, nx)
+        part = np.zeros((pts.shape[0], nc))
+        values = np.empty((len(mine), nc))
+        order, _ = kernels.column_order(local, n, n, 1)
+        if nc == 6:
+            kernels.gather6_node_major(block, local, w[mine], order, values)
+        else:
+            kernels.gather(np.moveaxis(block, -1, 0), local, w[mine], order, values)
+        part[mine] = values
+        slabs.add(part, out)
+        return out
+
+    def sample_flow(gradient_fields, x, scheme):
+        return interpolation.sample_flow(gradient_fields, x, scheme, interpolate=interpolate)
+
+    def velocity_gradient_fields(u_hat, backward, xp=np):
+        """[u; grad u] on this rank's planes from its block of the spectrum (its k_y share)."""
+        n, ny = u_hat.shape[1], u_hat.shape[2]
+        y0 = slabs.start(ny)
+        return interpolation.velocity_gradient_fields(u_hat, backward, xp, k_slices=(slice(None), slice(y0, y0 + ny),
+                                                                                     slice(None)))
+
+    def spread_add(grid, x, force, kernel="roma", scale=1.0, parallel=True):
+        """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""
+        st = spreading.get_kernel(kernel)
+        nx, n = grid.shape[1], grid.shape[2]
+        x0 = slabs.start(nx)
+        pts, w = locate(x, n, st)
+        mine, local = _owned(pts, x0, nx)
+        ghosts = st.width - 1
+        block = np.zeros((3, nx + ghosts, n, n))
+        f = np.ascontiguousarray(np.asarray(force, dtype=np.float64)[mine])
+        s = float(scale) / (BOX_LENGTH / n) ** 3
+        n_slabs, width = nx + ghosts, 1
+        try:
+            n_slabs, width = spreading._slabs(nx + ghosts, st.width)
+        except ValueError:  # a block too thin for two slabs: one after another
+            parallel = False
+        if parallel:
+            order, start = kernels.column_order(local, n, n_slabs, width)
+            kernels.scatter_slabs(block, local, w[mine], f, s, order, start)
+        else:
+            kernels.scatter_serial(block, local, w[mine], f, s)
+        slabs.fold_ghosts(block, nx)
+        grid += block[:, :nx]
+        return grid
+
+    return replace(base, interpolate=interpolate, sample_flow=sample_flow,
+                   velocity_gradient_fields=velocity_gradient_fields, spread_add=spread_add)
+
+
+def _owned(pts, x0: int, nx: int):
+    """The particles whose stencil base lies in the planes ``x0 <= i < x0 + nx``, and their
+    base nodes in this block's coordinates."""
+    mine = np.flatnonzero((pts[:, 0] >= x0) & (pts[:, 0] < x0 + nx))
+    local = pts[mine].copy()
+    local[:, 0] -= x0
+    return mine, local
+
+
+class _Slabs:
+    """Where each rank's planes start along one axis, and the exchanges of ghost planes with the
+    neighbouring ranks (periodic: the last rank's next is the first)."""
+
+    def __init__(self, comm):
+        self.comm = comm
+        self.rank, self.size = comm.Get_rank(), comm.Get_size()
+        self.next, self.prev = (self.rank + 1) % self.size, (self.rank - 1) % self.size
+        self._starts: dict[int, int] = {}
+
+    def start(self, count: int) -> int:
+        """The first global index of this rank's ``count`` planes (all ranks ask together)."""
+        if count not in self._starts:
+            counts = self.comm.allgather(count)
+            self._starts[count] = int(sum(counts[: self.rank]))
+        return self._starts[count]
+
+    def fill_ghosts(self, block, nx: int) -> None:
+        """block[nx:] (node-major planes) = the next rank's first planes."""
+        ghosts = block.shape[0] - nx
+        recv = np.empty((ghosts,) + block.shape[1:], dtype=block.dtype)
+        self.comm.Sendrecv(np.ascontiguousarray(block[:ghosts]), dest=self.prev, recvbuf=recv, source=self.next)
+        block[nx:] = recv
+
+    def fold_ghosts(self, block, nx: int) -> None:
+        """Add the ghost planes block[:, nx:] of each rank to the first planes of the next."""
+        ghosts = block.shape[1] - nx
+        recv = np.empty((block.shape[0], ghosts) + block.shape[2:])
+        self.comm.Sendrecv(np.ascontiguousarray(block[:, nx:]), dest=self.next, recvbuf=recv, source=self.prev)
+        block[:, :ghosts] += recv
+
+    def add(self, part, out) -> None:
+        """out = the sum over the ranks of ``part``."""
+        from mpi4py import MPI
+
+        self.comm.Allreduce(part, out, op=MPI.SUM)
