@@ -10,12 +10,14 @@ run stays on the serial CPU entry, unchanged. Where mpi4py or mpi4py-fft is miss
 :func:`load` raises ImportError, which the seam turns into a BackendError: R serial copies of
 one run never start silently.
 
-What runs here: the fluid (``PARTS``). The kernels are the CPU's (:mod:`turbagg.fluid.kernels`)
+What runs here: fluid and coupled runs (``PARTS``; a run of particles alone is refused by
+:func:`turbagg.run.compose.compose`). The kernels are the CPU's (:mod:`turbagg.fluid.kernels`)
 on each rank's block; the sums and maxima over the grid (the forcing's E_low, the diagnostics,
 the spectrum, the CFL number, the finiteness check) are the local ones reduced over the ranks
-(:class:`turbagg.fluid.layout.Layout`). Checkpoints and outputs hold the whole grid (gathered),
-so the serial tools read them and a checkpoint written on R ranks resumes on any number of
-ranks, 1 included.
+(:class:`turbagg.fluid.layout.Layout`). The particles are on every rank, and the coupling
+interpolates and spreads across the slabs (:mod:`turbagg.backends.mpi_coupling`). Checkpoints
+and outputs hold the whole grid (gathered on rank 0, which writes them), so the serial tools
+read them and a checkpoint written on R ranks resumes on any number of ranks, 1 included.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ __all__ = ["MPIEntry", "load", "world_size", "world_rank", "MPI_EXTRA"]
 MPI_EXTRA = "pip install -e '.[mpi]' (mpi4py and mpi4py-fft; mpi4py-fft needs the FFTW headers: libfftw3-dev)"
 
 #: The environment variables in which the MPI launchers (MPICH's hydra, Open MPI, PMIx-based
-#: ones such as Slurm's srun) tell a process the number of ranks it was started with and its own.
+#: ones) tell a process the number of ranks it was started with and its own.
 SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE")
 RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
 
