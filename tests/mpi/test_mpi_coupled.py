@@ -124,3 +124,16 @@ def test_two_ranks_couple_as_one_process(tmp_path):
     for key, value in final(tmp_path / "two").items():
         scale = np.abs(value).max()
         assert np.abs(final(moved)[key] - value).max() <= 1e-10 * scale, key
+
+
+def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
+    """At 8^3 on 4 ranks each holds 2 planes, fewer than the 3 that the lagrange4 stencil reaches
+    into the next slab: every rank stops with the same error (exit 2, said once), none waits."""
+    cmd = [mpiexec_or_skip(), "-n", "4", sys.executable, "-m", "turbagg", "run", "demo", "--out", str(tmp_path / "r"),
+           "--quiet", "--set", "fluid.n=8", "--set", "fluid.spinup=0", "--set", "time.t_end=0.04",
+           "--set", "coupling.interpolation=lagrange4", "--set", "particles.n_per_side=4",
+           "--set", "particles.radius=0.05"]
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into the next MPI rank's slab, "
+                             "but a rank holds 2") == 1, done.stderr

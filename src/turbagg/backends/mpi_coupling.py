@@ -49,7 +49,7 @@ def coupling_kernels(comm):
         fields (c, nx, N, N) this rank's planes; x (M, 3) every particle."""
         st = interpolation.get_scheme(scheme)
         nc, nx, n = fields.shape[0], fields.shape[1], fields.shape[2]
-        x0 = slabs.start(nx)
+        x0 = slabs.start(nx, st.width - 1, f"the {scheme} interpolation")
         pts, w = locate(x, n, st)
         out = interpolation.check_out(out, pts.shape[0], nc)
         mine, local = _owned(pts, x0, nx)
@@ -81,7 +81,7 @@ def coupling_kernels(comm):
         """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""
         st = spreading.get_kernel(kernel)
         nx, n = grid.shape[1], grid.shape[2]
-        x0 = slabs.start(nx)
+        x0 = slabs.start(nx, st.width - 1, f"the {kernel} spreading kernel")
         pts, w = locate(x, n, st)
         mine, local = _owned(pts, x0, nx)
         ghosts = st.width - 1
@@ -125,12 +125,20 @@ class _Slabs:
         self.next, self.prev = (self.rank + 1) % self.size, (self.rank - 1) % self.size
         self._starts: dict[int, int] = {}
 
-    def start(self, count: int) -> int:
-        """The first global index of this rank's ``count`` planes (all ranks ask together)."""
+    def start(self, count: int, ghosts: int = 0, what: str = "") -> int:
+        """The first global index of this rank's ``count`` planes (all ranks ask together);
+        BackendError on every rank when a rank holds fewer than the ``ghosts`` planes that
+        ``what`` reaches into the next rank's slab."""
         if count not in self._starts:
             counts = self.comm.allgather(count)
-            self._starts[count] = int(sum(counts[: self.rank]))
-        return self._starts[count]
+            self._starts[count] = (int(sum(counts[: self.rank])), min(counts))
+        start, fewest = self._starts[count]
+        if fewest < ghosts:
+            from turbagg.backends import BackendError
+
+            raise BackendError(f"{what} reaches {ghosts} grid planes into the next MPI rank's slab, but a rank "
+                               f"holds {fewest}: run on fewer ranks (at most N/{ghosts})")
+        return start
 
     def fill_ghosts(self, block, nx: int) -> None:
         """block[nx:] (node-major planes) = the next rank's first planes."""
