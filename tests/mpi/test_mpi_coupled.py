@@ -20,6 +20,7 @@ Measures (50 fluid steps):
 """
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -137,3 +138,18 @@ def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into the next MPI rank's slab, "
                              "but a rank holds 2") == 1, done.stderr
+
+
+def test_ranks_whose_particles_differ_stop_the_run(tmp_path):
+    """Every rank holds all particles; if their states ever differed (ranks on machines that
+    round differently), the state check says so on every rank with the same message, which
+    stops the run before a checkpoint (RunError); states that agree pass."""
+    import json
+
+    out = tmp_path / "check.json"
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, str(Path(__file__).parent / "particles_diverged.py"), str(out)]
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    r = json.loads(out.read_text())
+    assert r["same"] is None
+    assert r["moved"][0] == r["moved"][1] and "the particles differ between the MPI ranks" in r["moved"][0]

@@ -130,8 +130,18 @@ class DEMPart(Part):
                 "contacts": self.system.bonded_pairs().astype(np.int64).reshape(-1, 2)}
 
     def check_state(self, step: int, t: float) -> str | None:
-        """A message naming the first particle with a non-finite value, or None."""
+        """A message naming the first particle with a non-finite value, or None. On MPI ranks,
+        where every rank holds all particles and advances them alike, also a message (the same
+        on every rank) when their states differ between the ranks."""
         s = self.system.state
+        comm = self.backend.comm
+        if comm is not None:
+            import hashlib
+
+            digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in (s.x, s.v, s.omega)))
+            if len(set(comm.allgather(digest.hexdigest()))) > 1:
+                return (f"the particles differ between the MPI ranks at step {step}, t = {t:.6g}: every rank holds "
+                        "all of them and must advance them alike (ranks on machines of different kinds?)")
         for name in ("x", "v", "omega"):
             bad = ~np.isfinite(getattr(s, name)).all(axis=1)
             if bad.any():
