@@ -204,7 +204,8 @@ def cmd_bench(args) -> int:
         print(f"  step_s      {res['step_s'] * 1e3:9.2f} ms (median)")
         print(f"  fft_floor_s {res['fft_floor_s'] * 1e3:9.2f} ms (9 transforms, median)")
         print(f"  ratio       {res['ratio']:9.2f}")
-        print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}" + (f" (largest of {res['ranks']} ranks)" if res["ranks"] > 1 else ""))
+        largest = f" (largest of {res['ranks']} ranks)" if res["ranks"] > 1 else ""
+        print(f"  peak_rss_mb {res['peak_rss_mb']:9.1f}{largest}")
         if "comm_bytes_per_step" in res:
             print(f"  sent per rank and step {res['comm_bytes_per_step'] / 2**20:.2f} MiB "
                   f"(model {res['comm_bytes_per_step_model'] / 2**20:.2f} MiB)")

@@ -254,8 +254,8 @@ class ExecutionConfig(_Section):
         "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW), "cuda" (one GPU: '
         'CuPy, cuFFT, numba-cuda; install the [cuda] extra) or "mpi" (the CPU kernels on MPI ranks, each holding a '
         'slab of the fields, with mpi4py-fft; install the [mpi] extra; fluid and coupled runs, the particles on '
-        'every rank). A run started by mpiexec on more than one rank takes "mpi" for "cpu". A backend that is asked for and missing '
-        "is an error."
+        'every rank). A run started by mpiexec on more than one rank takes "mpi" for "cpu". A backend that is '
+        "asked for and missing is an error."
     )
 
 

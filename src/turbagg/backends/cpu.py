@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["PARTS", "comm", "set_threads", "default_threads", "to_host", "to_device", "synchronize", "device", "xp", "fluid", "make_fft", "coupling", "particles"]
+__all__ = ["PARTS", "comm", "set_threads", "default_threads", "to_host", "to_device", "synchronize", "device", "xp",
+           "fluid", "make_fft", "coupling", "particles"]
 
 #: Every part of a run runs here.
 PARTS = ("fluid", "particles", "coupling")

@@ -217,10 +217,11 @@ def _command(p: _Planned) -> list[str]:
 def _run_side_by_side(plan: list[_Planned], jobs: int, on_finished) -> bool:
     """Run the planned runs in up to ``jobs`` processes at a time, each waiting for the runs it
     starts from; each process writes its log to ``<run>/study.log``; ``on_finished(dir)``
-    follows each finished run. False when one was interrupted; a run that fails stops the study (RunError) after the others end. However this
-    function ends (Ctrl-C, SIGTERM, SIGHUP, an error), every run still going gets one SIGINT,
-    writes its checkpoint and is waited for: no run outlives the study to meet a second writer
-    when the study is started again."""
+    follows each finished run. False when one was interrupted; a run that fails stops the
+    study (RunError) after the others end. However this function ends (Ctrl-C, SIGTERM,
+    SIGHUP, an error), every run still going gets one SIGINT, writes its checkpoint and is
+    waited for: no run outlives the study to meet a second writer when the study is started
+    again."""
     from turbagg.config import ConfigError
     from turbagg.run.simulation import RunError
 
@@ -319,7 +320,8 @@ def run_study(runs: tuple[StudyRun, ...], out: str | Path, *, progress: bool | N
         if has_particles(d) and not _analysed(d):
             analyze_run(d)
         dest = Path(keep) / d.relative_to(out)
-        if not (dest / "summary.json").is_file() or (dest / "summary.json").read_bytes() != (d / "summary.json").read_bytes():
+        kept = dest / "summary.json"
+        if not kept.is_file() or kept.read_bytes() != (d / "summary.json").read_bytes():
             keep_run(d, dest)
 
     plan = _plan(runs, out, realisations, seed)
