@@ -141,7 +141,8 @@ def test_coupled_sample_writes_both_forms(tmp_path):
     part.stepper = SimpleNamespace(particle_fields=lambda fs: {"u_fluid": u})
     part.particles = SimpleNamespace(system=SimpleNamespace(state=state, bonded_pairs=lambda: c))
     part.fluid = SimpleNamespace(state=SimpleNamespace(u_hat=np.zeros((3, 2, 2, 2), complex)),
-                                 solver=SimpleNamespace(backend=get_backend("cpu")))
+                                 solver=SimpleNamespace(backend=get_backend("cpu"),
+                                                        mean_mode=lambda st: np.zeros(3, complex)))
     part._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
     part._count = 0
     row = part.sample()
