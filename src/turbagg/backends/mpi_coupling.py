@@ -88,7 +88,6 @@ def coupling_kernels(comm):
         block = np.zeros((3, nx + ghosts, n, n))
         f = np.ascontiguousarray(np.asarray(force, dtype=np.float64)[mine])
         s = float(scale) / (BOX_LENGTH / n) ** 3
-        n_slabs, width = nx + ghosts, 1
         try:
             n_slabs, width = spreading._slabs(nx + ghosts, st.width)
         except ValueError:  # a block too thin for two slabs: one after another
