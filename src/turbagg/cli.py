@@ -8,7 +8,8 @@ Exit status (docs/output.md):
 * 3 a run stopped on a numerical failure (the last good checkpoint is kept);
 * 74 an output could not be written (full disk, any OSError; sysexits' EX_IOERR): the partial
   write is removed, the last good checkpoint and every earlier output are kept;
-* 130 interrupted (a checkpoint was written; continue with ``--resume``).
+* 130 interrupted: in a run's loop a checkpoint was written (continue with ``--resume``);
+  outside it (setting up, closing), no new checkpoint, and the message says so.
 """
 from __future__ import annotations
 
@@ -363,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
 #: Exit status when an output could not be written (sysexits' EX_IOERR).
 EXIT_OUTPUT = 74
 
+#: What Ctrl-C outside a run's loop says.
+INTERRUPTED = "turbagg: interrupted outside the run's loop (no new checkpoint)"
+
 
 def main(argv: list[str] | None = None) -> int:
     from turbagg.backends import BackendError
@@ -384,6 +388,9 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as err:
         _say(f"turbagg: output failed: {err}")
         return EXIT_OUTPUT
+    except KeyboardInterrupt:  # Ctrl-C outside a run's loop (inside, the loop ends with a checkpoint)
+        _say(INTERRUPTED)
+        return 130
 
 
 def _say(message: str) -> None:
@@ -398,7 +405,8 @@ def _say(message: str) -> None:
 def _on_ranks(func, args) -> int:
     """``func(args)``; on R > 1 MPI ranks an error that is not one of turbagg's own (which every
     rank raises together) prints its traceback and aborts every rank (exit status 1), instead of
-    leaving the other ranks waiting for this one."""
+    leaving the other ranks waiting for this one; Ctrl-C outside the run's loop aborts them with
+    status 130."""
     from turbagg.backends import BackendError
     from turbagg.backends.mpi import world_size
     from turbagg.run.simulation import OutputError, RunError
@@ -408,6 +416,13 @@ def _on_ranks(func, args) -> int:
     try:
         return func(args)
     except (ConfigError, BackendError, RunError, OutputError, BrokenPipeError):
+        raise
+    except KeyboardInterrupt:  # a rank may wait in a collective, where Python cannot take a signal
+        from mpi4py import MPI
+
+        _say(INTERRUPTED)
+        sys.stderr.flush()
+        MPI.COMM_WORLD.Abort(130)
         raise
     except BaseException:
         import traceback

@@ -117,26 +117,30 @@ def test_a_failed_write_stops_every_rank_with_one_message(tmp_path):
 def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
     """Ctrl-C reaches both ranks (the launcher passes it on); they stop at the same step with a
     checkpoint (exit 130, one message), and the resumed run ends with the bits of a run that was
-    never stopped."""
+    never stopped.
+
+    The interrupted run is set to t_end = 1000 (about 100,000 steps, minutes), so it is still
+    stepping when the interrupt comes, whatever the machine's speed; it is resumed to t = 10.
+    The first checkpoint is written after the run takes Ctrl-C, so the interrupt comes as soon as
+    its file appears."""
     import signal
     import time
 
     straight, cut = tmp_path / "straight", tmp_path / "cut"
     args = ["hit64", "--set", "fluid.n=32", "--set", "output.checkpoint_interval=100", "--quiet"]
-    run_to = ["--set", "time.t_end=10"]
-    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", *args, *run_to, "--out", str(cut)]
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", *args, "--set", "time.t_end=1000",
+           "--out", str(cut)]
     proc = subprocess.Popen(cmd, env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while not (cut / "checkpoint.h5").exists() and time.time() < deadline:  # written just before the
-        time.sleep(0.2)                                                       # loop takes Ctrl-C
-    time.sleep(2.0)
+    while not (cut / "checkpoint.h5").exists() and time.time() < deadline:
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert err.count("interrupt: finishing the current step") == 1, err
     summary = json.loads((cut / "summary.json").read_text())
-    assert summary["interrupted"] and 0 < summary["steps"] < 1000
-    turbagg(2, "run", "--resume", cut)
-    turbagg(2, "run", *args, *run_to, "--out", straight)
+    assert summary["interrupted"] and 0 < summary["steps"] < 1000, summary["steps"]
+    turbagg(2, "run", "--resume", cut, "--set", "time.t_end=10")
+    turbagg(2, "run", *args, "--set", "time.t_end=10", "--out", straight)
     for key, value in state(straight).items():
         np.testing.assert_array_equal(state(cut)[key], value, err_msg=key)

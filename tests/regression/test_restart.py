@@ -47,11 +47,12 @@ def test_resume_is_bit_for_bit(tiny_case, tmp_path):
 
 def test_sigint_then_resume_is_bit_for_bit(tiny_case, tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
-    long_end = "time.t_end=10.0"  # 1000 steps: seconds, so the interrupt lands mid-run
-    assert main(["run", str(tiny_case), "--out", str(full), "--quiet", "--set", long_end]) == 0
+    # the interrupted run is set to t_end = 1000 (100,000 steps), so it is still stepping when the
+    # interrupt comes on any machine; it is resumed to t = 10, where the straight run ends
+    assert main(["run", str(tiny_case), "--out", str(full), "--quiet", "--set", "time.t_end=10.0"]) == 0
     proc = subprocess.Popen(
         [sys.executable, "-m", "turbagg.cli", "run", str(tiny_case), "--out", str(cut), "--quiet",
-         "--set", long_end],
+         "--set", "time.t_end=1000.0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ),
     )
     deadline = time.time() + 120
@@ -70,5 +71,5 @@ def test_sigint_then_resume_is_bit_for_bit(tiny_case, tmp_path):
     with h5py.File(cut / "checkpoint.h5", "r") as f:
         stopped_at = int(f.attrs["step"])
     assert 0 < stopped_at < 1000, "the interrupt should stop the run before its end"
-    assert main(["run", "--resume", str(cut), "--quiet"]) == 0
+    assert main(["run", "--resume", str(cut), "--quiet", "--set", "time.t_end=10.0"]) == 0
     _assert_identical(_read(full), _read(cut))

@@ -47,6 +47,25 @@ def test_bad_input_writes_nothing_into_existing_run(tiny_case, tmp_path, bad, ca
     assert _snapshot(run) == before
 
 
+def test_ctrl_c_before_the_loop_is_a_message_and_exit_130(tiny_case, tmp_path, capsys, monkeypatch):
+    """Ctrl-C while a run is being set up (before its loop takes the signal) ends turbagg with
+    status 130 and one line instead of a traceback, and leaves the run's files as they were."""
+    from turbagg.run.simulation import Simulation
+
+    run = tmp_path / "run"
+    assert main(["run", str(tiny_case), "--out", str(run), "--quiet", "--set", "time.t_end=0.05"]) == 0
+    before = _snapshot(run)
+    capsys.readouterr()
+
+    def ctrl_c(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Simulation, "run", ctrl_c)
+    assert main(["run", "--resume", str(run), "--quiet", "--set", "time.t_end=0.1"]) == 130
+    assert "turbagg: interrupted" in capsys.readouterr().err
+    assert _snapshot(run) == before
+
+
 def test_existing_run_and_illegal_resume_change_are_refused(tiny_case, tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", str(tiny_case), "--out", str(run), "--quiet", "--set", "time.t_end=0.05"]) == 0

@@ -301,15 +301,16 @@ class Simulation:
         wall_ckpt = WallSchedule(cfg.output.checkpoint_wall)
         clock = _Clock()
 
-        if self.step == 0:
-            self._checkpoint(attrs, clock)
-            self._output(writer, every_ts, every_spec, every_snap, force=True)
-            self._call_back()
-
-        bar = self._progress_bar()
+        # Ctrl-C is taken from before the first checkpoint on: once that file exists, an
+        # interrupt ends the run at a step boundary with a checkpoint (never a traceback)
         previous = signal.signal(signal.SIGINT, self._request_stop) if _main_thread() else None
-        interrupted = False
+        bar, interrupted = None, False
         try:
+            if self.step == 0:
+                self._checkpoint(attrs, clock)
+                self._output(writer, every_ts, every_spec, every_snap, force=True)
+                self._call_back()
+            bar = self._progress_bar()
             while self.step < self._target:
                 self._advance()
                 clock.steps += 1
