@@ -12,7 +12,10 @@ the next rank's slab:
   in x) to its own, sums the stencils of its particles with the CPU's gather kernels on that
   block (the same terms in the same order as a serial gather), and the values of all particles
   are added over the ranks (``MPI_Allreduce``; every value but one owner's is zero, so the sum
-  is exact and the same bits on every rank).
+  is exact and the same bits on every rank). The block of the stepper's fields (the node-major
+  buffer that ``store_pair`` fills once per fluid step and the ``n_p`` particle steps sample)
+  is built once after each ``store_pair`` and reused until the next; any other fields get a
+  block of their own per call.
 - **Spreading**: each rank spreads its particles' forces into its slab and P - 1 ghost planes
   above it with the CPU's scatter kernel, sends the ghost planes to the next rank and adds the
   ones it receives to its first planes (another order of the same additions as the serial
@@ -24,6 +27,7 @@ interpolated values of all particles.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import replace
 
 import numpy as np
@@ -37,12 +41,30 @@ __all__ = ["coupling_kernels"]
 
 def coupling_kernels(comm):
     """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
-    (module docstring): the CPU's functions except interpolate, sample_flow,
+    (module docstring): the CPU's functions except interpolate, sample_flow, store_pair,
     velocity_gradient_fields and spread_add."""
     from turbagg.backends import cpu
 
     base = cpu.coupling()
     slabs = _Slabs(comm)
+    blocks = _Blocks()
+
+    def store_pair(phys_a, phys_b, fields_nm, comp):
+        base.store_pair(phys_a, phys_b, fields_nm, comp)
+        blocks.written(fields_nm)
+
+    def ghosted(fields, ghosts: int):
+        """This rank's planes of ``fields`` (c, nx, N, N) node-major, with the next rank's first
+        ``ghosts`` planes appended: (nx + ghosts, N, N, c)."""
+        nx = fields.shape[1]
+        nm = np.moveaxis(fields, 0, -1)
+        block = blocks.get(nm, ghosts)
+        if block is None:
+            block = np.empty((nx + ghosts,) + nm.shape[1:], dtype=fields.dtype)
+            block[:nx] = nm
+            slabs.fill_ghosts(block, nx)
+            blocks.put(nm, ghosts, block)
+        return block
 
     def interpolate(fields, x, scheme, out=None):
         """:func:`turbagg.coupling.interpolation.interpolate` of fields held in x-slabs:
@@ -53,9 +75,7 @@ def coupling_kernels(comm):
         pts, w = locate(x, n, st)
         out = interpolation.check_out(out, pts.shape[0], nc)
         mine, local = _owned(pts, x0, nx)
-        block = np.empty((nx + st.width - 1, n, n, nc), dtype=fields.dtype)
-        block[:nx] = np.moveaxis(fields, 0, -1)
-        slabs.fill_ghosts(block, nx)
+        block = ghosted(fields, st.width - 1)
         part = np.zeros((pts.shape[0], nc))
         values = np.empty((len(mine), nc))
         order, _ = kernels.column_order(local, n, n, 1)
@@ -101,7 +121,7 @@ def coupling_kernels(comm):
         grid += block[:, :nx]
         return grid
 
-    return replace(base, interpolate=interpolate, sample_flow=sample_flow,
+    return replace(base, interpolate=interpolate, sample_flow=sample_flow, store_pair=store_pair,
                    velocity_gradient_fields=velocity_gradient_fields, spread_add=spread_add)
 
 
@@ -112,6 +132,35 @@ def _owned(pts, x0: int, nx: int):
     local = pts[mine].copy()
     local[:, 0] -= x0
     return mine, local
+
+
+class _Blocks:
+    """The ghosted blocks of the node-major buffers that ``store_pair`` writes, each valid until
+    the next write into its buffer. Only such buffers are kept (the ranks call ``store_pair``
+    and ``interpolate`` together, so every rank keeps and drops the same blocks); a block is
+    dropped with its buffer, whose memory may then hold other fields."""
+
+    def __init__(self):
+        self._kept: dict[tuple, tuple] = {}  # (address, shape) -> (weakref to buffer, {ghosts: block})
+
+    @staticmethod
+    def _key(nm):
+        return nm.__array_interface__["data"][0], nm.shape, nm.strides
+
+    def written(self, fields_nm) -> None:
+        key = self._key(fields_nm)
+        if key not in self._kept:
+            weakref.finalize(fields_nm, self._kept.pop, key, None)
+        self._kept[key] = (weakref.ref(fields_nm), {})
+
+    def get(self, nm, ghosts: int):
+        entry = self._kept.get(self._key(nm))
+        return None if entry is None or entry[0]() is None else entry[1].get(ghosts)
+
+    def put(self, nm, ghosts: int, block) -> None:
+        entry = self._kept.get(self._key(nm))
+        if entry is not None and entry[0]() is not None:
+            entry[1][ghosts] = block
 
 
 class _Slabs:
