@@ -213,13 +213,18 @@ def cmd_bench(args) -> int:
         _write_json(args.json, res)
         return 0
     if args.what == "dem":
+        from turbagg.backends import BackendError
+        from turbagg.backends.mpi import world_size
         from turbagg.bench.dem import _table, bench_dem
 
+        if world_size() > 1:
+            raise BackendError("turbagg bench dem times one process: start it without mpiexec")
         res = bench_dem()
         print(_table(res))
         _write_json(args.json, res)
         return 0
     if args.what == "coupled":
+        from turbagg.backends.mpi import world_rank
         from turbagg.bench.coupled import bench_coupled, substep_profile
         from turbagg.config import load_config
 
@@ -244,6 +249,8 @@ def cmd_bench(args) -> int:
             profile["bonded_per_substepped"] = args.bonded_per_substepped
             profile["source"] = "--substepped-fraction, --bonded-per-substepped"
         res = bench_coupled(load_config(args.case, args.set), steps=args.repeats or 3, profile=profile)
+        if world_rank() != 0:  # on MPI ranks, rank 0 reports
+            return 0
         print(f"coupled {args.case}: N = {res['n']}^3, {res['n_particles']} particles, "
               f"{res['fluid_steps_to_t_end']} fluid steps to t = {res['t_end']:g}")
         for mode, states in res["states"].items():

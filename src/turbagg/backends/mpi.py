@@ -63,7 +63,7 @@ class MPIEntry:
         self.comm = comm
         self.ranks, self.rank = comm.Get_size(), comm.Get_rank()
         self.to_host, self.to_device = cpu.to_host, cpu.to_device
-        self.xp, self.fluid, self.particles = cpu.xp, cpu.fluid, cpu.particles
+        self.xp, self.fluid = cpu.xp, cpu.fluid
 
     def set_threads(self, n: int) -> int:
         """numba's threads on each rank: ``n``, or with n = 0 the cores shared out among the
@@ -81,6 +81,11 @@ class MPIEntry:
 
     def device(self) -> str:
         return f"{cpu.device()}, {self.ranks} MPI ranks"
+
+    def particles(self):
+        from .mpi_particles import particle_kernels
+
+        return particle_kernels(self.comm)
 
     def coupling(self):
         from .mpi_coupling import coupling_kernels

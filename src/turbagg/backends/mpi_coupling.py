@@ -2,8 +2,8 @@
 exchange of ghost planes each (the rest of the coupling is the CPU's, on the particles).
 
 Each rank holds the grid planes ``x0 <= i < x0 + nx`` of every field (mpi4py-fft's real slabs,
-:mod:`turbagg.backends.mpi_fft`) and every particle (the particles are replicated: every rank
-runs the same DEM on the same inputs, so their states stay the same bits). A particle belongs
+:mod:`turbagg.backends.mpi_fft`) and every particle, with the same bits on every rank
+(:mod:`turbagg.backends.mpi_particles`). A particle belongs
 to the rank whose slab holds the base node of its stencil (:func:`turbagg.coupling.stencil.locate`,
 P nodes per direction, the base the lowest), so its stencil reaches at most P - 1 planes into
 the next rank's slab:

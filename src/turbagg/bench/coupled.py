@@ -176,6 +176,8 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     stepper.init_particles_from_fluid(fs)
     for _ in range(warmup):
         stepper.step(fs)
+    split_step = be.particles.advance_split
+    redone0 = getattr(split_step, "redone", 0)  # MPI ranks: particle steps redone the serial way
     totals, splits, sub = [], [], []
     for _ in range(steps):
         be.synchronize()
@@ -187,8 +189,11 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
         sub.append(stats["substepped_fraction"])
     split = dict(zip(TIMING_KEYS, np.median(np.array(splits), axis=0).tolist()))
     split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
-    return {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
-            "contacts": dem.n_bonded()}
+    out = {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
+           "contacts": dem.n_bonded()}
+    if hasattr(split_step, "redone"):
+        out["redone_particle_steps"] = (split_step.redone - redone0) / (steps * stepper.n_p)
+    return out
 
 
 def bench_states(cfg, backend=None):
@@ -221,12 +226,13 @@ def bench_coupled(cfg, steps: int = 3, warmup: int = 1, profile: dict | None = N
     "bonded_per_substepped": c or None}`` for the projection (:func:`substep_profile`), None for
     f = 1/2 on the compact state.  Returns the JSON record of ``turbagg bench coupled``."""
     from turbagg.backends import get_backend
+    from turbagg.run.compose import backend_name
 
     profile = dict(profile or {})
     f = float(profile.get("substepped_fraction", 0.5))
     if not 0.0 <= f <= 1.0:
         raise ValueError(f"substepped_fraction must lie in [0, 1], got {f}")
-    backend = get_backend(cfg.run.backend)  # run.backend, as a run chooses it
+    backend = get_backend(backend_name(cfg.run.backend))  # run.backend, as a run chooses it (mpi on ranks)
     backend.set_threads(cfg.fluid.threads)  # the kernels' threads, as a run sets them
     fluid, states = bench_states(cfg, backend)
     fluid_state = fluid.state
