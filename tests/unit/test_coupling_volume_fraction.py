@@ -75,3 +75,17 @@ def test_bad_radius_rejected():
         vf.local_volume_fraction(np.zeros((2, 3)), 1.0)
     with pytest.raises(ValueError, match="> 0"):
         vf.local_volume_fraction(np.zeros((2, 3)), 0.0)
+
+
+@pytest.mark.parametrize("shares", [2, 3, 7])
+def test_shares_cover_the_particles_once_with_the_whole_values(shares):
+    """``share=(k, K)``: the K shares (the MPI ranks', summed over them) hold every particle's
+    phi exactly once, each the whole computation's value bit for bit."""
+    rng = np.random.default_rng(5)
+    x = np.mod(rng.normal(0.0, 0.3, (500, 3)), L)
+    radius = rng.uniform(0.02, 0.05, 500)
+    whole = vf.local_volume_fraction(x, radius)
+    parts = [vf.local_volume_fraction(x, radius, share=(k, shares)) for k in range(shares)]
+    computed = sum((p != 0).astype(int) for p in parts)
+    assert computed.max() == 1 and (computed == (whole != 0)).all()
+    np.testing.assert_array_equal(sum(parts), whole)

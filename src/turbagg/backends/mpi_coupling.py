@@ -22,7 +22,12 @@ the next rank's slab:
   scatter: the same sums to round-off, and the same total exactly as far as addition is exact).
 
 Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
-hold as in a serial run. What the ranks share per call: P - 1 planes of each field and the
+hold as in a serial run.
+
+- **Per-particle loads**: the local volume fraction phi and the fluid force and torque are
+  computed by each rank for its share of the particles (phi: a run of the particles in cell
+  order; the forces: a block of indices) and summed over the ranks, each value computed once,
+  with the serial arithmetic. What the ranks share per call: P - 1 planes of each field and the
 interpolated values of all particles.
 """
 from __future__ import annotations
@@ -42,7 +47,7 @@ __all__ = ["coupling_kernels"]
 def coupling_kernels(comm):
     """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
     (module docstring): the CPU's functions except interpolate, sample_flow, store_pair,
-    velocity_gradient_fields and spread_add."""
+    velocity_gradient_fields, spread_add, local_volume_fraction and fluid_forces."""
     from turbagg.backends import cpu
 
     base = cpu.coupling()
@@ -121,8 +126,32 @@ def coupling_kernels(comm):
         grid += block[:, :nx]
         return grid
 
+    def local_volume_fraction(x, radius, r_phi_factor):
+        """:func:`turbagg.coupling.volume_fraction.local_volume_fraction`, each rank computing
+        its share of the particles (in cell order), summed over the ranks."""
+        phi = base.local_volume_fraction(x, radius, r_phi_factor, share=(slabs.rank, slabs.size))
+        slabs.add_in_place(phi)
+        return phi
+
+    def fluid_forces(params, u, vorticity, v, omega, diameter, phi=None, force=None, moment=None):
+        """:func:`turbagg.coupling.forces.fluid_forces`, each rank computing a block of the
+        particles, summed over the ranks into ``force`` and ``moment``."""
+        m = u.shape[0]
+        force = np.empty((m, 3)) if force is None else force
+        moment = np.empty((m, 3)) if moment is None else moment
+        lo, hi = m * slabs.rank // slabs.size, m * (slabs.rank + 1) // slabs.size
+        part = slice(lo, hi)
+        d = np.broadcast_to(np.asarray(diameter, dtype=np.float64), (m,))
+        base.fluid_forces(params, u[part], vorticity[part], v[part], omega[part], d[part],
+                          None if phi is None else phi[part], force=force[part], moment=moment[part])
+        force[:lo] = force[hi:] = moment[:lo] = moment[hi:] = 0.0
+        slabs.add_in_place(force)
+        slabs.add_in_place(moment)
+        return force, moment
+
     return replace(base, interpolate=interpolate, sample_flow=sample_flow, store_pair=store_pair,
-                   velocity_gradient_fields=velocity_gradient_fields, spread_add=spread_add)
+                   velocity_gradient_fields=velocity_gradient_fields, spread_add=spread_add,
+                   local_volume_fraction=local_volume_fraction, fluid_forces=fluid_forces)
 
 
 def _owned(pts, x0: int, nx: int):
@@ -207,3 +236,9 @@ class _Slabs:
         from mpi4py import MPI
 
         self.comm.Allreduce(part, out, op=MPI.SUM)
+
+    def add_in_place(self, a) -> None:
+        """a = the sum over the ranks of ``a`` (C-contiguous)."""
+        from mpi4py import MPI
+
+        self.comm.Allreduce(MPI.IN_PLACE, a, op=MPI.SUM)

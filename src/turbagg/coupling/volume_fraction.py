@@ -45,11 +45,14 @@ def wrap_positions(x: np.ndarray, box: float = BOX_LENGTH, xp=np) -> np.ndarray:
 
 
 def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FACTOR,
-                          box: float = BOX_LENGTH) -> np.ndarray:
+                          box: float = BOX_LENGTH, share: tuple[int, int] = (0, 1)) -> np.ndarray:
     """phi (M,) at each particle (module docstring).
 
     x : (M, 3) centres (wrapped here).   radius : (M,) or scalar particle radii.
     r_phi_factor : R_phi / r_i.   box : periodic cube side.
+    share : (k, K): phi of the k-th of K equal runs of the particles in cell order only, 0 for
+        the others (the MPI ranks' shares, summed over the ranks; each value is the one the
+        whole computation gives, bit for bit).
     The ball must be smaller than half the box (a unique minimum image): ValueError otherwise.
     """
     x, radius, r_phi = check_inputs(x, radius, r_phi_factor, box)
@@ -59,7 +62,8 @@ def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FAC
         return phi
     nc = cells_per_side(float(r_phi.max()), m, box)
     start, order, cell = _cell_sort(x, box, nc)
-    _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi)
+    k, n_shares = share
+    _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, m * k // n_shares, m * (k + 1) // n_shares)
     return phi
 
 
@@ -111,8 +115,9 @@ def _cell_sort(x, box, nc):
 
 
 @njit(cache=True, parallel=True)
-def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
-    """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3.
+def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, q0, q1):
+    """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3, for the
+    particles at sorted positions q0 <= q < q1.
 
     Neighbours are read from copies of x and r^3 sorted by cell (contiguous runs per cell),
     and particles are visited cell by cell; the sum still runs over the 27 cells in the fixed
@@ -128,7 +133,7 @@ def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi):
         xs[q, 2] = x[j, 2]
         rj = radius[j]
         r3[q] = rj * rj * rj
-    for qi in prange(m):
+    for qi in prange(q0, q1):
         i = order[qi]
         phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
 
