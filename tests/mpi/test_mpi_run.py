@@ -144,3 +144,19 @@ def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
     turbagg(2, "run", *args, "--set", "time.t_end=10", "--out", straight)
     for key, value in state(straight).items():
         np.testing.assert_array_equal(state(cut)[key], value, err_msg=key)
+
+
+def test_benchmarks_on_ranks_time_the_distributed_entry_once(tmp_path):
+    """``mpiexec -n 2 turbagg bench coupled`` times the mpi entry (the clusters' collision
+    sub-steps shared out) and reports once; ``bench dem``, which times one process, is refused
+    once instead of running twice."""
+    js = tmp_path / "bench.json"
+    done = turbagg(2, "bench", "coupled", "--case", "demo", "--set", "fluid.n=16", "--set", "particles.n_per_side=6",
+                   "--repeats", "1", "--json", js)
+    assert done.stdout.count("coupled demo:") == 1, done.stdout
+    res = json.loads(js.read_text())
+    assert res["run_backend"] == "mpi" and "2 MPI ranks" in res["device"]
+    assert all("redone_particle_steps" in r for r in res["states"]["two_way"].values())
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "bench", "dem"]
+    refused = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and refused.stderr.count("times one process") == 1, refused.stderr
