@@ -47,11 +47,12 @@ from turbagg.particles.handover import advance_split as serial_split
 
 __all__ = ["particle_kernels", "share_clusters"]
 
-#: The smallest share of the particles in the sub-stepped set for which the split pays: below
+#: The smallest share of the particles in the sub-stepped set for which the split is used: below
 #: it the ranks take the step the serial way. The split's own cost (the copy for a redo, the
 #: components, the broadcasts) grows with all particles and listed pairs, what it saves with
-#: the sub-stepped ones times n_c; the threshold is where the two met in the measurements of
-#: docs/performance.md ("MPI", the collision sub-steps on ranks).
+#: the sub-stepped ones times n_c. From the costs in docs/performance.md ("MPI", the collision
+#: sub-steps shared out by cluster) the two break even near 1/25 of the particles on 2 ranks;
+#: 1/8 leaves a margin for the imbalance between the ranks.
 SPLIT_MIN_FRACTION = 0.125
 #: The per-particle arrays of the state and of the contact set that a step changes.
 STATE_ROWS = ("x", "v", "omega", "image")
