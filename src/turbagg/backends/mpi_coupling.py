@@ -20,15 +20,14 @@ the next rank's slab:
   above it with the CPU's scatter kernel, sends the ghost planes to the next rank and adds the
   ones it receives to its first planes (another order of the same additions as the serial
   scatter: the same sums to round-off, and the same total exactly as far as addition is exact).
-
-Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
-hold as in a serial run.
-
 - **Per-particle loads**: the local volume fraction phi and the fluid force and torque are
   computed by each rank for its share of the particles (phi: a run of the particles in cell
   order; the forces: a block of indices) and summed over the ranks, each value computed once,
-  with the serial arithmetic. What the ranks share per call: P - 1 planes of each field and the
-interpolated values of all particles.
+  with the serial arithmetic.
+
+Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
+hold as in a serial run. What the ranks share per call: P - 1 planes of each field, and the
+interpolated values, phi, or the fluid forces of all particles.
 """
 from __future__ import annotations
 
@@ -170,7 +169,8 @@ class _Blocks:
     dropped with its buffer, whose memory may then hold other fields."""
 
     def __init__(self):
-        self._kept: dict[tuple, tuple] = {}  # (address, shape) -> (weakref to buffer, {ghosts: block})
+        # (address, shape, strides) -> (weakref to the buffer, {ghosts: block})
+        self._kept: dict[tuple, tuple] = {}
 
     @staticmethod
     def _key(nm):
