@@ -10,8 +10,8 @@ pair, so within the step no contact force acts between them, and the sub-steps o
 are the same arithmetic whether the others are advanced with it or not: each pair result is
 computed from its own pair, and each particle sums its own pairs in the order of the list.
 
-Each rank takes a share of the clusters (largest first, to the rank with the fewest particles so
-far: the same plan on every rank, which all hold the same S and list) and advances it with the
+Each rank takes a share of the clusters (about equal particle counts, the largest clusters
+first: the same plan on every rank, which all hold the same S and list) and advances it with the
 others in free flight (``advance(held="flight")``, the exact hand-over), then the free
 particles in free flight as in one process. Afterwards each rank sends the states of its
 particles (x, v, Omega, image, and the contact force and torque) and the rows of their pairs
@@ -101,8 +101,9 @@ def particle_kernels(comm):
 def share_clusters(pi, pj, sub, size: int) -> np.ndarray:
     """The rank (0 … size − 1) that advances each particle of ``sub`` (bool (N,)), -1 for the
     others: the clusters of ``sub`` (components of the listed pairs ``pi``, ``pj`` with both
-    ends in it), largest first (ties: the cluster holding the lowest particle index), each to
-    the rank with the fewest particles so far (ties: the lowest rank)."""
+    ends in it), largest first (ties: the cluster holding the lowest particle index), cut into
+    ``size`` consecutive runs of about equal particle counts (each rank's count within one
+    cluster of the mean)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -120,12 +121,10 @@ def share_clusters(pi, pj, sub, size: int) -> np.ndarray:
     sizes = np.bincount(label, minlength=count)
     first = np.full(count, members.size, dtype=np.int64)
     np.minimum.at(first, label, np.arange(members.size))
-    load = np.zeros(size, dtype=np.int64)
+    order = np.lexsort((first, -sizes))
+    before = np.cumsum(sizes[order]) - sizes[order]  # particles of the clusters ahead in that order
     to_rank = np.empty(count, dtype=np.int64)
-    for c in np.lexsort((first, -sizes)):
-        r = int(np.argmin(load))
-        to_rank[c] = r
-        load[r] += sizes[c]
+    to_rank[order] = np.minimum(before * size // members.size, size - 1)
     owner[members] = to_rank[label]
     return owner
 
