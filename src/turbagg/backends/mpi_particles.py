@@ -43,7 +43,7 @@ import numpy as np
 
 from turbagg.particles import integrator
 from turbagg.particles.boundary import BoundaryWatch
-from turbagg.particles.handover import advance_split as serial_split
+from turbagg.particles.handover import advance_split as serial_split, check_split
 
 __all__ = ["particle_kernels", "share_clusters"]
 
@@ -71,8 +71,7 @@ def particle_kernels(comm):
 
     def advance_split(state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
                       handover="join"):
-        if sub.dtype != np.bool_ or sub.shape != (state.n,):
-            raise ValueError(f"sub must be a boolean mask of shape ({state.n},)")
+        check_split(state, sub, handover)
         if size == 1 or handover != "join" or np.count_nonzero(sub) < max(1.0, SPLIT_MIN_FRACTION * state.n):
             return serial_split(state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses, reuse_forces, handover)
         cs = contacts

@@ -177,7 +177,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     for _ in range(warmup):
         stepper.step(fs)
     split_step = be.particles.advance_split
-    redone0 = getattr(split_step, "redone", 0)  # MPI ranks: particle steps redone the serial way
+    redone0 = getattr(split_step, "redone", None)  # MPI ranks: particle steps redone the serial way
     totals, splits, sub = [], [], []
     for _ in range(steps):
         be.synchronize()
@@ -191,7 +191,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
     out = {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
            "contacts": dem.n_bonded()}
-    if hasattr(split_step, "redone"):
+    if redone0 is not None:
         out["redone_particle_steps"] = (split_step.redone - redone0) / (steps * stepper.n_p)
     return out
 

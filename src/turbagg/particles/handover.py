@@ -46,7 +46,7 @@ import numpy as np
 from .boundary import BoundaryWatch
 from . import integrator
 
-__all__ = ["advance_split", "make_advance_split", "HANDOVER"]
+__all__ = ["advance_split", "check_split", "make_advance_split", "HANDOVER"]
 
 #: How the particles outside the sub-stepped set are handed over (numerics as data; the key is
 #: the ``handover`` argument of :func:`advance_split` and of the coupled stepper).
@@ -70,6 +70,15 @@ def make_advance_split(advance, free_flight):
     return advance_split
 
 
+def check_split(state, sub, handover) -> None:
+    """ValueError unless ``sub`` is a boolean mask of the particles and ``handover`` a key of
+    :data:`HANDOVER`."""
+    if handover not in HANDOVER:
+        raise ValueError(f"handover must be one of {sorted(HANDOVER)}, got {handover!r}")
+    if sub.dtype != np.bool_ or sub.shape != (state.n,):
+        raise ValueError(f"sub must be a boolean mask of shape ({state.n},)")
+
+
 def _split(advance, free_flight, state, sub, n_c, dt_p, f_ext, m_ext, contacts, masses=None, reuse_forces=False,
            handover="join"):
     """One particle step ``dt_p``: the particles of ``sub`` (bool (N,), grown in place by the
@@ -86,10 +95,7 @@ def _split(advance, free_flight, state, sub, n_c, dt_p, f_ext, m_ext, contacts, 
     contacts the all-particle step has and this one did not take; 0 with ``"join"``, where
     each such finding makes the partner join).
     """
-    if handover not in HANDOVER:
-        raise ValueError(f"handover must be one of {sorted(HANDOVER)}, got {handover!r}")
-    if sub.dtype != np.bool_ or sub.shape != (state.n,):
-        raise ValueError(f"sub must be a boolean mask of shape ({state.n},)")
+    check_split(state, sub, handover)
     out = {"rebuilds": 0, "added": 0, "frozen_contacts": 0, "missed_contacts": 0}
     if sub.any():
         watch = BoundaryWatch(state.n)
