@@ -153,3 +153,35 @@ def test_velocity_vorticity_fields_match_gradient_fields():
     flow = itp.sample_flow(grad, x, "lagrange4")
     np.testing.assert_allclose(flow.omega, itp.interpolate(uw, x, "lagrange4")[:, 3:],
                                rtol=0, atol=1e-13)
+
+
+def test_flow_at_particles_row_by_row_is_the_twelve_field_flow_and_holds_a_third_of_the_grid():
+    """flow_at_particles builds [u; grad u] one row [u_i; grad u_i] at a time: each component
+    is interpolated alone either way, so the flow is the same bits as sample_flow of the 12
+    fields; and the grid arrays it holds at once are 4 fields, not 12 (numpy's allocations are
+    traced by tracemalloc)."""
+    import tracemalloc
+
+    n = 32
+    u_hat, fft, _ = _abc_hat(n)
+    rng = np.random.default_rng(6)
+    u_hat = u_hat + 0.01 * (rng.standard_normal(u_hat.shape)
+                            + 1j * rng.standard_normal(u_hat.shape)) * (np.abs(u_hat) > 0)
+    x = rng.uniform(0.0, L, (200, 3))
+    ref = itp.sample_flow(itp.velocity_gradient_fields(u_hat, fft.backward), x, "lagrange4")
+    flow = itp.flow_at_particles(u_hat, x, "lagrange4", fft.backward)
+    for name in ref._fields:
+        np.testing.assert_array_equal(getattr(flow, name), getattr(ref, name))
+
+    field = n ** 3 * 8
+    peaks = {}
+    for name, run in (("twelve", lambda: itp.sample_flow(itp.velocity_gradient_fields(u_hat, fft.backward), x,
+                                                         "lagrange4")),
+                      ("rows", lambda: itp.flow_at_particles(u_hat, x, "lagrange4", fft.backward))):
+        tracemalloc.start()
+        run()
+        peaks[name] = tracemalloc.get_traced_memory()[1] / field
+        tracemalloc.stop()
+    # 12 fields plus the transforms' temporaries, against 4 plus the same temporaries
+    assert peaks["twelve"] >= 12
+    assert peaks["rows"] <= peaks["twelve"] - 7, peaks

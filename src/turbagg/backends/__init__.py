@@ -29,7 +29,7 @@ class CouplingKernels:
     """What the coupled stepper (:mod:`turbagg.coupling.stepper`) runs; each entry has the
     signature and the arithmetic of the CPU function it is named after (``turbagg.coupling``):
 
-    interpolate, sample_flow, velocity_gradient_fields (:mod:`~turbagg.coupling.interpolation`);
+    interpolate, flow_at_particles (:mod:`~turbagg.coupling.interpolation`);
     fluid_forces (:mod:`~turbagg.coupling.forces`); local_volume_fraction
     (:mod:`~turbagg.coupling.volume_fraction`); substep_mask, store_pair
     (:mod:`~turbagg.coupling.mts`); spread_add (:mod:`~turbagg.coupling.spreading`), fill_zero
@@ -37,8 +37,7 @@ class CouplingKernels:
     """
 
     interpolate: Callable
-    sample_flow: Callable
-    velocity_gradient_fields: Callable
+    flow_at_particles: Callable
     fluid_forces: Callable
     local_volume_fraction: Callable
     substep_mask: Callable

@@ -84,8 +84,8 @@ def coupling():
     from turbagg.coupling.volume_fraction import local_volume_fraction
 
     return CouplingKernels(
-        interpolate=interpolation.interpolate, sample_flow=interpolation.sample_flow,
-        velocity_gradient_fields=interpolation.velocity_gradient_fields, fluid_forces=fluid_forces,
+        interpolate=interpolation.interpolate, flow_at_particles=interpolation.flow_at_particles,
+        fluid_forces=fluid_forces,
         local_volume_fraction=local_volume_fraction, substep_mask=mts.substep_mask, store_pair=mts.store_pair,
         spread_add=spread_add, fill_zero=fill_zero,
     )

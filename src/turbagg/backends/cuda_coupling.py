@@ -318,8 +318,10 @@ def coupling_kernels(entry):
         grid.fill(0.0)
 
     return CouplingKernels(
-        interpolate=interpolate, sample_flow=partial(interpolation.sample_flow, interpolate=interpolate),
-        velocity_gradient_fields=partial(interpolation.velocity_gradient_fields, xp=xp), fluid_forces=fluid_forces,
+        interpolate=interpolate,
+        flow_at_particles=partial(interpolation.flow_at_particles, interpolate=interpolate,
+                                  gradient_row=partial(interpolation.velocity_gradient_row, xp=xp)),
+        fluid_forces=fluid_forces,
         local_volume_fraction=local_volume_fraction, substep_mask=select, store_pair=store_pair,
         spread_add=spread_add, fill_zero=fill_zero,
     )

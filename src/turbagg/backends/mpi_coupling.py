@@ -45,8 +45,8 @@ __all__ = ["coupling_kernels"]
 
 def coupling_kernels(comm):
     """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
-    (module docstring): the CPU's functions except interpolate, sample_flow, store_pair,
-    velocity_gradient_fields, spread_add, local_volume_fraction and fluid_forces."""
+    (module docstring): the CPU's functions except interpolate, flow_at_particles, store_pair,
+    spread_add, local_volume_fraction and fluid_forces."""
     from turbagg.backends import cpu
 
     base = cpu.coupling()
@@ -91,15 +91,16 @@ def coupling_kernels(comm):
         slabs.add(part, out)
         return out
 
-    def sample_flow(gradient_fields, x, scheme):
-        return interpolation.sample_flow(gradient_fields, x, scheme, interpolate=interpolate)
+    def gradient_row(u_hat, backward, i):
+        """Row i of [u; grad u] on this rank's planes from its block of the spectrum (its k_y
+        share)."""
+        y0 = slabs.start(u_hat.shape[2])
+        return interpolation.velocity_gradient_row(u_hat, backward, i,
+                                                   k_slices=(slice(None), slice(y0, y0 + u_hat.shape[2]), slice(None)))
 
-    def velocity_gradient_fields(u_hat, backward, xp=np):
-        """[u; grad u] on this rank's planes from its block of the spectrum (its k_y share)."""
-        n, ny = u_hat.shape[1], u_hat.shape[2]
-        y0 = slabs.start(ny)
-        return interpolation.velocity_gradient_fields(u_hat, backward, xp, k_slices=(slice(None), slice(y0, y0 + ny),
-                                                                                     slice(None)))
+    def flow_at_particles(u_hat, x, scheme, backward):
+        return interpolation.flow_at_particles(u_hat, x, scheme, backward, interpolate=interpolate,
+                                               gradient_row=gradient_row)
 
     def spread_add(grid, x, force, kernel="roma", scale=1.0, parallel=True):
         """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""
@@ -148,8 +149,8 @@ def coupling_kernels(comm):
         slabs.add_in_place(moment)
         return force, moment
 
-    return replace(base, interpolate=interpolate, sample_flow=sample_flow, store_pair=store_pair,
-                   velocity_gradient_fields=velocity_gradient_fields, spread_add=spread_add,
+    return replace(base, interpolate=interpolate, flow_at_particles=flow_at_particles, store_pair=store_pair,
+                   spread_add=spread_add,
                    local_volume_fraction=local_volume_fraction, fluid_forces=fluid_forces)
 
 

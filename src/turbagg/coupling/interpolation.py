@@ -147,28 +147,47 @@ def velocity_vorticity_fields(u_hat: np.ndarray, backward: Backward) -> np.ndarr
     return np.moveaxis(out, -1, 0)
 
 
-def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward, xp=np, k_slices=None) -> np.ndarray:
-    """Physical ``[u; grad u]``, (12, N, N, N) float64 with node-major memory, from the velocity
-    spectrum (12 inverse FFTs), in the array library ``xp`` of ``u_hat`` and ``backward``.
-
-    Entry ``3 + 3*i + j`` is ``du_i/dx_j``, computed spectrally as ``i k_j u_hat_i`` (exact for
-    the retained modes; Nyquist derivatives set to 0). ``k_slices``: ``u_hat`` is the block
-    ``k_slices`` (a slice per axis) of the spectrum and ``backward`` gives the matching block of
-    the grid (a rank's share in a distributed run).
-    """
+def _wavenumber_vectors(u_hat, xp, k_slices):
+    """k_x, k_y, k_z broadcastable against ``u_hat[i]`` (its block ``k_slices``, if given)."""
     if k_slices is None:
-        kvec = [xp.asarray(k) for k in _wavenumbers(_check_spectrum(u_hat))]
-    else:
-        kvec = [xp.asarray(k[(slice(None),) * a + (s,)])
-                for a, (k, s) in enumerate(zip(_wavenumbers(u_hat.shape[1]), k_slices))]
+        return [xp.asarray(k) for k in _wavenumbers(_check_spectrum(u_hat))]
+    return [xp.asarray(k[(slice(None),) * a + (s,)])
+            for a, (k, s) in enumerate(zip(_wavenumbers(u_hat.shape[1]), k_slices))]
+
+
+def velocity_gradient_row(u_hat: np.ndarray, backward: Backward, i: int, xp=np, k_slices=None) -> np.ndarray:
+    """Physical ``[u_i; du_i/dx_0; du_i/dx_1; du_i/dx_2]``, (4, N, N, N) float64 with
+    node-major memory, from the velocity spectrum (4 inverse FFTs), in the array library ``xp``
+    of ``u_hat`` and ``backward``.
+
+    ``du_i/dx_j`` is computed spectrally as ``i k_j u_hat_i`` (exact for the retained modes;
+    Nyquist derivatives set to 0). ``k_slices``: ``u_hat`` is the block ``k_slices`` (a slice
+    per axis) of the spectrum and ``backward`` gives the matching block of the grid (a rank's
+    share in a distributed run). One row of the gradient at a time holds a third of the grid
+    memory of all 12 fields (:func:`flow_at_particles`).
+    """
+    kvec = _wavenumber_vectors(u_hat, xp, k_slices)
+    u_i = backward(u_hat[i])
+    out = xp.empty(u_i.shape + (4,), dtype=np.float64)
+    out[..., 0] = u_i
+    for j in range(3):
+        out[..., 1 + j] = backward(1j * kvec[j] * u_hat[i])
+    return xp.moveaxis(out, -1, 0)
+
+
+def velocity_gradient_fields(u_hat: np.ndarray, backward: Backward, xp=np, k_slices=None) -> np.ndarray:
+    """Physical ``[u; grad u]``, (12, N, N, N) float64 with node-major memory, from the
+    velocity spectrum: the rows of :func:`velocity_gradient_row` (same arguments). Entry
+    ``3 + 3*i + j`` is ``du_i/dx_j``.
+    """
     out = None
     for i in range(3):
-        u_i = backward(u_hat[i])
+        row = velocity_gradient_row(u_hat, backward, i, xp, k_slices)
         if out is None:
-            out = xp.empty(u_i.shape + (12,), dtype=np.float64)
-        out[..., i] = u_i
+            out = xp.empty(row.shape[1:] + (12,), dtype=np.float64)
+        out[..., i] = row[0]
         for j in range(3):
-            out[..., 3 + 3 * i + j] = backward(1j * kvec[j] * u_hat[i])
+            out[..., 3 + 3 * i + j] = row[1 + j]
     return xp.moveaxis(out, -1, 0)
 
 
@@ -191,13 +210,18 @@ def sample_flow(gradient_fields: np.ndarray, x: np.ndarray, scheme: str, interpo
     a backend's ``interpolate`` (this module's by default); the results are NumPy arrays.
 
     The 12 fields are interpolated (linear), then omega, D and S are formed at each particle
-    from the interpolated gradient: omega and D are exactly the interpolants of the grid
-    vorticity and strain (same linear scheme); S is the measure of the interpolated D (not an
-    interpolated S, which would smear the square root).
+    from the interpolated gradient (:func:`flow_from_values`).
     """
     if gradient_fields.shape[0] != 12:
         raise ValueError(f"expected the 12 fields [u; grad u], got {gradient_fields.shape[0]}")
-    vals = interpolate(gradient_fields, x, scheme)
+    return flow_from_values(interpolate(gradient_fields, x, scheme))
+
+
+def flow_from_values(vals: np.ndarray) -> FlowAtParticles:
+    """u, omega, D and S from the interpolated ``[u; grad u]`` (M, 12): omega and D are exactly
+    the interpolants of the grid vorticity and strain (the interpolation is linear); S is the
+    measure of the interpolated D (not an interpolated S, which would smear the square root).
+    """
     u = np.ascontiguousarray(vals[:, :3])
     g = vals[:, 3:].reshape(-1, 3, 3)  # g[p, i, j] = du_i/dx_j
     omega = np.stack([g[:, 2, 1] - g[:, 1, 2],
@@ -213,9 +237,19 @@ def strain_rate_measure(d: np.ndarray) -> np.ndarray:
     return np.sqrt(2.0 * np.einsum("...ij,...ij->...", d, d))
 
 
-def flow_at_particles(u_hat: np.ndarray, x: np.ndarray, scheme: str,
-                      backward: Backward) -> FlowAtParticles:
-    """Convenience: :func:`velocity_gradient_fields` then :func:`sample_flow` (12 inverse FFTs;
-    when the field is frozen over several particle steps, build the fields once instead)."""
-    return sample_flow(velocity_gradient_fields(u_hat, backward), x, scheme)
-
+def flow_at_particles(u_hat: np.ndarray, x: np.ndarray, scheme: str, backward: Backward,
+                      interpolate=interpolate, gradient_row=velocity_gradient_row) -> FlowAtParticles:
+    """u, omega, D and S at the points ``x`` from the velocity spectrum, one row of the
+    gradient at a time (12 inverse FFTs, 4 grid fields held at once instead of 12; the same
+    bits as :func:`sample_flow` of :func:`velocity_gradient_fields`, since each interpolated
+    component is summed alone). ``interpolate`` and ``gradient_row`` are a backend's (this
+    module's by default); the results are NumPy arrays.
+    """
+    vals = None
+    for i in range(3):
+        v = interpolate(gradient_row(u_hat, backward, i), x, scheme)
+        if vals is None:
+            vals = np.empty((v.shape[0], 12))
+        vals[:, i] = v[:, 0]
+        vals[:, 3 + 3 * i:6 + 3 * i] = v[:, 1:]
+    return flow_from_values(vals)

@@ -100,10 +100,10 @@ get_state/set_state. The look-ahead check may rebuild the DEM neighbour list or 
 reach contributes exact zeros to the contact sums), so a restarted run with the original skin
 stays bit-for-bit.
 
-Why 6 fields and not the 12 ``[u; grad u]`` of ``velocity_gradient_fields``: the fluid forces
-need u and omega only, so the step does half the transforms, gathers half the data and holds
-half the grid memory; the rate of deformation D (snapshots, paper eq. 31) comes from
-``velocity_gradient_fields`` in :meth:`~CoupledStepper.particle_fields`.  The step allocates no
+Why 6 fields and not the 12 ``[u; grad u]``: the fluid forces need u and omega only, so the
+step does half the transforms, gathers half the data and holds half the grid memory; the rate
+of deformation D (snapshots, paper eq. 31) comes from ``flow_at_particles`` in
+:meth:`~CoupledStepper.particle_fields`, one row of the gradient at a time.  The step allocates no
 grid-sized array: every grid buffer and FFT plan is made in ``__init__`` (tested).  Its cost,
 split by these phases, is measured by ``turbagg bench coupled`` (docs/performance.md).
 """
@@ -287,13 +287,12 @@ class CoupledStepper:
 
         u_fluid (N, 3) velocity;  vorticity_fluid (N, 3);  strain_rate (N,) S = (2 D:D)^(1/2)
         with D the rate of deformation (paper eq. 31, Fig. 9b);  slip (N, 3) v - u.  Built from
-        the 12 fields ``[u; grad u]`` (12 planned inverse FFTs and 12 N^3 float64 arrays, ~200
-        MB at N = 128; not on the per-step path).
+        the 12 fields ``[u; grad u]``, one row ``[u_i; grad u_i]`` at a time (12 planned inverse
+        FFTs; 4 N^3 float64 arrays held at once, ~67 MB at N = 128; not on the per-step path).
         """
         self._check_fluid(fluid_state)
         s = self.dem.state
-        grad = self._ck.velocity_gradient_fields(fluid_state.u_hat, self._backward)
-        flow = self._ck.sample_flow(grad, s.x, self.interpolation)
+        flow = self._ck.flow_at_particles(fluid_state.u_hat, s.x, self.interpolation, self._backward)
         return {"u_fluid": flow.u, "vorticity_fluid": flow.omega, "strain_rate": flow.s,
                 "slip": s.v - flow.u}
 
