@@ -221,6 +221,10 @@ class CouplingConfig(_Section):
         "forces), or once per fluid step at its start and held, like the frozen fluid field (about 10x cheaper; "
         "[choice], see turbagg.coupling.stepper)."
     )
+    initial_velocity: Literal["fluid", "rest"] = Field(
+        "fluid", description="How the particles of a new coupled run start: with the fluid, v = u(X) and "
+        "Ω = ω(X)/2 (physics.md [choice]), or at rest, v = Ω = 0 (the paper does not say which)."
+    )
 
 
 class TimeConfig(_Section):

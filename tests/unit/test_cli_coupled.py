@@ -191,3 +191,25 @@ def test_a_run_from_a_checkpoint_plans_its_ffts_with_the_checkpoints_wisdom(coup
     imported.clear()
     compose(load_config(str(coupled_case)))  # a random start: nothing to import
     assert imported == []
+
+
+def test_particles_start_with_the_fluid_or_at_rest_and_rest_relaxes_at_the_drag_rate(coupled_case, tmp_path):
+    """coupling.initial_velocity: "fluid" starts v = u(X) (the slip is zero to round-off: two
+    interpolations of one field), "rest" starts v = Omega = 0 exactly. From rest, the particles
+    take up the fluid velocity at the drag's rate: after t = 0.2 the mean of v.u / u.u lies
+    between the Stokes value 1 - exp(-t/tau_p) (tau_p = rho_p d^2 / (18 mu) = 1.11; every
+    correction of the drag law only adds drag) and the same with the Schiller-Naumann factor at
+    twice the run's largest particle Reynolds number."""
+    fluid, rest = tmp_path / "fluid", tmp_path / "rest"
+    assert main(["run", str(coupled_case), "--out", str(fluid), "--quiet"]) == 0
+    assert main(["run", str(coupled_case), "--out", str(rest), "--quiet", "--set", "coupling.initial_velocity=rest"]) == 0
+    a, b = _datasets(fluid / "run.h5"), _datasets(rest / "run.h5")
+    u0 = a["snapshots/000000/u_fluid"]
+    np.testing.assert_allclose(a["snapshots/000000/v"], u0, rtol=0, atol=1e-12 * np.abs(u0).max())
+    np.testing.assert_array_equal(b["snapshots/000000/u_fluid"], u0)
+    assert not b["snapshots/000000/v"].any() and not b["snapshots/000000/omega"].any()
+    v, u = b["snapshots/000002/v"], b["snapshots/000002/u_fluid"]
+    taken = float((v * u).sum() / (u * u).sum())
+    tau_p, t = 10.0 * 0.2 ** 2 / (18 * 0.02), 0.2
+    re_max = 2 * np.abs(u0).max() * np.sqrt(3) * 0.2 / 0.02
+    assert 1 - np.exp(-t / tau_p) <= taken <= 1 - np.exp(-t * (1 + 0.15 * re_max ** 0.687) / tau_p)

@@ -70,7 +70,12 @@ class CoupledPart(Part):
     def start(self, progress: bool | None) -> None:
         self.fluid.spin_up(self.fluid.spinup_time(), progress)
         self._build()
-        self.stepper.init_particles_from_fluid(self.fluid.state)
+        if self.cfg.coupling.initial_velocity == "fluid":
+            self.stepper.init_particles_from_fluid(self.fluid.state)
+        else:  # at rest
+            s = self.stepper.dem.state
+            s.v[...] = 0.0
+            s.omega[...] = 0.0
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         self._build()
