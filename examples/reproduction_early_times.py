@@ -1,0 +1,105 @@
+"""The early agglomeration of two sets of runs that differ in one setting, paired by realisation.
+
+    python examples/reproduction_early_times.py --names fluid rest \
+        --runs runs/study/case2-two-way runs/study/seed-2/case2-two-way \
+        --against runs/iso/rest-s1 runs/iso/rest-s2 [--csv FILE]
+
+Each run of ``--runs`` is paired with the run of ``--against`` at the same place in the list:
+the two start from the same spin-up (one realisation) and differ in the setting under test
+(the particles' initial velocity, say). From each run's timeseries (``n_agglomerates``, every
+``output.interval``; box-spanning agglomerates are counted, as in Fig. 4a) the measures are:
+
+- the peak of N_agg over the runs' common span, per particle (N_agg / number of particles, so
+  runs of either scale compare), and its time;
+- t_half, the first time N_agg reaches half its peak, linear between samples (the rise, less
+  noisy than the time of a broad peak);
+- N_agg per particle at t = 2.5, 5, 10 and 20 (where the runs reach them).
+
+The table gives the mean ± standard error of each measure over the realisations
+(turbagg.analysis.ensemble) for both sets, and their paired difference in SE units: within 2 SE
+the setting's effect is not resolved.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from turbagg.analysis import difference, estimate
+from turbagg.plots import load_run
+
+#: Times at which N_agg per particle is read (nearest sample).
+TIMES = (2.5, 5.0, 10.0, 20.0)
+
+
+def measures(run_dir: Path, t_max: float) -> dict[str, float]:
+    """The early-time measures of one run (module docstring), over t <= t_max."""
+    run = load_run(run_dir)
+    ts = run.timeseries
+    t, n = np.asarray(ts["t"]), np.asarray(ts["n_agglomerates"], float)
+    keep = t <= t_max + 1e-9
+    t, n = t[keep], n[keep]
+    particles = _particle_count(run)
+    i = int(np.nanargmax(n))
+    out = {"peak_per_particle": n[i] / particles, "peak_t": float(t[i]), "t_half": _rise(t, n, 0.5 * n[i])}
+    for tk in TIMES:
+        j = int(np.argmin(np.abs(t - tk)))
+        out[f"n_per_particle_t{tk:g}"] = n[j] / particles if abs(t[j] - tk) < 0.26 else np.nan
+    return out
+
+
+def _rise(t, n, level) -> float:
+    """The first time n(t) reaches ``level``, linear between the samples around it."""
+    j = int(np.flatnonzero(n >= level)[0])
+    if j == 0:
+        return float(t[0])
+    return float(t[j - 1] + (level - n[j - 1]) / (n[j] - n[j - 1]) * (t[j] - t[j - 1]))
+
+
+def _particle_count(run) -> int:
+    return int(run.param("particles", "n_per_side")) ** 3
+
+
+def table(runs: list[Path], against: list[Path], t_max: float) -> list[dict]:
+    """One row per measure: both sets' estimates and the paired difference (against − runs)."""
+    if len(runs) != len(against):
+        raise SystemExit(f"--runs has {len(runs)} runs and --against {len(against)}: pair them one to one")
+    a = [measures(d, t_max) for d in runs]
+    b = [measures(d, t_max) for d in against]
+    rows = []
+    for key in a[0]:
+        ea, eb = estimate([m[key] for m in a]), estimate([m[key] for m in b])
+        d = difference([m[key] for m in b], [m[key] for m in a], paired=True)
+        z = d.mean / d.se if d.n > 1 and d.se > 0 else np.nan
+        rows.append({"measure": key, "k": d.n, "runs_mean": ea.mean, "runs_se": ea.se, "against_mean": eb.mean,
+                     "against_se": eb.se, "difference": d.mean, "difference_se": d.se, "z": z})
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", nargs="+", type=Path, required=True)
+    ap.add_argument("--against", nargs="+", type=Path, required=True)
+    ap.add_argument("--names", nargs=2, default=("runs", "against"))
+    ap.add_argument("--t-max", type=float, default=20.0, help="common span of the runs (default 20)")
+    ap.add_argument("--csv", type=Path)
+    args = ap.parse_args(argv)
+    rows = table(args.runs, args.against, args.t_max)
+    first, second = args.names
+    print(f"| measure | {first} | {second} | {second} − {first} (K = {rows[0]['k']}) |")
+    print("|---|---|---|---|")
+    for r in rows:
+        z = "" if not np.isfinite(r["z"]) else f" ({r['z']:+.1f} SE)"
+        print(f"| {r['measure']} | {r['runs_mean']:.4g} ± {r['runs_se']:.2g} | {r['against_mean']:.4g} ± "
+              f"{r['against_se']:.2g} | {r['difference']:+.4g} ± {r['difference_se']:.2g}{z} |")
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()

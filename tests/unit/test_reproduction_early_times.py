@@ -1,0 +1,43 @@
+"""examples/reproduction_early_times.py on hand-made runs with known N_agg(t)."""
+import h5py
+import numpy as np
+import pytest
+
+from conftest import load_example
+
+
+def _run(root, name, rate, peak_at, n_per_side=10):
+    """N_agg rising linearly at ``rate`` per unit time to its peak at ``peak_at``, then falling."""
+    d = root / name
+    d.mkdir()
+    t = np.arange(0, 30.01, 0.5)
+    n = np.where(t <= peak_at, rate * t, rate * peak_at - 2.0 * (t - peak_at))
+    with h5py.File(d / "run.h5", "w") as f:
+        f.attrs["config"] = f'[particles]\nn_per_side = {n_per_side}\n[coupling]\nmode = "two-way"\n'
+        f["timeseries/t"] = t
+        f["timeseries/n_agglomerates"] = n
+    return d
+
+
+def test_paired_early_measures_with_known_means_and_errors(tmp_path):
+    mod = load_example("reproduction_early_times")
+    # realisation i: the base run peaks at t = 10, the other 1 + i later at the same rise rate
+    base = [_run(tmp_path, f"a{i}", rate=20.0 + i, peak_at=10.0) for i in range(3)]
+    other = [_run(tmp_path, f"b{i}", rate=20.0 + i, peak_at=11.0 + i) for i in range(3)]
+    rows = {r["measure"]: r for r in mod.table(base, other, t_max=20.0)}
+    # peak per particle: rate * peak_at / 1000
+    assert rows["peak_per_particle"]["runs_mean"] == pytest.approx(np.mean([0.2, 0.21, 0.22]))
+    assert rows["peak_per_particle"]["runs_se"] == pytest.approx(np.std([0.2, 0.21, 0.22], ddof=1) / np.sqrt(3))
+    d_peak = [(20.0 + i) * (11.0 + i) / 1000 - (20.0 + i) * 10.0 / 1000 for i in range(3)]
+    assert rows["peak_per_particle"]["difference"] == pytest.approx(np.mean(d_peak))
+    assert rows["peak_per_particle"]["difference_se"] == pytest.approx(np.std(d_peak, ddof=1) / np.sqrt(3))
+    assert rows["peak_t"]["difference"] == pytest.approx(2.0)  # 1, 2, 3 later
+    assert rows["peak_t"]["z"] == pytest.approx(2.0 / (1.0 / np.sqrt(3)))
+    # t_half = peak_at / 2 exactly on a linear rise (interpolated between samples)
+    assert rows["t_half"]["runs_mean"] == pytest.approx(5.0)
+    assert rows["t_half"]["against_mean"] == pytest.approx(6.0)
+    # before either peak the runs agree: N/particle = rate t / 1000, difference exactly 0
+    assert rows["n_per_particle_t5"]["runs_mean"] == pytest.approx(0.105)
+    assert rows["n_per_particle_t5"]["difference"] == 0.0
+    with pytest.raises(SystemExit, match="pair them"):
+        mod.table(base, other[:2], t_max=20.0)
