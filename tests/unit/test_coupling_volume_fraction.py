@@ -89,3 +89,30 @@ def test_shares_cover_the_particles_once_with_the_whole_values(shares):
     computed = sum((p != 0).astype(int) for p in parts)
     assert computed.max() == 1 and (computed == (whole != 0)).all()
     np.testing.assert_array_equal(sum(parts), whole)
+
+
+@pytest.mark.parametrize("nc_radius", [(4, 0.39), (5, 0.3), (18, 0.05)])
+def test_cell_images_are_the_pair_minimum_images_bit_for_bit(nc_radius):
+    """With nc >= 4 cells per side, each neighbour cell's periodic image gives every pair within
+    R_phi the same separation as the pair's own minimum image: phi is the same bits both ways.
+    Particles on cell faces, the box faces and R_phi apart put pairs at the edges of the test."""
+    nc_want, radius = nc_radius
+    rng = np.random.default_rng(nc_want)
+    m = 600
+    w = L / nc_want
+    x = rng.uniform(0.0, L, (m, 3))
+    face = rng.integers(0, nc_want + 1, (m // 3, 3)) * w  # on cell and box faces (L wraps to 0)
+    x[: m // 3] = np.mod(face + rng.uniform(-1e-12, 1e-12, face.shape), L)
+    x[m // 3: m // 3 + 50] = x[:50] + np.array([4.0 * radius, 0.0, 0.0])  # exactly R_phi apart
+    r = np.full(m, radius)
+    xw, r, r_phi = vf.check_inputs(x, r, vf.R_PHI_FACTOR, L)
+    nc = vf.cells_per_side(float(r_phi.max()), m, L)
+    assert nc == nc_want and vf.cell_images(nc)
+    start, order, cell = vf._cell_sort(xw, L, nc)
+    phi = {}
+    for by_cell in (False, True):
+        phi[by_cell] = np.zeros(m)
+        vf._phi_kernel(xw, r, r_phi, L, nc, cell, start, order, phi[by_cell], 0, m, by_cell)
+    assert (phi[False] > 0).sum() > m // 10
+    np.testing.assert_array_equal(phi[True], phi[False])
+    np.testing.assert_allclose(phi[True], _brute(xw, r, vf.R_PHI_FACTOR), rtol=1e-13, atol=0)

@@ -257,7 +257,7 @@ i1, f1, u8 = np.zeros(4, np.int64), np.zeros(4), np.zeros(4, np.uint8)
 compile_ptx(cuda_coupling.KERNELS["substep_mask"], tuple(map(t, ((i1, i1, f1), (a3, a3, a3, f1), 1.0, 1.0, 1.0, 1.0, u8,
                                                                  i1))), cc=(9, 0))
 compile_ptx(cuda_coupling.KERNELS["cells"], tuple(map(t, (a3, 1.0, 4, i1))), cc=(9, 0))
-compile_ptx(cuda_coupling.KERNELS["phi"], tuple(map(t, ((a3, f1, f1, i1, i1, np.zeros(65, np.int64)), 1.0, 4, f1))),
+compile_ptx(cuda_coupling.KERNELS["phi"], tuple(map(t, ((a3, f1, f1, i1, i1, np.zeros(65, np.int64)), 1.0, 4, True, f1))),
             cc=(9, 0))
 w3 = np.zeros((4, 3, 3))
 compile_ptx(cuda_coupling.KERNELS["spread_nodes"], tuple(map(t, ((i1, np.zeros(513, np.int64), base, w3), a3, 1.0,

@@ -41,7 +41,7 @@ from turbagg.coupling.forces import fluid_load
 from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
 from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import check_positions, locate_axis
-from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cells_per_side, check_inputs, phi_one
+from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cell_images, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.particles.neighbors import cell_of
 
@@ -118,12 +118,12 @@ def _cells(x, box, nc, cell):
         cell[p] = cell_of(x[p, 0], x[p, 1], x[p, 2], box, nc)
 
 
-def _phi(by_cell, box, nc, phi):
+def _phi(by_cell, box, nc, images, phi):
     xs, r3, r_phi, order, cell, start = by_cell
     qi = cuda.grid(1)
     if qi < order.shape[0]:
         i = order[qi]
-        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
+        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start, images)
 
 
 def _spread_nodes(by_base, force, scale, grid):
@@ -224,7 +224,7 @@ def make_local_volume_fraction(xp):
         start[1:] = xp.cumsum(xp.bincount(cell, minlength=nc ** 3))
         r = radius[order]
         by_cell = (xp.ascontiguousarray(x[order]), r * r * r, r_phi, order, cell, start)
-        _PHI[_blocks(m), THREADS](by_cell, box, nc, phi)
+        _PHI[_blocks(m), THREADS](by_cell, box, nc, cell_images(nc), phi)
         return phi
 
     return local_volume_fraction

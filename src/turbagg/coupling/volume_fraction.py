@@ -63,8 +63,20 @@ def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FAC
     nc = cells_per_side(float(r_phi.max()), m, box)
     start, order, cell = _cell_sort(x, box, nc)
     k, n_shares = share
-    _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, m * k // n_shares, m * (k + 1) // n_shares)
+    _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, m * k // n_shares, m * (k + 1) // n_shares,
+                cell_images(nc))
     return phi
+
+
+def cell_images(nc: int) -> bool:
+    """Whether :func:`phi_one` may take each neighbour cell's periodic image instead of each
+    pair's minimum image. With nc >= 4 cells per side, each at least R_phi wide, the cell's
+    image puts a pair less than two cells (<= box/2) apart along each axis, and a pair within
+    R_phi (one cell) is then at its minimum image: the same bits either way. A pair whose two
+    images differ is more than two cells apart in both, so counted by neither.
+    With 3 cells the margin is gone (a pair exactly one cell width apart could be counted by
+    one way only), and one cell has no neighbour cells to take the image of."""
+    return nc >= 4
 
 
 def cells_per_side(r_max: float, m: int, box: float) -> int:
@@ -115,7 +127,7 @@ def _cell_sort(x, box, nc):
 
 
 @njit(cache=True, parallel=True)
-def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, q0, q1):
+def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, q0, q1, by_cell):
     """phi[i] = sum_{j != i, |x_j - x_i|_min <= r_phi[i]} radius[j]^3 / r_phi[i]^3, for the
     particles at sorted positions q0 <= q < q1.
 
@@ -135,16 +147,32 @@ def _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, q0, q1):
         r3[q] = rj * rj * rj
     for qi in prange(q0, q1):
         i = order[qi]
-        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start)
+        phi[i] = phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start, by_cell)
 
 
 @njit(cache=True, inline="always")
-def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start):
+def image_shift(c, nc, box):
+    """The shift of a neighbour cell's positions to its image next to the cell it neighbours:
+    +box past the top (c >= nc), -box below 0, else 0 (c unwrapped, in [-1, nc])."""
+    if c < 0:
+        return -box
+    if c >= nc:
+        return box
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start, by_cell):
     """phi of particle i (sorted position qi): the sum over the 27 cells around its cell in
     the fixed (ox, oy, oz) order and over each cell's particles in sorted order of r_j^3 for
     the others within R_phi, over R_phi^3 (module docstring). ``xs``, ``r3``: positions and
     cubed radii in cell order; ``cell`` (M,) each particle's cell, ``start`` (nc^3 + 1,) each
-    cell's first sorted index. The body of every lowering of :func:`_phi_kernel`."""
+    cell's first sorted index. The body of every lowering of :func:`_phi_kernel`.
+
+    The separation is the minimum image d - box floor(d/box + 1/2) of each pair, or, with
+    ``by_cell`` (:func:`cell_images`), d plus the neighbour cell's :func:`image_shift`: for
+    every pair within R_phi the two are the same image (d + box and d - box (-1) are the same
+    bits), and the divisions and floors leave the innermost loop."""
     reach = 1 if nc >= 3 else 0
     c = cell[i]
     ix = c // (nc * nc)
@@ -157,22 +185,35 @@ def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start):
     acc = 0.0
     for ox in range(-reach, reach + 1):
         cx = wrap_cell(ix + ox, nc)
+        s0 = image_shift(ix + ox, nc, box)
         for oy in range(-reach, reach + 1):
             cy = wrap_cell(iy + oy, nc)
+            s1 = image_shift(iy + oy, nc, box)
             for oz in range(-reach, reach + 1):
                 cz = wrap_cell(iz + oz, nc)
+                s2 = image_shift(iz + oz, nc, box)
                 cc = (cx * nc + cy) * nc + cz
-                for q in range(start[cc], start[cc + 1]):
-                    if q == qi:
-                        continue
-                    d0 = xs[q, 0] - xi0
-                    d1 = xs[q, 1] - xi1
-                    d2 = xs[q, 2] - xi2
-                    d0 -= box * math.floor(d0 / box + 0.5)
-                    d1 -= box * math.floor(d1 / box + 0.5)
-                    d2 -= box * math.floor(d2 / box + 0.5)
-                    if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                        acc += r3[q]
+                if by_cell:
+                    for q in range(start[cc], start[cc + 1]):
+                        if q == qi:
+                            continue
+                        d0 = xs[q, 0] - xi0 + s0
+                        d1 = xs[q, 1] - xi1 + s1
+                        d2 = xs[q, 2] - xi2 + s2
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                            acc += r3[q]
+                else:
+                    for q in range(start[cc], start[cc + 1]):
+                        if q == qi:
+                            continue
+                        d0 = xs[q, 0] - xi0
+                        d1 = xs[q, 1] - xi1
+                        d2 = xs[q, 2] - xi2
+                        d0 -= box * math.floor(d0 / box + 0.5)
+                        d1 -= box * math.floor(d1 / box + 0.5)
+                        d2 -= box * math.floor(d2 / box + 0.5)
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                            acc += r3[q]
     return acc / (r2 * r_phi[i])
 
 
