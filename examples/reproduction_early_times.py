@@ -2,7 +2,7 @@
 
     python examples/reproduction_early_times.py --names fluid rest \
         --runs runs/study/case2-two-way runs/study/seed-2/case2-two-way \
-        --against runs/iso/rest-s1 runs/iso/rest-s2 [--csv FILE]
+        --against runs/iso/rest-s1 runs/iso/rest-s2 [--csv FILE] [--png FILE]
 
 Each run of ``--runs`` is paired with the run of ``--against`` at the same place in the list:
 the two start from the same spin-up (one realisation) and differ in the setting under test
@@ -17,7 +17,8 @@ the two start from the same spin-up (one realisation) and differ in the setting 
 
 The table gives the mean ± standard error of each measure over the realisations
 (turbagg.analysis.ensemble) for both sets, and their paired difference in SE units: within 2 SE
-the setting's effect is not resolved.
+the setting's effect is not resolved. ``--png`` draws N_agg per particle against t for both
+sets, each as its mean with a band of ±1 standard error (turbagg.analysis.estimate_series).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from turbagg.analysis import difference, estimate
+from turbagg.analysis import difference, estimate, estimate_series
 from turbagg.plots import load_run
 
 #: Times at which N_agg per particle is read (nearest sample).
@@ -78,6 +79,34 @@ def table(runs: list[Path], against: list[Path], t_max: float) -> list[dict]:
     return rows
 
 
+def series(run_dir: Path, t_max: float):
+    """(t, N_agg per particle) of one run over t <= t_max."""
+    run = load_run(run_dir)
+    t, n = np.asarray(run.timeseries["t"]), np.asarray(run.timeseries["n_agglomerates"], float)
+    keep = t <= t_max + 1e-9
+    return t[keep], n[keep] / _particle_count(run)
+
+
+def figure(sets: dict[str, list[Path]], t_max: float, path: Path) -> None:
+    """N_agg per particle against t, each set's mean ± 1 SE over its runs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for name, dirs in sets.items():
+        t, mean, se, _ = estimate_series([series(d, t_max) for d in dirs])
+        (line,) = ax.plot(t, mean, label=f"{name} (K = {len(dirs)})")
+        ax.fill_between(t, mean - se, mean + se, color=line.get_color(), alpha=0.3, lw=0)
+    ax.set_xlabel("t")
+    ax.set_ylabel("N_agg per particle")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", nargs="+", type=Path, required=True)
@@ -85,6 +114,7 @@ def main(argv=None) -> None:
     ap.add_argument("--names", nargs=2, default=("runs", "against"))
     ap.add_argument("--t-max", type=float, default=20.0, help="common span of the runs (default 20)")
     ap.add_argument("--csv", type=Path)
+    ap.add_argument("--png", type=Path)
     args = ap.parse_args(argv)
     rows = table(args.runs, args.against, args.t_max)
     first, second = args.names
@@ -99,6 +129,8 @@ def main(argv=None) -> None:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
+    if args.png:
+        figure({first: args.runs, second: args.against}, args.t_max, args.png)
 
 
 if __name__ == "__main__":

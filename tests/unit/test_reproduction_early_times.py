@@ -41,3 +41,16 @@ def test_paired_early_measures_with_known_means_and_errors(tmp_path):
     assert rows["n_per_particle_t5"]["difference"] == 0.0
     with pytest.raises(SystemExit, match="pair them"):
         mod.table(base, other[:2], t_max=20.0)
+
+
+def test_main_writes_the_table_csv_and_figure(tmp_path, capsys):
+    mod = load_example("reproduction_early_times")
+    a = [_run(tmp_path, f"a{i}", rate=20.0, peak_at=10.0 + i) for i in range(2)]
+    b = [_run(tmp_path, f"b{i}", rate=10.0, peak_at=12.0 + i) for i in range(2)]
+    mod.main(["--runs", *map(str, a), "--against", *map(str, b), "--names", "fluid", "rest",
+              "--csv", str(tmp_path / "t.csv"), "--png", str(tmp_path / "f.png")])
+    out = capsys.readouterr().out
+    assert "| measure | fluid | rest | rest − fluid (K = 2) |" in out
+    rows = (tmp_path / "t.csv").read_text().splitlines()
+    assert rows[0].startswith("measure,k,") and len(rows) == 1 + 7
+    assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
