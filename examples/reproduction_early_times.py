@@ -37,18 +37,21 @@ TIMES = (2.5, 5.0, 10.0, 20.0)
 
 def measures(run_dir: Path, t_max: float) -> dict[str, float]:
     """The early-time measures of one run (module docstring), over t <= t_max."""
-    run = load_run(run_dir)
-    ts = run.timeseries
-    t, n = np.asarray(ts["t"]), np.asarray(ts["n_agglomerates"], float)
-    keep = t <= t_max + 1e-9
-    t, n = t[keep], n[keep]
-    particles = _particle_count(run)
+    t, n = series(run_dir, t_max)
     i = int(np.nanargmax(n))
-    out = {"peak_per_particle": n[i] / particles, "peak_t": float(t[i]), "t_half": _rise(t, n, 0.5 * n[i])}
+    out = {"peak_per_particle": n[i], "peak_t": float(t[i]), "t_half": _rise(t, n, 0.5 * n[i])}
     for tk in TIMES:
         j = int(np.argmin(np.abs(t - tk)))
-        out[f"n_per_particle_t{tk:g}"] = n[j] / particles if abs(t[j] - tk) < 0.26 else np.nan
+        out[f"n_per_particle_t{tk:g}"] = n[j] if abs(t[j] - tk) < 0.26 else np.nan
     return out
+
+
+def series(run_dir: Path, t_max: float):
+    """(t, N_agg per particle) of one run over t <= t_max."""
+    run = load_run(run_dir)
+    t, n = np.asarray(run.timeseries["t"]), np.asarray(run.timeseries["n_agglomerates"], float)
+    keep = t <= t_max + 1e-9
+    return t[keep], n[keep] / _particle_count(run)
 
 
 def _rise(t, n, level) -> float:
@@ -77,14 +80,6 @@ def table(runs: list[Path], against: list[Path], t_max: float) -> list[dict]:
         rows.append({"measure": key, "k": d.n, "runs_mean": ea.mean, "runs_se": ea.se, "against_mean": eb.mean,
                      "against_se": eb.se, "difference": d.mean, "difference_se": d.se, "z": z})
     return rows
-
-
-def series(run_dir: Path, t_max: float):
-    """(t, N_agg per particle) of one run over t <= t_max."""
-    run = load_run(run_dir)
-    t, n = np.asarray(run.timeseries["t"]), np.asarray(run.timeseries["n_agglomerates"], float)
-    keep = t <= t_max + 1e-9
-    return t[keep], n[keep] / _particle_count(run)
 
 
 def figure(sets: dict[str, list[Path]], t_max: float, path: Path) -> None:

@@ -162,6 +162,15 @@ def image_shift(c, nc, box):
 
 
 @njit(cache=True, inline="always")
+def separation(d, shift, box, by_cell):
+    """One component of a pair's separation: d + shift, the neighbour cell's image
+    (:func:`image_shift`), with ``by_cell``; else the minimum image d - box floor(d/box + 1/2)."""
+    if by_cell:
+        return d + shift
+    return d - box * math.floor(d / box + 0.5)
+
+
+@njit(cache=True, inline="always")
 def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start, by_cell):
     """phi of particle i (sorted position qi): the sum over the 27 cells around its cell in
     the fixed (ox, oy, oz) order and over each cell's particles in sorted order of r_j^3 for
@@ -193,27 +202,14 @@ def phi_one(qi, i, xs, r3, r_phi, box, nc, cell, start, by_cell):
                 cz = wrap_cell(iz + oz, nc)
                 s2 = image_shift(iz + oz, nc, box)
                 cc = (cx * nc + cy) * nc + cz
-                if by_cell:
-                    for q in range(start[cc], start[cc + 1]):
-                        if q == qi:
-                            continue
-                        d0 = xs[q, 0] - xi0 + s0
-                        d1 = xs[q, 1] - xi1 + s1
-                        d2 = xs[q, 2] - xi2 + s2
-                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                            acc += r3[q]
-                else:
-                    for q in range(start[cc], start[cc + 1]):
-                        if q == qi:
-                            continue
-                        d0 = xs[q, 0] - xi0
-                        d1 = xs[q, 1] - xi1
-                        d2 = xs[q, 2] - xi2
-                        d0 -= box * math.floor(d0 / box + 0.5)
-                        d1 -= box * math.floor(d1 / box + 0.5)
-                        d2 -= box * math.floor(d2 / box + 0.5)
-                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                            acc += r3[q]
+                for q in range(start[cc], start[cc + 1]):
+                    if q == qi:
+                        continue
+                    d0 = separation(xs[q, 0] - xi0, s0, box, by_cell)
+                    d1 = separation(xs[q, 1] - xi1, s1, box, by_cell)
+                    d2 = separation(xs[q, 2] - xi2, s2, box, by_cell)
+                    if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                        acc += r3[q]
     return acc / (r2 * r_phi[i])
 
 
