@@ -33,7 +33,7 @@ GAMMA, RHO_P = 0.2, 10.0
 
 def config_text(mode, case="case2"):
     return (
-        f'case = "{case}"\n[fluid]\nn = 16\nnu = 0.001\n[coupling]\nmode = "{mode}"\n'
+        f'name = "{case}"\n[fluid]\nn = 16\nnu = 0.001\n[coupling]\nmode = "{mode}"\n'
         f"[particles]\nradius = {R_P}\ndensity = {RHO_P}\n[contact]\nsurface_energy = {GAMMA}\n"
     )
 
@@ -503,4 +503,55 @@ def test_realisations_are_told_apart_by_physics_only(tmp_path):
     d = rec('init = "runs/a/checkpoint.h5"\n', "[time]\nt_end = 87.5\n")
     d.config["particles"]["radius"] = 2 * R_P
     groups = group_realisations([a, b, c, d])
-    assert [len(g) for g in groups] == [2, 1, 1] and groups[0] == [a, b]
+    assert [len(g) for g in groups] == [2, 1, 1] and [r.run_dir for r in groups[0]] == [a.run_dir, b.run_dir]
+    # the four share a name and coupling: each case's label names what sets it apart
+    assert [g[0].variant for g in groups] == [
+        f"fluid.init=<checkpoint>, particles.radius={R_P}", f"fluid.init=random, particles.radius={R_P}",
+        f"fluid.init=<checkpoint>, particles.radius={2 * R_P}"]
+
+
+def test_a_key_missing_from_an_older_config_counts_as_its_default(tmp_path):
+    """A run written before a config key existed ran with its default: it is a realisation of a
+    run that states the default, and not of one that sets another value."""
+    from turbagg.config import CouplingConfig
+    from turbagg.plots.load import group_realisations
+
+    default = CouplingConfig().initial_velocity
+    other = next(v for v in ("fluid", "rest") if v != default)
+
+    def rec(name, coupling_extra):
+        d = tmp_path / name
+        d.mkdir()
+        text = config_text("two-way").replace("[coupling]\n", f"[coupling]\n{coupling_extra}")
+        with h5py.File(d / "run.h5", "w") as f:
+            f.attrs["config"] = text
+        return load_run(d)
+
+    old, stated, changed = rec("old", ""), rec("stated", f'initial_velocity = "{default}"\n'), \
+        rec("changed", f'initial_velocity = "{other}"\n')
+    groups = group_realisations([old, stated, changed])
+    assert [[r.run_dir.name for r in g] for g in groups] == [["old", "stated"], ["changed"]]
+    assert [g[0].label for g in groups] == [f"case2 (two-way), coupling.initial_velocity={default}",
+                                            f"case2 (two-way), coupling.initial_velocity={other}"]
+
+
+def test_cases_of_one_name_differing_in_n_c_are_drawn_apart(tmp_path):
+    """Two realisations at n_c = 10 and one at n_c = 20 of the two-way case 2 (a collision-step
+    study): Fig. 1 draws two curves, a mean of 2 and a single run, each labelled with its n_c."""
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for d, seed in ((a, 2), (b, 3), (c, 4)):
+        write_run(d, "two-way", seed, spectra_from=0.0)
+    with h5py.File(c / "run.h5", "a") as f:
+        f.attrs["config"] = config_text("two-way") + "[time]\ncollision_substeps = 20\n"
+        f["timeseries/q"][...] = 2.0 * f["timeseries/q"][()]
+    with h5py.File(a / "run.h5", "a") as f:
+        f.attrs["config"] = config_text("two-way") + "[time]\ncollision_substeps = 10\n"
+    with h5py.File(b / "run.h5", "a") as f:
+        f.attrs["config"] = config_text("two-way") + "[time]\ncollision_substeps = 10\n"
+    DRAW["fig01"]([load_run(d) for d in (a, b, c)]).save(tmp_path / "f")
+    rows = csv_groups(tmp_path / "f" / "fig01.csv")
+    q = 0.11 + 0.01 * np.sin(np.linspace(0, 2, 21))
+    ten, twenty = ("case2 (two-way), time.collision_substeps=10, mean of 2",
+                   "case2 (two-way), time.collision_substeps=20")
+    np.testing.assert_allclose(rows[(ten, "a", "q")][:, 1], q, rtol=1e-14)
+    np.testing.assert_allclose(rows[(twenty, "a", "q")][:, 1], 2.0 * q, rtol=1e-14)

@@ -47,11 +47,16 @@ class RunRecord:
     analysis: dict | None
     #: Realisations of the case this record stands for in a figure (:func:`representatives`).
     realisations: int = 1
+    #: What sets this case apart from others of the same name and coupling in one figure, as
+    #: ``section.key=value`` items (:func:`group_realisations`); empty when nothing else shares them.
+    variant: str = ""
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def label(self) -> str:
         own = f"{self.case_name} ({self.coupling_mode})"
+        if self.variant:
+            own = f"{own}, {self.variant}"
         return own if self.realisations == 1 else f"{own}, realisation 1 of {self.realisations}"
 
     def param(self, section: str, key: str, default=None):
@@ -205,12 +210,18 @@ REALISATION_FIELDS = (("fluid", "seed"), ("particles", "seed"), ("fluid", "threa
 REALISATION_SECTIONS = ("output", "run")
 
 
-def realisation_key(record: RunRecord) -> str:
-    """The run's config without :data:`REALISATION_FIELDS` and :data:`REALISATION_SECTIONS`, with a
-    checkpoint ``fluid.init`` replaced by ``"<checkpoint>"``, as a canonical string."""
-    import json
+def _physics(record: RunRecord) -> dict:
+    """The run's config with the defaults of the present code filled in (a run written before a
+    key existed ran with its default), without :data:`REALISATION_FIELDS` and
+    :data:`REALISATION_SECTIONS`, with a checkpoint ``fluid.init`` replaced by ``"<checkpoint>"``.
+    A config that the present code no longer accepts (a key since removed) is taken as written."""
+    from turbagg.config import ConfigError, validate_config
 
-    cfg = {s: dict(v) if isinstance(v, dict) else v for s, v in record.config.items()
+    try:
+        full = validate_config(record.config).model_dump()
+    except ConfigError:
+        full = record.config
+    cfg = {s: dict(v) if isinstance(v, dict) else v for s, v in full.items()
            if s not in REALISATION_SECTIONS}
     for section, key in REALISATION_FIELDS:
         if isinstance(cfg.get(section), dict):
@@ -218,16 +229,57 @@ def realisation_key(record: RunRecord) -> str:
     init = cfg.get("fluid", {}).get("init") if isinstance(cfg.get("fluid"), dict) else None
     if isinstance(init, str) and init.endswith(".h5"):
         cfg["fluid"]["init"] = "<checkpoint>"
-    return json.dumps(cfg, sort_keys=True, default=str)
+    return cfg
+
+
+def realisation_key(record: RunRecord) -> str:
+    """:func:`_physics` of the run as a canonical string."""
+    import json
+
+    return json.dumps(_physics(record), sort_keys=True, default=str)
+
+
+def _flat(cfg: dict, prefix: str = "") -> dict:
+    """``{"section.key": value}`` of a nested config."""
+    out = {}
+    for k, v in cfg.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _variants(groups: list[list[RunRecord]]) -> list[str]:
+    """For each group, the config entries in which it differs from the other groups of the same
+    case name and coupling (``section.key=value``, sorted by key; ``(unset)`` for an entry its
+    config lacks), or "" for a group that shares them with no other."""
+    flat = [_flat(_physics(g[0])) for g in groups]
+    names = [(g[0].case_name, g[0].coupling_mode) for g in groups]
+    out = []
+    for i, name in enumerate(names):
+        same = [j for j, other in enumerate(names) if other == name]
+        if len(same) == 1:
+            out.append("")
+            continue
+        keys = sorted({k for j in same for k in flat[j]})
+        differ = [k for k in keys if len({repr(flat[j].get(k)) for j in same}) > 1]
+        out.append(", ".join(f"{k}={flat[i].get(k, '(unset)')}" for k in differ))
+    return out
 
 
 def group_realisations(records) -> list[list[RunRecord]]:
     """The runs grouped into realisations of one case (:func:`realisation_key`), in the order each
-    case first appears."""
+    case first appears. Cases of one name and coupling that differ in their config (a study of
+    n_c, say) carry what differs in their :attr:`RunRecord.variant`, so that their labels differ."""
+    from dataclasses import replace
+
     groups: dict[str, list[RunRecord]] = {}
     for r in records:
         groups.setdefault(realisation_key(r), []).append(r)
-    return list(groups.values())
+    grouped = list(groups.values())
+    return [g if not v else [replace(r, variant=v, _cache=r._cache) for r in g]
+            for g, v in zip(grouped, _variants(grouped))]
 
 
 def representatives(records) -> list[RunRecord]:
