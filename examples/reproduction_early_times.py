@@ -2,7 +2,7 @@
 
     python examples/reproduction_early_times.py --names fluid rest \
         --runs runs/study/case2-two-way runs/study/seed-2/case2-two-way \
-        --against runs/iso/rest-s1 runs/iso/rest-s2 [--csv FILE] [--png FILE]
+        --against runs/iso/rest-s1 runs/iso/rest-s2 [--min-size M M] [--csv FILE] [--png FILE]
 
 Each run of ``--runs`` is paired with the run of ``--against`` at the same place in the list:
 the two start from the same spin-up (one realisation) and differ in the setting under test
@@ -14,6 +14,12 @@ the two start from the same spin-up (one realisation) and differ in the setting 
 - t_half, the first time N_agg reaches half its peak, linear between samples (the rise, less
   noisy than the time of a broad peak);
 - N_agg per particle at t = 2.5, 5, 10 and 20 (where the runs reach them).
+
+``--min-size M_runs M_against`` counts the agglomerates of each set anew from its snapshots (every
+``output.snapshot_interval``; connected components of the bonded contacts of at least M
+particles, :func:`turbagg.analysis.agglomerates.agglomerate_labels`), instead of reading the
+timeseries (M = 2). Given the same runs twice, it pairs two definitions of an agglomerate: the
+difference is then the definition's, with no scatter of the turbulence in it.
 
 The table gives the mean ± standard error of each measure over the realisations
 (turbagg.analysis.ensemble) for both sets, and their paired difference in SE units: within 2 SE
@@ -29,15 +35,17 @@ from pathlib import Path
 import numpy as np
 
 from turbagg.analysis import difference, estimate, estimate_series
+from turbagg.analysis.agglomerates import agglomerate_labels
 from turbagg.plots import load_run
+from turbagg.plots.load import load_snapshot
 
 #: Times at which N_agg per particle is read (nearest sample).
 TIMES = (2.5, 5.0, 10.0, 20.0)
 
 
-def measures(run_dir: Path, t_max: float) -> dict[str, float]:
+def measures(run_dir: Path, t_max: float, min_size: int | None = None) -> dict[str, float]:
     """The early-time measures of one run (module docstring), over t <= t_max."""
-    t, n = series(run_dir, t_max)
+    t, n = series(run_dir, t_max, min_size)
     i = int(np.nanargmax(n))
     out = {"peak_per_particle": n[i], "peak_t": float(t[i]), "t_half": _rise(t, n, 0.5 * n[i])}
     for tk in TIMES:
@@ -46,10 +54,20 @@ def measures(run_dir: Path, t_max: float) -> dict[str, float]:
     return out
 
 
-def series(run_dir: Path, t_max: float):
-    """(t, N_agg per particle) of one run over t <= t_max."""
+def series(run_dir: Path, t_max: float, min_size: int | None = None):
+    """(t, N_agg per particle) of one run over t <= t_max: from its timeseries, or with
+    ``min_size`` counted from its snapshots (agglomerates of at least ``min_size`` particles)."""
     run = load_run(run_dir)
-    t, n = np.asarray(run.timeseries["t"]), np.asarray(run.timeseries["n_agglomerates"], float)
+    if min_size is None:
+        t, n = np.asarray(run.timeseries["t"]), np.asarray(run.timeseries["n_agglomerates"], float)
+    else:
+        names = [name for name, ts in run.snapshots if ts <= t_max + 1e-9]
+        if not names:
+            raise SystemExit(f"{run_dir}: no snapshots up to t = {t_max:g} to count agglomerates in")
+        t, n = np.empty(len(names)), np.empty(len(names))
+        for k, name in enumerate(names):
+            snap = load_snapshot(run, name)
+            t[k], n[k] = snap["t"], agglomerate_labels(len(snap["x"]), snap["contacts"], min_size).max() + 1
     keep = t <= t_max + 1e-9
     return t[keep], n[keep] / _particle_count(run)
 
@@ -66,12 +84,13 @@ def _particle_count(run) -> int:
     return int(run.param("particles", "n_per_side")) ** 3
 
 
-def table(runs: list[Path], against: list[Path], t_max: float) -> list[dict]:
-    """One row per measure: both sets' estimates and the paired difference (against − runs)."""
+def table(runs: list[Path], against: list[Path], t_max: float, min_size=(None, None)) -> list[dict]:
+    """One row per measure: both sets' estimates and the paired difference (against − runs);
+    ``min_size``: the smallest agglomerate counted in each set (None: the timeseries)."""
     if len(runs) != len(against):
         raise SystemExit(f"--runs has {len(runs)} runs and --against {len(against)}: pair them one to one")
-    a = [measures(d, t_max) for d in runs]
-    b = [measures(d, t_max) for d in against]
+    a = [measures(d, t_max, min_size[0]) for d in runs]
+    b = [measures(d, t_max, min_size[1]) for d in against]
     rows = []
     for key in a[0]:
         ea, eb = estimate([m[key] for m in a]), estimate([m[key] for m in b])
@@ -82,7 +101,7 @@ def table(runs: list[Path], against: list[Path], t_max: float) -> list[dict]:
     return rows
 
 
-def figure(sets: dict[str, list[Path]], t_max: float, path: Path) -> None:
+def figure(sets: dict[str, list[Path]], t_max: float, path: Path, min_size=(None, None)) -> None:
     """N_agg per particle against t, each set's mean ± 1 SE over its runs."""
     import matplotlib
 
@@ -90,8 +109,8 @@ def figure(sets: dict[str, list[Path]], t_max: float, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    for name, dirs in sets.items():
-        t, mean, se, _ = estimate_series([series(d, t_max) for d in dirs])
+    for (name, dirs), m in zip(sets.items(), min_size):
+        t, mean, se, _ = estimate_series([series(d, t_max, m) for d in dirs])
         (line,) = ax.plot(t, mean, label=f"{name} (K = {len(dirs)})")
         ax.fill_between(t, mean - se, mean + se, color=line.get_color(), alpha=0.3, lw=0)
     ax.set_xlabel("t")
@@ -108,10 +127,15 @@ def main(argv=None) -> None:
     ap.add_argument("--against", nargs="+", type=Path, required=True)
     ap.add_argument("--names", nargs=2, default=("runs", "against"))
     ap.add_argument("--t-max", type=float, default=20.0, help="common span of the runs (default 20)")
+    ap.add_argument("--min-size", nargs=2, type=int, metavar=("M_RUNS", "M_AGAINST"),
+                    help="count agglomerates of at least M particles from the snapshots, per set")
     ap.add_argument("--csv", type=Path)
     ap.add_argument("--png", type=Path)
     args = ap.parse_args(argv)
-    rows = table(args.runs, args.against, args.t_max)
+    if args.min_size and min(args.min_size) < 1:
+        ap.error(f"--min-size must be at least 1, got {args.min_size}")
+    min_size = tuple(args.min_size) if args.min_size else (None, None)
+    rows = table(args.runs, args.against, args.t_max, min_size)
     first, second = args.names
     print(f"| measure | {first} | {second} | {second} − {first} (K = {rows[0]['k']}) |")
     print("|---|---|---|---|")
@@ -125,7 +149,7 @@ def main(argv=None) -> None:
             w.writeheader()
             w.writerows(rows)
     if args.png:
-        figure({first: args.runs, second: args.against}, args.t_max, args.png)
+        figure({first: args.runs, second: args.against}, args.t_max, args.png, min_size)
 
 
 if __name__ == "__main__":
