@@ -257,8 +257,8 @@ class ExecutionConfig(_Section):
     backend: Literal[tuple(BACKENDS)] = Field(
         "cpu", description='Backend of the kernels, FFTs and arrays: "cpu" (numba, pyFFTW), "cuda" (one GPU: '
         'CuPy, cuFFT, numba-cuda; install the [cuda] extra) or "mpi" (the CPU kernels on MPI ranks, each holding a '
-        'slab of the fields, with mpi4py-fft; install the [mpi] extra; fluid and coupled runs, the particles on '
-        'every rank). A run started by mpiexec on more than one rank takes "mpi" for "cpu". A backend that is '
+        'slab of the fields, with mpi4py-fft; install the [mpi] extra; in a coupled run every rank holds all '
+        'particles, a run of particles alone decomposes them in space). A run started by mpiexec on more than one rank takes "mpi" for "cpu". A backend that is '
         "asked for and missing is an error."
     )
 

@@ -1,11 +1,13 @@
-"""``mpiexec -n 2 turbagg run``: a whole fluid run on 2 ranks, its files, and its checkpoints
-moving between 2 ranks and 1 (issue: distributed runs with MPI).
+"""``mpiexec -n 2 turbagg run``: a whole fluid run and a run of particles alone on 2 ranks, their
+files, and their checkpoints moving between 2 ranks and 1 (issue: distributed runs with MPI).
 
 The run is the hit64 preset at 32^3 (forced turbulence), 100 steps to t = 1, checkpointed at
 t = 0.5. Tolerances: the same 1e-12 of the largest entry as tests/mpi/test_mpi_fluid.py (the
 ranks and the serial run differ in FFT round-off and the order of global sums only); a run
 resumed on the ranks that wrote its checkpoint continues bit for bit (the distributed FFTs
-plan without timing, so the same plans come back).
+plan without timing, so the same plans come back). The particle run is the dem-gas preset to
+t = 0.5, checkpointed at t = 0.25, which is the serial run bit for bit on any number of ranks
+(tests/mpi/test_mpi_dem.py says why).
 """
 import json
 import subprocess
@@ -91,15 +93,67 @@ def test_a_resume_on_the_same_ranks_continues_bit_for_bit(tmp_path):
         np.testing.assert_array_equal(state(resumed)[key], value, err_msg=key)
 
 
-def test_a_particle_run_on_ranks_is_refused_once(tmp_path):
-    """Every rank holds all particles, so a DEM run on 2 ranks would run twice: it exits with
-    status 2, says so once (from rank 0), and writes nothing."""
-    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "run", "dem-gas", "--out",
-           str(tmp_path / "r"), "--quiet"]
-    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
-    assert done.returncode == 2, done.stderr
-    assert done.stderr.count("a run of particles alone has no fields to share out") == 1, done.stderr
-    assert not (tmp_path / "r").exists()
+DEM_PRESET = ["dem-gas", "--set", "output.checkpoint_interval=0.25", "--quiet"]
+
+
+def dem_run(ranks, out, t_end, resume_ranks=None, t_first=0.25):
+    """The dem-gas preset to ``t_end`` (and, with ``resume_ranks``, first to ``t_first`` on
+    ``ranks`` ranks, then resumed on ``resume_ranks``)."""
+    if resume_ranks is None:
+        return turbagg(ranks, "run", *DEM_PRESET, "--out", out, "--set", f"time.t_end={t_end}")
+    turbagg(ranks, "run", *DEM_PRESET, "--out", out, "--set", f"time.t_end={t_first}")
+    return turbagg(resume_ranks, "run", "--resume", out, "--set", f"time.t_end={t_end}")
+
+
+def particles(out):
+    with h5py.File(out / "checkpoint.h5") as f:
+        return {k: f[f"particles/{k}"][...] for k in f["particles"]}
+
+
+@pytest.fixture(scope="module")
+def dem_serial(tmp_path_factory):
+    mpiexec_or_skip()
+    out = tmp_path_factory.mktemp("dem-serial") / "run"
+    dem_run(1, out, 0.5)
+    return out
+
+
+def test_a_particle_run_on_two_ranks_writes_the_serial_checkpoint(dem_serial, tmp_path):
+    """A run of particles alone on 2 ranks (decomposed in space, tests/mpi/test_mpi_dem.py)
+    writes the serial run's checkpoint bit for bit, its counts exactly and its energies to
+    round-off of the sums over the ranks, and reports once."""
+    out = tmp_path / "ranks"
+    done = dem_run(2, out, 0.5)
+    assert done.stdout.count("finished at t = 0.5") == 1
+    ours, serial = particles(out), particles(dem_serial)
+    assert sorted(ours) == sorted(serial)
+    for key, value in serial.items():
+        np.testing.assert_array_equal(ours[key], value, err_msg=key)
+    a, b = read_timeseries(out / "run.h5"), read_timeseries(dem_serial / "run.h5")
+    for key in ("n_contacts", "n_bonded"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert b["n_bonded"][-1] > 0
+    np.testing.assert_allclose(a["kinetic_energy"], b["kinetic_energy"], rtol=1e-12)
+
+
+def in_contact(p):
+    """The checkpoint's history rows that are not all zero, by key: a resumed run builds its
+    list afresh, so it lists other pairs out of range (zero rows) than a run never stopped."""
+    keep = np.any(p["history"] != 0.0, axis=1)
+    return p["history_keys"][keep], p["history"][keep]
+
+
+@pytest.mark.parametrize("ranks, resume_ranks", [(2, 1), (1, 2)], ids=["2-to-1", "1-to-2"])
+def test_a_particle_checkpoint_resumes_on_another_number_of_ranks(dem_serial, tmp_path, ranks, resume_ranks):
+    """Stopped at t = 0.25 and resumed on another number of ranks, the run ends with the
+    particles of the serial run never stopped, bit for bit, and the same contacts' history."""
+    out = tmp_path / "moved"
+    dem_run(ranks, out, 0.5, resume_ranks)
+    ours, serial = particles(out), particles(dem_serial)
+    for key in ("x", "v", "omega", "image"):
+        np.testing.assert_array_equal(ours[key], serial[key], err_msg=key)
+    for a, b in zip(in_contact(ours), in_contact(serial)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_failed_write_stops_every_rank_with_one_message(tmp_path):

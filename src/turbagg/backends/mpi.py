@@ -10,12 +10,13 @@ run stays on the serial CPU entry, unchanged. Where mpi4py or mpi4py-fft is miss
 :func:`load` raises ImportError, which the seam turns into a BackendError: R serial copies of
 one run never start silently.
 
-What runs here: fluid and coupled runs (``PARTS``; a run of particles alone is refused by
-:func:`turbagg.run.compose.compose`). The kernels are the CPU's (:mod:`turbagg.fluid.kernels`)
-on each rank's block; the sums and maxima over the grid (the forcing's E_low, the diagnostics,
-the spectrum, the CFL number, the finiteness check) are the local ones reduced over the ranks
-(:class:`turbagg.fluid.layout.Layout`). The particles are on every rank, and the coupling
-interpolates and spreads across the slabs (:mod:`turbagg.backends.mpi_coupling`). Checkpoints
+What runs here: fluid, coupled and particle runs (``PARTS``). The kernels are the CPU's
+(:mod:`turbagg.fluid.kernels`) on each rank's block; the sums and maxima over the grid (the
+forcing's E_low, the diagnostics, the spectrum, the CFL number, the finiteness check) are the
+local ones reduced over the ranks (:class:`turbagg.fluid.layout.Layout`). In a coupled run the
+particles are on every rank, and the coupling interpolates and spreads across the slabs
+(:mod:`turbagg.backends.mpi_coupling`); a run of particles alone decomposes them in space
+(:mod:`turbagg.backends.mpi_dem`). Checkpoints
 and outputs hold the whole grid (gathered on rank 0, which writes them), so the serial tools
 read them and a checkpoint written on R ranks resumes on any number of ranks, 1 included.
 """

@@ -105,6 +105,17 @@ def rebuild(cs, state):
     cs.n_rebuilds += 1
 
 
+def adopt_list(cs, state, new, hist, results):
+    """Install a list built elsewhere (a rebuild that carried the rows by other keys, as the
+    distributed DEM does by global ids) with its history (P, HIST_SIZE) and pair results
+    (f_pair, ti_pair, tj_pair), each (P, 3)."""
+    if hist.shape != (new.n_pairs, HIST_SIZE) or any(a.shape != (new.n_pairs, 3) for a in results):
+        raise ValueError(f"history and pair results must have {new.n_pairs} rows")
+    _install_list(cs, state, new)
+    cs.hist = hist
+    cs.f_pair, cs.ti_pair, cs.tj_pair = results
+
+
 def _install_list(cs, state, new):
     cs.nlist = new
     p = new.n_pairs

@@ -75,9 +75,6 @@ def compose(cfg: RunConfig, checkpoint: dict[str, np.ndarray] | None = None,
     ``run.backend`` names; BackendError if it is missing here or lacks a part the run needs)."""
     backend = backend or get_backend(backend_name(cfg.run.backend))
     backend.require(NEEDS[cfg.kind])
-    if backend.comm is not None and cfg.kind == "dem":
-        raise BackendError("a run of particles alone has no fields to share out among MPI ranks (every rank "
-                           "holds all particles): start it without mpiexec")
     backend.set_threads(cfg.fluid.threads)
     return replace(COMPOSITIONS[cfg.kind](cfg, checkpoint, backend), backend=backend)
 

@@ -81,7 +81,8 @@ class DEMPart(Part):
 
     # -- set-up -----------------------------------------------------------------------------
     def start(self, progress: bool | None) -> None:
-        self.system = dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3, backend=self.backend)
+        self.system = self._on_ranks(dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3,
+                                                backend=self.backend))
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         from turbagg.particles.state import ParticleState
@@ -89,8 +90,25 @@ class DEMPart(Part):
         state = ParticleState(arrays["particles/x"], arrays["particles/v"], arrays["particles/omega"],
                               arrays["particles/radius"], arrays["particles/density"], self.box,
                               arrays["particles/image"])
-        self.system = dem_system(self.cfg, state, backend=self.backend)
-        self.system.set_history({"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]})
+        system = dem_system(self.cfg, state, backend=self.backend)
+        system.set_history({"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]})
+        self.system = self._on_ranks(system)
+
+    def _comm(self):
+        """The communicator of the ranks when the run is on more than one, else None."""
+        comm = getattr(self.backend, "comm", None)
+        return comm if comm is not None and comm.Get_size() > 1 else None
+
+    def _on_ranks(self, system):
+        """A run of particles alone on MPI ranks decomposes them in space
+        (:class:`turbagg.backends.mpi_dem.DistributedDEM`, from the whole set every rank built
+        or read); a coupled run keeps every particle on every rank
+        (:mod:`turbagg.backends.mpi_particles`)."""
+        if self.cfg.kind != "dem" or self._comm() is None:
+            return system
+        from turbagg.backends.mpi_dem import DistributedDEM
+
+        return DistributedDEM(self._comm(), system)
 
     def _initial_state(self):
         from turbagg.particles.initial import lattice, read_particles
@@ -131,11 +149,11 @@ class DEMPart(Part):
 
     def check_state(self, step: int, t: float) -> str | None:
         """A message naming the first particle with a non-finite value, or None. On MPI ranks,
-        where every rank holds all particles and advances them alike, also a message (the same
-        on every rank) when their states differ between the ranks."""
+        where in a coupled run every rank holds all particles and advances them alike, also a
+        message (the same on every rank) when their states differ between the ranks."""
         s = self.system.state
-        comm = self.backend.comm
-        if comm is not None:
+        comm = self._comm()
+        if comm is not None and self.cfg.kind != "dem":
             import hashlib
 
             digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in (s.x, s.v, s.omega)))
