@@ -213,12 +213,18 @@ def cmd_bench(args) -> int:
         _write_json(args.json, res)
         return 0
     if args.what == "dem":
-        from turbagg.backends import BackendError
         from turbagg.backends.mpi import world_size
-        from turbagg.bench.dem import _table, bench_dem
+        from turbagg.bench.dem import _ranks_table, _table, bench_dem, bench_dem_ranks
 
         if world_size() > 1:
-            raise BackendError("turbagg bench dem times one process: start it without mpiexec")
+            from turbagg.backends import get_backend
+
+            comm = get_backend("mpi").comm
+            res = bench_dem_ranks(comm)
+            if comm.Get_rank() == 0:
+                print(_ranks_table(res))
+                _write_json(args.json, res)
+            return 0
         res = bench_dem()
         print(_table(res))
         _write_json(args.json, res)

@@ -202,8 +202,8 @@ def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
 
 def test_benchmarks_on_ranks_time_the_distributed_entry_once(tmp_path):
     """``mpiexec -n 2 turbagg bench coupled`` times the mpi entry (the clusters' collision
-    sub-steps shared out) and reports once; ``bench dem``, which times one process, is refused
-    once instead of running twice."""
+    sub-steps shared out) and reports once; the DEM benchmark on ranks times the particles
+    decomposed in space beside the serial system (here for 2 steps of the dilute system)."""
     js = tmp_path / "bench.json"
     done = turbagg(2, "bench", "coupled", "--case", "demo", "--set", "fluid.n=16", "--set", "particles.n_per_side=6",
                    "--repeats", "1", "--json", js)
@@ -211,6 +211,14 @@ def test_benchmarks_on_ranks_time_the_distributed_entry_once(tmp_path):
     res = json.loads(js.read_text())
     assert res["run_backend"] == "mpi" and "2 MPI ranks" in res["device"]
     assert all("redone_particle_steps" in r for r in res["states"]["two_way"].values())
-    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-m", "turbagg", "bench", "dem"]
-    refused = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
-    assert refused.returncode == 2 and refused.stderr.count("times one process") == 1, refused.stderr
+    dem_js = tmp_path / "dem.json"
+    script = ("import json, sys; from mpi4py import MPI; from turbagg.bench.dem import bench_dem_ranks; "
+              "r = bench_dem_ranks(MPI.COMM_WORLD, steps={'dilute': 2}, repeats=1, systems=('dilute',)); "
+              "MPI.COMM_WORLD.Get_rank() or open(sys.argv[1], 'w').write(json.dumps(r))")
+    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, "-c", script, str(dem_js)]
+    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    r = json.loads(dem_js.read_text())["systems"]["dilute"]
+    # the lattice's planes lie farther than the halo from the slab edges: no ghosts at the start
+    assert sum(r["owned_per_rank"]) == r["n"] == 36**3 and len(r["ghosts_per_rank"]) == 2
+    assert r["step_s"] > 0 and r["serial_step_s"] > 0

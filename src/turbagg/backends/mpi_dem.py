@@ -105,6 +105,7 @@ class DistributedDEM:
         where[order] = np.arange(order.size)
         self.gid = lgid[order]
         self.own_idx, self.ghost_idx = where[:gid.size], where[gid.size:]
+        self._sent = self.own_idx[self.ghosts.send_idx]  # the local rows that are ghosts elsewhere
         self.active = np.zeros(order.size, dtype=np.uint8)
         self.active[self.own_idx] = 1
         local = {k: np.concatenate([rows[k], ghost_rows[k]])[order] for k in PARTICLE_ROWS}
@@ -134,8 +135,7 @@ class DistributedDEM:
     def _forward(self) -> None:
         """The ghosts' x, v and Omega from their owners (one exchange of the three, packed)."""
         s = self.local
-        packed = np.concatenate([getattr(s, k)[self.own_idx] for k in MOVING_ROWS], axis=1)
-        (got,) = self.ghosts.forward(packed)
+        got = self.ghosts.send_rows(np.concatenate([getattr(s, k)[self._sent] for k in MOVING_ROWS], axis=1))
         for c, k in enumerate(MOVING_ROWS):
             getattr(s, k)[self.ghost_idx] = got[:, 3 * c:3 * c + 3]
 

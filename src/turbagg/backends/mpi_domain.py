@@ -165,4 +165,9 @@ class Ghosts:
 
     def forward(self, *owned: np.ndarray) -> list[np.ndarray]:
         """The ghosts' rows of each owned array (N, ...) from their owners: (n, ...) each."""
-        return [_alltoallv(self.comm, np.asarray(a)[self.send_idx], self.send, self.recv) for a in owned]
+        return [self.send_rows(np.asarray(a)[self.send_idx]) for a in owned]
+
+    def send_rows(self, rows: np.ndarray) -> np.ndarray:
+        """:meth:`forward` of rows already taken from the owned ones (``owned[send_idx]``), for a
+        caller that takes them from larger arrays."""
+        return _alltoallv(self.comm, rows, self.send, self.recv)

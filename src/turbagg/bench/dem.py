@@ -1,4 +1,5 @@
-"""DEM throughput benchmark: contact and particle updates per second on 1 and 2 threads.
+"""DEM throughput benchmark: contact and particle updates per second on 1 and 2 threads, or on
+MPI ranks with the particles decomposed in space (:func:`bench_dem_ranks`).
 
 Systems (paper units, r = 0.02, rho_p = 10, E_eff = 1e6, gamma = 0.2, full contact law
 jkr + tsuji + marshall sliding/rolling/twisting, dt = 1.25e-5):
@@ -219,6 +220,57 @@ def bench_dem(threads=(1, 2), steps=None, scaling=True, systems=("dilute", "aggl
         numba.set_num_threads(nt0)
     out["load_avg_end"] = os.getloadavg()
     return out
+
+
+def bench_dem_ranks(comm, steps=None, repeats=3, systems=("dilute", "agglomerated")):
+    """The benchmark's systems on the MPI ranks of ``comm``, decomposed in space
+    (:class:`turbagg.backends.mpi_dem.DistributedDEM`), and, in the same run, the serial system
+    on rank 0 alone at one thread (the other ranks wait): the best wall time per step of each
+    (over ``repeats`` runs of ``steps`` steps; on the ranks the slowest rank's), their ratio, and
+    the particles and ghosts each rank holds. Every rank returns the same dict."""
+    from ..backends.mpi_dem import DistributedDEM
+
+    steps = steps or {"dilute": 200, "agglomerated": 40}
+    rank, size = comm.Get_rank(), comm.Get_size()
+    out = {"ranks": size, "threads_per_rank": numba.get_num_threads(), "load_avg_start": os.getloadavg(),
+           "systems": {}}
+    for kind in systems:
+        serial = make_system(kind)
+        ranks = DistributedDEM(comm, make_system(kind))
+        ranks.step(DT, 2)
+        best = math.inf
+        for _ in range(repeats):
+            comm.Barrier()
+            t0 = time.perf_counter()
+            ranks.step(DT, steps[kind])
+            best = min(best, comm.allreduce(time.perf_counter() - t0, op=_max()) / steps[kind])
+        serial_s = None
+        if rank == 0:
+            serial_s = time_steps(serial, steps[kind], repeats=repeats)
+        serial_s = comm.bcast(serial_s)
+        out["systems"][kind] = {"n": serial.state.n, "contacts": ranks.n_bonded(), "step_s": best,
+                                "serial_step_s": serial_s, "speedup": serial_s / best,
+                                "owned_per_rank": comm.allgather(int(ranks.own_idx.size)),
+                                "ghosts_per_rank": comm.allgather(ranks.ghosts.n)}
+        del serial, ranks
+    out["load_avg_end"] = os.getloadavg()
+    return out
+
+
+def _max():
+    from mpi4py import MPI
+
+    return MPI.MAX
+
+
+def _ranks_table(res):
+    rows = [f"| system | N | ranks | step (ms) | serial, 1 thread (ms) | speed-up | particles per rank | ghosts per rank |",
+            "|---|---|---|---|---|---|---|---|"]
+    for kind, r in res["systems"].items():
+        rows.append(f"| {kind} | {r['n']} | {res['ranks']} | {r['step_s'] * 1e3:.2f} | {r['serial_step_s'] * 1e3:.2f} | "
+                    f"{r['speedup']:.2f} | {', '.join(map(str, r['owned_per_rank']))} | "
+                    f"{', '.join(map(str, r['ghosts_per_rank']))} |")
+    return "\n".join(rows)
 
 
 def _table(res):
