@@ -11,19 +11,15 @@ The energies and momenta are sums over the ranks, so they agree to round-off of 
 refresh before each pair evaluation the states differ from the fourth call on; with the halo cut
 to 0.3 of the cutoff a bonded pair leaves a rank's list and the run stops.
 """
-import json
-
 import numpy as np
 import pytest
 
-from test_mpi_fluid import run_on_ranks
+from test_mpi_fluid import json_on_ranks
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
 def test_the_ranks_advance_the_particles_as_one_process(ranks, tmp_path):
-    out = tmp_path / "dem.json"
-    run_on_ranks(ranks, "dem_ranks.py", out)
-    r = json.loads(out.read_text())
+    r = json_on_ranks(ranks, "dem_ranks.py", tmp_path / "dem.json")
     assert r["ranks"] == ranks
     for k, call in enumerate(r["calls"]):
         assert call["same"] and call["same_counts"] and call["same_bonded_pairs"], f"call {k}: {call}"

@@ -9,18 +9,14 @@ ranks' particles within the halo. With a halo below the pairs' reach the complet
 fails (seen with 0.02 against 0.25), so it is not vacuous. Three ranks exercise a slab with two
 different neighbours.
 """
-import json
-
 import pytest
 
-from test_mpi_fluid import run_on_ranks
+from test_mpi_fluid import json_on_ranks
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
 def test_migration_and_ghosts_move_rows_exactly(ranks, tmp_path):
-    out = tmp_path / "domain.json"
-    run_on_ranks(ranks, "domain_ranks.py", out)
-    result = json.loads(out.read_text())
+    result = json_on_ranks(ranks, "domain_ranks.py", tmp_path / "domain.json")
     assert result["ranks"] == ranks
     for rank, r in enumerate(result["per_rank"]):
         failed = [name for name, ok in r["checks"].items() if not ok]

@@ -65,6 +65,14 @@ def run_on_ranks(ranks: int, script: str, *args, timeout=600):
     return done
 
 
+def json_on_ranks(ranks: int, script: str, out: Path) -> dict:
+    """:func:`run_on_ranks` of a script that writes JSON to the path it is given: that JSON."""
+    import json
+
+    run_on_ranks(ranks, script, out)
+    return json.loads(out.read_text())
+
+
 def close(a, b, what):
     a, b = np.asarray(a), np.asarray(b)
     scale = np.abs(b).max()

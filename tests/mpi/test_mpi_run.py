@@ -33,12 +33,12 @@ def turbagg(ranks: int, *args):
     return done
 
 
-def run(ranks, out, t_end, resume_ranks=None, t_first=0.5):
-    """A run to ``t_end``; with ``resume_ranks``, to ``t_first`` on ``ranks`` ranks, then resumed
-    on ``resume_ranks``."""
+def run(ranks, out, t_end, resume_ranks=None, t_first=0.5, preset=PRESET):
+    """A run of ``preset`` to ``t_end``; with ``resume_ranks``, to ``t_first`` on ``ranks`` ranks,
+    then resumed on ``resume_ranks``."""
     if resume_ranks is None:
-        return turbagg(ranks, "run", *PRESET, "--out", out, "--set", f"time.t_end={t_end}")
-    turbagg(ranks, "run", *PRESET, "--out", out, "--set", f"time.t_end={t_first}")
+        return turbagg(ranks, "run", *preset, "--out", out, "--set", f"time.t_end={t_end}")
+    turbagg(ranks, "run", *preset, "--out", out, "--set", f"time.t_end={t_first}")
     return turbagg(resume_ranks, "run", "--resume", out, "--set", f"time.t_end={t_end}")
 
 
@@ -96,13 +96,9 @@ def test_a_resume_on_the_same_ranks_continues_bit_for_bit(tmp_path):
 DEM_PRESET = ["dem-gas", "--set", "output.checkpoint_interval=0.25", "--quiet"]
 
 
-def dem_run(ranks, out, t_end, resume_ranks=None, t_first=0.25):
-    """The dem-gas preset to ``t_end`` (and, with ``resume_ranks``, first to ``t_first`` on
-    ``ranks`` ranks, then resumed on ``resume_ranks``)."""
-    if resume_ranks is None:
-        return turbagg(ranks, "run", *DEM_PRESET, "--out", out, "--set", f"time.t_end={t_end}")
-    turbagg(ranks, "run", *DEM_PRESET, "--out", out, "--set", f"time.t_end={t_first}")
-    return turbagg(resume_ranks, "run", "--resume", out, "--set", f"time.t_end={t_end}")
+def dem_run(ranks, out, t_end, resume_ranks=None):
+    """:func:`run` of the dem-gas preset (stopped at t = 0.25 when resumed)."""
+    return run(ranks, out, t_end, resume_ranks, t_first=0.25, preset=DEM_PRESET)
 
 
 def particles(out):
