@@ -32,3 +32,7 @@ def test_the_ranks_advance_the_particles_as_one_process(ranks, tmp_path):
     assert max(c["bonded_across"] for c in r["calls"]) > 0 and r["calls"][-1]["n_bonded"] > 20
     assert r["rebuilds"] == [r["serial_rebuilds"]] * ranks and r["serial_rebuilds"] > 10
     assert min(r["ghosts"]) > 0
+    # the sheet: from rank 0 alone through the box face to the last rank, the others empty
+    e = r["empty_ranks"]
+    assert e["same"]
+    assert e["owned_at_start"] == [16] + [0] * (ranks - 1) and e["owned_at_end"][-1] > 0 and sum(e["owned_at_end"]) == 16
