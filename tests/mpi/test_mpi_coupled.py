@@ -136,7 +136,7 @@ def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
            "--set", "particles.radius=0.05"]
     done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr
-    assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into the next MPI rank's slab, "
+    assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into a neighbouring MPI rank's slab, "
                              "but a rank holds 2") == 1, done.stderr
 
 

@@ -1,36 +1,41 @@
 """The coupling on MPI ranks: interpolation and spreading on x-slabs of the grid, with one
-exchange of ghost planes each (the rest of the coupling is the CPU's, on the particles).
+exchange of ghost planes on each side (the rest of the coupling is the CPU's, on the particles).
 
 Each rank holds the grid planes ``x0 <= i < x0 + nx`` of every field (mpi4py-fft's real slabs,
 :mod:`turbagg.backends.mpi_fft`) and every particle, with the same bits on every rank
-(:mod:`turbagg.backends.mpi_particles`). A particle belongs
-to the rank whose slab holds the base node of its stencil (:func:`turbagg.coupling.stencil.locate`,
-P nodes per direction, the base the lowest), so its stencil reaches at most P - 1 planes into
-the next rank's slab:
+(:mod:`turbagg.backends.mpi_particles`). A particle belongs to the rank whose slab holds its
+centre: the x-interval [x0 h, (x0 + nx) h), h = L / N
+(:meth:`turbagg.backends.mpi_domain.SlabDomain.planes`, the rule by which a decomposition of
+the particles in space assigns them). Its stencil (P nodes per direction,
+:mod:`turbagg.coupling.stencil`) then reaches at most :func:`reach` planes below and above the
+slab, one plane on each side included for the round-off of X / h at a slab's edge:
 
-- **Interpolation**: each rank appends the first P - 1 planes of the next rank's slab (periodic
-  in x) to its own, sums the stencils of its particles with the CPU's gather kernels on that
+- **Interpolation**: each rank puts the last ``lo`` planes of the previous rank's slab before
+  its own and the first ``hi`` planes of the next rank's after them (periodic in x; two
+  ``MPI_Sendrecv``), sums the stencils of its particles with the CPU's gather kernels on that
   block (the same terms in the same order as a serial gather), and the values of all particles
   are added over the ranks (``MPI_Allreduce``; every value but one owner's is zero, so the sum
   is exact and the same bits on every rank). The block of the stepper's fields (the node-major
   buffer that ``store_pair`` fills once per fluid step and the ``n_p`` particle steps sample)
   is built once after each ``store_pair`` and reused until the next; any other fields get a
   block of their own per call.
-- **Spreading**: each rank spreads its particles' forces into its slab and P - 1 ghost planes
-  above it with the CPU's scatter kernel, sends the ghost planes to the next rank and adds the
-  ones it receives to its first planes (another order of the same additions as the serial
-  scatter: the same sums to round-off, and the same total exactly as far as addition is exact).
+- **Spreading**: each rank spreads its particles' forces into its slab and the ghost planes on
+  both sides with the CPU's scatter kernel, sends each side's ghost planes to that neighbour
+  and adds the ones it receives to its own edge planes (another order of the same additions as
+  the serial scatter: the same sums to round-off, and the same total exactly as far as
+  addition is exact).
 - **Per-particle loads**: the local volume fraction phi and the fluid force and torque are
   computed by each rank for its share of the particles (phi: a run of the particles in cell
   order; the forces: a block of indices) and summed over the ranks, each value computed once,
   with the serial arithmetic.
 
 Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
-hold as in a serial run. What the ranks share per call: P - 1 planes of each field, and the
-interpolated values, phi, or the fluid forces of all particles.
+hold as in a serial run. What the ranks share per call: ``lo + hi`` planes of each field, and
+the interpolated values, phi, or the fluid forces of all particles.
 """
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import replace
 
@@ -40,7 +45,17 @@ from turbagg.coupling import interpolation, kernels, spreading
 from turbagg.coupling.stencil import locate
 from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["coupling_kernels"]
+__all__ = ["coupling_kernels", "reach"]
+
+
+def reach(st) -> tuple[int, int]:
+    """(lo, hi): the most grid planes below and above a slab that the stencil ``st`` (a
+    :class:`turbagg.coupling.stencil.Stencil`) of a point in the slab touches. Along x, i_c =
+    floor(X/h + shift) and the nodes are i_c - (P-1)//2 … i_c + P - 1 - (P-1)//2; one plane on
+    each side more covers an X / h that rounds across the slab's edge."""
+    lo = st.half - math.floor(st.shift) + 1
+    hi = st.width - st.half + math.ceil(st.shift)
+    return lo, hi
 
 
 def coupling_kernels(comm):
@@ -57,36 +72,50 @@ def coupling_kernels(comm):
         base.store_pair(phys_a, phys_b, fields_nm, comp)
         blocks.written(fields_nm)
 
-    def ghosted(fields, ghosts: int):
-        """This rank's planes of ``fields`` (c, nx, N, N) node-major, with the next rank's first
-        ``ghosts`` planes appended: (nx + ghosts, N, N, c)."""
+    def ghosted(fields, lo: int, hi: int):
+        """This rank's planes of ``fields`` (c, nx, N, N) node-major, with the previous rank's
+        last ``lo`` planes before them and the next rank's first ``hi`` after them:
+        (lo + nx + hi, N, N, c)."""
         nx = fields.shape[1]
         nm = np.moveaxis(fields, 0, -1)
-        block = blocks.get(nm, ghosts)
+        block = blocks.get(nm, (lo, hi))
         if block is None:
-            block = np.empty((nx + ghosts,) + nm.shape[1:], dtype=fields.dtype)
-            block[:nx] = nm
-            slabs.fill_ghosts(block, nx)
-            blocks.put(nm, ghosts, block)
+            block = np.empty((lo + nx + hi,) + nm.shape[1:], dtype=fields.dtype)
+            block[lo:lo + nx] = nm
+            slabs.fill_ghosts(block, lo, nx, hi)
+            blocks.put(nm, (lo, hi), block)
         return block
+
+    def located(x, n, nx, st, what):
+        """(this rank's particles, their stencil bases in its ghosted block's coordinates, their
+        weights, lo, hi) for the stencil ``st`` on this rank's ``nx`` planes."""
+        lo, hi = reach(st)
+        x0 = slabs.start(nx, max(lo, hi), what)
+        mine = np.flatnonzero(slabs.domain(nx, n).owner(x) == slabs.rank)
+        pts, w = locate(np.asarray(x)[mine], n, st)
+        pts[:, 0] = np.mod(pts[:, 0] - x0 + lo, n)
+        if np.any(pts[:, 0] + st.width > lo + nx + hi):
+            from turbagg.backends import BackendError
+
+            raise BackendError(f"{what}: a particle's stencil reaches beyond the ghost planes of "
+                               f"rank {slabs.rank} (positions not wrapped into the box?)")
+        return mine, pts, w, lo, hi
 
     def interpolate(fields, x, scheme, out=None):
         """:func:`turbagg.coupling.interpolation.interpolate` of fields held in x-slabs:
-        fields (c, nx, N, N) this rank's planes; x (M, 3) every particle."""
+        fields (c, nx, N, N) this rank's planes; x (M, 3) every particle, wrapped."""
         st = interpolation.get_scheme(scheme)
         nc, nx, n = fields.shape[0], fields.shape[1], fields.shape[2]
-        x0 = slabs.start(nx, st.width - 1, f"the {scheme} interpolation")
-        pts, w = locate(x, n, st)
-        out = interpolation.check_out(out, pts.shape[0], nc)
-        mine, local = _owned(pts, x0, nx)
-        block = ghosted(fields, st.width - 1)
-        part = np.zeros((pts.shape[0], nc))
+        mine, local, w, lo, hi = located(x, n, nx, st, f"the {scheme} interpolation")
+        out = interpolation.check_out(out, np.asarray(x).shape[0], nc)
+        block = ghosted(fields, lo, hi)
+        part = np.zeros((out.shape[0], nc))
         values = np.empty((len(mine), nc))
         order, _ = kernels.column_order(local, n, n, 1)
         if nc == 6:
-            kernels.gather6_node_major(block, local, w[mine], order, values)
+            kernels.gather6_node_major(block, local, w, order, values)
         else:
-            kernels.gather(np.moveaxis(block, -1, 0), local, w[mine], order, values)
+            kernels.gather(np.moveaxis(block, -1, 0), local, w, order, values)
         part[mine] = values
         slabs.add(part, out)
         return out
@@ -106,24 +135,21 @@ def coupling_kernels(comm):
         """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""
         st = spreading.get_kernel(kernel)
         nx, n = grid.shape[1], grid.shape[2]
-        x0 = slabs.start(nx, st.width - 1, f"the {kernel} spreading kernel")
-        pts, w = locate(x, n, st)
-        mine, local = _owned(pts, x0, nx)
-        ghosts = st.width - 1
-        block = np.zeros((3, nx + ghosts, n, n))
+        mine, local, w, lo, hi = located(x, n, nx, st, f"the {kernel} spreading kernel")
+        block = np.zeros((3, lo + nx + hi, n, n))
         f = np.ascontiguousarray(np.asarray(force, dtype=np.float64)[mine])
         s = float(scale) / (BOX_LENGTH / n) ** 3
         try:
-            n_slabs, width = spreading._slabs(nx + ghosts, st.width)
+            n_slabs, width = spreading._slabs(lo + nx + hi, st.width)
         except ValueError:  # a block too thin for two slabs: one after another
             parallel = False
         if parallel:
             order, start = kernels.column_order(local, n, n_slabs, width)
-            kernels.scatter_slabs(block, local, w[mine], f, s, order, start)
+            kernels.scatter_slabs(block, local, w, f, s, order, start)
         else:
-            kernels.scatter_serial(block, local, w[mine], f, s)
-        slabs.fold_ghosts(block, nx)
-        grid += block[:, :nx]
+            kernels.scatter_serial(block, local, w, f, s)
+        slabs.fold_ghosts(block, lo, nx, hi)
+        grid += block[:, lo:lo + nx]
         return grid
 
     def local_volume_fraction(x, radius, r_phi_factor):
@@ -154,15 +180,6 @@ def coupling_kernels(comm):
                    local_volume_fraction=local_volume_fraction, fluid_forces=fluid_forces)
 
 
-def _owned(pts, x0: int, nx: int):
-    """The particles whose stencil base lies in the planes ``x0 <= i < x0 + nx``, and their
-    base nodes in this block's coordinates."""
-    mine = np.flatnonzero((pts[:, 0] >= x0) & (pts[:, 0] < x0 + nx))
-    local = pts[mine].copy()
-    local[:, 0] -= x0
-    return mine, local
-
-
 class _Blocks:
     """The ghosted blocks of the node-major buffers that ``store_pair`` writes, each valid until
     the next write into its buffer. Only such buffers are kept (the ranks call ``store_pair``
@@ -170,7 +187,7 @@ class _Blocks:
     dropped with its buffer, whose memory may then hold other fields."""
 
     def __init__(self):
-        # (address, shape, strides) -> (weakref to the buffer, {ghosts: block})
+        # (address, shape, strides) -> (weakref to the buffer, {(lo, hi): block})
         self._kept: dict[tuple, tuple] = {}
 
     @staticmethod
@@ -183,54 +200,76 @@ class _Blocks:
             weakref.finalize(fields_nm, self._kept.pop, key, None)
         self._kept[key] = (weakref.ref(fields_nm), {})
 
-    def get(self, nm, ghosts: int):
+    def get(self, nm, ghosts):
+        """The block of ``nm`` with ``ghosts`` (a key: the planes on each side), or None."""
         entry = self._kept.get(self._key(nm))
         return None if entry is None or entry[0]() is None else entry[1].get(ghosts)
 
-    def put(self, nm, ghosts: int, block) -> None:
+    def put(self, nm, ghosts, block) -> None:
         entry = self._kept.get(self._key(nm))
         if entry is not None and entry[0]() is not None:
             entry[1][ghosts] = block
 
 
 class _Slabs:
-    """Where each rank's planes start along one axis, and the exchanges of ghost planes with the
-    neighbouring ranks (periodic: the last rank's next is the first)."""
+    """Where each rank's planes start along one axis, the slabs of their particles, and the
+    exchanges of ghost planes with the neighbouring ranks (periodic: the last rank's next is the
+    first)."""
 
     def __init__(self, comm):
         self.comm = comm
         self.rank, self.size = comm.Get_rank(), comm.Get_size()
         self.next, self.prev = (self.rank + 1) % self.size, (self.rank - 1) % self.size
-        self._starts: dict[int, int] = {}
+        self._counts: dict[int, list] = {}
+        self._domains: dict[tuple, object] = {}
+
+    def _all(self, count: int) -> list:
+        if count not in self._counts:
+            self._counts[count] = self.comm.allgather(count)
+        return self._counts[count]
 
     def start(self, count: int, ghosts: int = 0, what: str = "") -> int:
         """The first global index of this rank's ``count`` planes (all ranks ask together);
         BackendError on every rank when a rank holds fewer than the ``ghosts`` planes that
-        ``what`` reaches into the next rank's slab."""
-        if count not in self._starts:
-            counts = self.comm.allgather(count)
-            self._starts[count] = (int(sum(counts[: self.rank])), min(counts))
-        start, fewest = self._starts[count]
-        if fewest < ghosts:
+        ``what`` reaches into a neighbouring rank's slab."""
+        counts = self._all(count)
+        if min(counts) < ghosts:
             from turbagg.backends import BackendError
 
-            raise BackendError(f"{what} reaches {ghosts} grid planes into the next MPI rank's slab, but a rank "
-                               f"holds {fewest}: run on fewer ranks (at most N/{ghosts})")
-        return start
+            raise BackendError(f"{what} reaches {ghosts} grid planes into a neighbouring MPI rank's slab, but a "
+                               f"rank holds {min(counts)}: run on fewer ranks (at most N/{ghosts})")
+        return int(sum(counts[: self.rank]))
 
-    def fill_ghosts(self, block, nx: int) -> None:
-        """block[nx:] (node-major planes) = the next rank's first planes."""
-        ghosts = block.shape[0] - nx
-        recv = np.empty((ghosts,) + block.shape[1:], dtype=block.dtype)
-        self.comm.Sendrecv(np.ascontiguousarray(block[:ghosts]), dest=self.prev, recvbuf=recv, source=self.next)
-        block[nx:] = recv
+    def domain(self, count: int, n: int):
+        """The :class:`turbagg.backends.mpi_domain.SlabDomain` of the ranks' planes (``count``
+        here) of an N = ``n`` grid: which rank's slab holds a particle's centre."""
+        key = (count, n)
+        if key not in self._domains:
+            from .mpi_domain import SlabDomain
 
-    def fold_ghosts(self, block, nx: int) -> None:
-        """Add the ghost planes block[:, nx:] of each rank to the first planes of the next."""
-        ghosts = block.shape[1] - nx
-        recv = np.empty((block.shape[0], ghosts) + block.shape[2:])
-        self.comm.Sendrecv(np.ascontiguousarray(block[:, nx:]), dest=self.next, recvbuf=recv, source=self.prev)
-        block[:, :ghosts] += recv
+            self._domains[key] = SlabDomain.planes(self.comm, self._all(count), n, BOX_LENGTH)
+        return self._domains[key]
+
+    def fill_ghosts(self, block, lo: int, nx: int, hi: int) -> None:
+        """block[:lo] = the previous rank's last planes and block[lo + nx:] = the next rank's
+        first planes (node-major planes; this rank's own are block[lo:lo + nx])."""
+        below = np.empty((lo,) + block.shape[1:], dtype=block.dtype)
+        above = np.empty((hi,) + block.shape[1:], dtype=block.dtype)
+        self.comm.Sendrecv(np.ascontiguousarray(block[lo:lo + hi]), dest=self.prev, recvbuf=above, source=self.next)
+        self.comm.Sendrecv(np.ascontiguousarray(block[nx:lo + nx]), dest=self.next, recvbuf=below, source=self.prev)
+        block[:lo] = below
+        block[lo + nx:] = above
+
+    def fold_ghosts(self, block, lo: int, nx: int, hi: int) -> None:
+        """Add the ghost planes below this rank's own (block[:, :lo]) to the previous rank's last
+        planes, and those above (block[:, lo + nx:]) to the next rank's first planes."""
+        from_next = np.empty((block.shape[0], lo) + block.shape[2:])
+        from_prev = np.empty((block.shape[0], hi) + block.shape[2:])
+        self.comm.Sendrecv(np.ascontiguousarray(block[:, :lo]), dest=self.prev, recvbuf=from_next, source=self.next)
+        self.comm.Sendrecv(np.ascontiguousarray(block[:, lo + nx:]), dest=self.next, recvbuf=from_prev,
+                           source=self.prev)
+        block[:, nx:lo + nx] += from_next
+        block[:, lo:lo + hi] += from_prev
 
     def add(self, part, out) -> None:
         """out = the sum over the ranks of ``part``."""

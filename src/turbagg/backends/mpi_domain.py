@@ -82,6 +82,18 @@ class SlabDomain:
         edges[-1] = float(box)
         return cls(comm, edges, box)
 
+    @classmethod
+    def planes(cls, comm, counts, n: int, box: float) -> "SlabDomain":
+        """The slabs of a grid's planes: rank r's slab [x0_r h, (x0_r + counts[r]) h) with
+        x0_r = counts[0] + … + counts[r-1] and h = L / n (the fluid's x-slabs, so that the rank
+        of a particle holds the grid planes around its centre)."""
+        starts = np.concatenate(([0], np.cumsum(np.asarray(counts, dtype=np.int64))))
+        if starts[-1] != n:
+            raise ValueError(f"the ranks' plane counts {list(counts)} must add up to the grid's {n} planes")
+        edges = starts * (float(box) / n)
+        edges[-1] = float(box)
+        return cls(comm, edges, box)
+
     def exchange(self, dest: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
         """Row k of each array goes to rank ``dest[k]``; returns each array's rows received from
         every rank, by sending rank (each rank's in the order it sent them)."""
