@@ -28,6 +28,16 @@ owner of its first particle to the new owners of both, takes the ghosts within t
 whose pairs take their rows by gid key as a serial rebuild carries them by index key. A bonded
 pair missing from the new list raises (the halo would not have covered it).
 
+**The split step of the multiple-time-step loop** (:meth:`DistributedDEM.advance_split`,
+:meth:`DistributedDEM.substep_mask`): the collision sub-steps of a selected set with the exact
+hand-over (:mod:`turbagg.particles.handover`) and the free flight of the others, under fixed
+external loads, bit for bit the serial step: the members of the set and the loads of the
+ghosts come from their owners, a pair of two members across a rank boundary is evaluated on
+both sides, and a free particle reached by a member joins on every rank that holds it in the
+same sub-step. The rows of a call (the set, the loads) travel with their particles when a
+rebuild inside the sub-steps moves them (``carried``). Used on its own for now: the coupled
+stepper on ranks still holds every particle on every rank (:mod:`turbagg.backends.mpi_particles`).
+
 **Observables and outputs** reduce over the ranks: counts exactly, energies and momenta to
 round-off of the sum order. ``state``, ``bonded_pairs`` and ``get_history`` gather everything
 on every rank, in gid order: a checkpoint is the serial one, and resumes on any number of
@@ -39,12 +49,14 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
+from turbagg.coupling.mts import substep_mask
 from turbagg.particles import integrator
+from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
 from turbagg.particles.contacts import ContactSet, adopt_list, check_scales
 from turbagg.particles.history import carry_rows, match_keys, merge_history
 from turbagg.particles.neighbors import build_neighbor_list, needs_rebuild
-from turbagg.particles.records import bodies, pair_arrays, pair_list
+from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
 from turbagg.particles.state import ParticleState
 
 from .mpi_domain import SlabDomain
@@ -78,6 +90,9 @@ class DistributedDEM:
         self.time, self.n_steps = system.time, system.n_steps
         self._no_loads = integrator._external_loads(None, None, 0)
         self.cs = None
+        #: rows of the owned particles (in their order, ``gid[own_idx]``) that travel with them
+        #: when they change rank: the per-call rows of :meth:`advance_split`
+        self.carried: dict[str, np.ndarray] = {}
         mine = np.flatnonzero(self.domain.owner(g.x) == self.domain.rank)
         self._install(mine, {k: getattr(g, k)[mine] for k in PARTICLE_ROWS}, *self._pairs_of(system, mine))
 
@@ -105,6 +120,8 @@ class DistributedDEM:
         where[order] = np.arange(order.size)
         self.gid = lgid[order]
         self.own_idx, self.ghost_idx = where[:gid.size], where[gid.size:]
+        self.own_row = np.full(order.size, -1, dtype=np.int64)  # local index -> owned row (-1: a ghost)
+        self.own_row[self.own_idx] = np.arange(gid.size)
         self._sent = self.own_idx[self.ghosts.send_idx]  # the local rows that are ghosts elsewhere
         self.active = np.zeros(order.size, dtype=np.uint8)
         self.active[self.own_idx] = 1
@@ -127,8 +144,9 @@ class DistributedDEM:
         cs = ContactSet(self.law, self.gap, self.skin, self.rebuild_every)
         cs.force, cs.torque = np.zeros((order.size, 3)), np.zeros((order.size, 3))
         adopt_list(cs, self.local, new, hist, results)
-        if self.cs is not None:  # the counts go on across the rebuilds
+        if self.cs is not None:  # the counts go on across the rebuilds, which change no result
             cs.n_rebuilds, cs.n_evaluations = self.cs.n_rebuilds, self.cs.n_evaluations
+            cs.current = self.cs.current
         cs.n_rebuilds += 1
         self.cs = cs
 
@@ -158,19 +176,22 @@ class DistributedDEM:
         pairs, pair_rows = d.send_pairs(np.column_stack([self.gid[pi], self.gid[pj]]),
                                         {k: a[send] for k, a in rows.items()}, d.owner(s.x[pi]), d.owner(s.x[pj]))
         own = self.own_idx
-        gid, moved = d.migrate(self.gid[own], s.x[own], {k: getattr(s, k)[own] for k in PARTICLE_ROWS})
+        rows = {k: getattr(s, k)[own] for k in PARTICLE_ROWS}
+        rows.update({("carried", k): a for k, a in self.carried.items()})
+        gid, moved = d.migrate(self.gid[own], s.x[own], rows)
+        self.carried = {k: moved.pop(("carried", k)) for k in self.carried}
         self._install(gid, moved, pairs, pair_rows)
 
     # -- stepping ---------------------------------------------------------------------------
-    def _rebuild_due(self, d2_max=None) -> bool:
-        """The serial rebuild rule, decided together: the schedule, or an owned particle that
-        moved more than half the skin (``d2_max``: the largest squared displacement after a
-        drift, else measured here)."""
+    def _rebuild_due(self, d2_max=None, mask=None) -> bool:
+        """The serial rebuild rule, decided together: the schedule, or an owned particle (of
+        ``mask``, default all) that moved more than half the skin (``d2_max``: the largest
+        squared displacement after a drift, else measured here)."""
         cs = self.cs
         if cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every:
             return True
         if d2_max is None:
-            moved = needs_rebuild(cs.nlist, self.local.x, self.box, self.active)
+            moved = needs_rebuild(cs.nlist, self.local.x, self.box, self.active if mask is None else mask)
         else:
             moved = d2_max > (0.5 * cs.nlist.skin) ** 2
         return bool(self.comm.allreduce(bool(moved), op=MPI.LOR))
@@ -178,10 +199,15 @@ class DistributedDEM:
     def _records(self):
         return bodies(self.local, *self.masses), pair_list(self.cs.nlist), pair_arrays(self.cs)
 
-    def _pair_eval(self, dt: float) -> None:
+    def _pair_eval(self, dt: float, members=None) -> None:
+        """The pair loop: every pair with an owned particle, the ghosts as obstacles; or, given
+        ``members`` (uint8, local), the pairs of two members, the others absent."""
         b, pl, pa = self._records()
         check_scales(self.cs)
-        self.law.pair_loop_cached(b, self.box, pl, self.active, pa, dt, True)
+        if members is None:
+            self.law.pair_loop_cached(b, self.box, pl, self.active, pa, dt, True)
+        else:
+            self.law.pair_loop_cached(b, self.box, pl, members, pa, dt, False)
         self.cs.n_evaluations += 1
         self.cs._since_rebuild += 1
 
@@ -208,6 +234,141 @@ class DistributedDEM:
         self.cs.current = True
         self.time += n * dt
         self.n_steps += n
+
+    # -- the split particle step of the multiple-time-step loop ------------------------------
+    def local_rows(self, owned: np.ndarray) -> np.ndarray:
+        """Rows (n_local, ...) of every local particle from rows of the owned ones (in their
+        order): the owned rows, and the ghosts' from their owners."""
+        owned = np.ascontiguousarray(owned)
+        out = np.empty((self.gid.size,) + owned.shape[1:], dtype=owned.dtype)
+        out[self.own_idx] = owned
+        out[self.ghost_idx] = self.ghosts.forward(owned)[0]
+        return out
+
+    def substep_mask(self, accel, dt_p: float, delta_sep: float, safety: float):
+        """:func:`turbagg.coupling.mts.substep_mask` on the ranks: the owned particles (bool,
+        in their order) that take the collision sub-steps, and the late contacts, over all
+        ranks. ``accel``: the owned particles' fluid accelerations. Each owned particle's flag
+        is the serial one: its listed pairs are all in the local list, evaluated from the same
+        bits (the ghosts' states and accelerations from their owners)."""
+        s, cs = self.local, self.cs
+        self._forward()  # the ghosts as their owners left them after the last step
+        a = self.local_rows(np.asarray(accel, dtype=np.float64))
+        mask = np.empty(s.n, dtype=np.uint8)
+        mine = self._owned_pairs()
+        pi, pj, bonded = cs.nlist.pi, cs.nlist.pj, cs.hist[:, H_BONDED]
+        substep_mask(pi, pj, bonded, s.x, s.v, a, s.radius, s.box, dt_p, delta_sep, safety, mask)
+        # the late contacts of the pairs this rank speaks for
+        _, late = substep_mask(pi[mine], pj[mine], bonded[mine], s.x, s.v, a, s.radius, s.box, dt_p, delta_sep,
+                               safety, np.empty(s.n, dtype=np.uint8))
+        return mask[self.own_idx] != 0, int(self._sum(late))
+
+    def advance_split(self, sub, n_c: int, dt_p: float, f_ext=None, m_ext=None, reuse_forces=False) -> dict:
+        """:func:`turbagg.particles.handover.advance_split` (the exact hand-over, ``"join"``)
+        on the ranks, bit for bit the serial step of the whole set: the owned particles of
+        ``sub`` (bool, in their order) take ``n_c`` sub-steps of ``dt_p / n_c`` with contacts
+        and the others one free-flight step of ``dt_p``, under the owned particles' fixed loads
+        ``f_ext``, ``m_ext`` ((N_own, 3) or None).
+
+        The ghosts' membership and loads come from their owners. Each sub-step drifts the
+        owned members, refreshes the ghosts, and checks every listed pair of a member and a
+        free particle at the free one's flight position, on every rank that lists it (the same
+        bits on each). A free particle found in range joins wherever it is held: its owner
+        finds it (every pair of an owned particle is in its owner's list) and tells every copy,
+        and the ranks check again until none finds another (:meth:`_join`; a join found only
+        through a particle that joined on another rank needs that round). The pairs of two members
+        are then evaluated, on both sides of a rank boundary. A rebuild moves the per-call rows
+        with their particles (``carried``).
+
+        Returns the counts of :func:`~turbagg.particles.handover.advance_split` over all ranks
+        (``rebuilds``, ``added``; the hand-over counts of ``"count"`` are 0), and ``sub``: the
+        grown mask of the owned particles after the step (a rebuild may change which particles
+        a rank owns: read ``own_idx`` and ``carried`` afterwards)."""
+        n_c = int(n_c)
+        dt = dt_p / n_c
+        integrator._check_dt(dt)
+        n_own = self.own_idx.size
+        sub = np.asarray(sub)
+        if sub.dtype != np.bool_ or sub.shape != (n_own,):
+            raise ValueError(f"sub must be a boolean mask of the {n_own} owned particles")
+        self.carried.update(sub=sub.astype(np.uint8), joined=np.zeros(n_own, dtype=np.uint8),
+                            f_ext=integrator._load(f_ext, n_own, "f_ext"), m_ext=integrator._load(m_ext, n_own, "m_ext"))
+        try:
+            rebuilds = self._split(n_c, dt_p, reuse_forces)
+            out = {"rebuilds": rebuilds, "added": int(self._sum(int(np.count_nonzero(self.carried["joined"])))),
+                   "frozen_contacts": 0, "missed_contacts": 0, "sub": self.carried["sub"] != 0}
+        finally:
+            for k in ("sub", "joined", "f_ext", "m_ext"):
+                self.carried.pop(k, None)
+        return out
+
+    def _call_rows(self):
+        """(members, loads) of the local particles, from the owned ones' carried rows."""
+        c = self.carried
+        return self.local_rows(c["sub"]), Loads(self.local_rows(c["f_ext"]), self.local_rows(c["m_ext"]), True)
+
+    def _split(self, n_c: int, dt_p: float, reuse_forces: bool) -> int:
+        """The sub-steps of :meth:`advance_split` (``integrator.advance`` with held particles
+        in flight, then the free flight); returns the rebuilds."""
+        dt = dt_p / n_c
+        members, ld = self._call_rows()
+        rebuilds = 0
+        if not self._sum(int(np.count_nonzero(self.carried["sub"]))):  # free flight alone
+            b, _, _ = self._records()
+            integrator.free_flight_kernel(b, ld, self.active, dt_p, self.box)
+            return rebuilds
+        if self._rebuild_due(mask=members & self.active):  # the opening list check of advance
+            self._redistribute()
+            rebuilds += 1
+            members, ld = self._call_rows()
+        else:
+            self._forward()
+        if not (reuse_forces and self.cs.current):
+            self._pair_eval(0.0, members)  # forces at the current state, springs frozen
+        self.cs.current = False
+        for s in range(n_c):
+            b, pl, pa = self._records()
+            d2 = integrator.gather_kick_drift(pl, pa, b, ld, members & self.active, dt, self.box, s > 0, True)
+            if self._rebuild_due(self.comm.allreduce(d2, op=MPI.MAX)):
+                self._redistribute()
+                rebuilds += 1
+                members, ld = self._call_rows()
+            else:
+                self._forward()
+            self._join(members, ld, (s + 1) * dt, dt)
+            self._pair_eval(dt, members)
+        b, pl, pa = self._records()
+        integrator.gather_kick_drift(pl, pa, b, ld, members & self.active, dt, self.box, n_c > 0, False)
+        free = ((members == 0) & (self.active != 0)).astype(np.uint8)
+        integrator.free_flight_kernel(b, ld, free, dt_p, self.box)
+        self.cs.current = True
+        return rebuilds
+
+    def _join(self, members, ld, t: float, dt: float) -> None:
+        """The hand-over at time ``t`` of the call (module docstring of
+        :mod:`turbagg.particles.handover`): free particles within contact range of a member at
+        their flight position join, in their flight state, and their own pairs are checked in
+        turn, until no rank finds another. ``members`` (local) and the carried ``sub`` and
+        ``joined`` rows are grown in place."""
+        while True:
+            b, pl, _ = self._records()
+            boundary = pairs_with_active(self.cs.nlist, members, 1)
+            touched = np.zeros(members.size, dtype=np.uint8)
+            if boundary.size:
+                held_partner_hits(boundary, pl, members, b, ld, self.box, t, False, touched)
+            touched &= members == 0
+            if not self._sum(int(np.count_nonzero(touched))):
+                return
+            # the owners decide (every pair of an owned particle is in its owner's list, with the
+            # ghosts' states and membership as their owners have them) and tell every copy
+            new = self.local_rows(touched[self.own_idx])
+            idx = np.flatnonzero(new)
+            integrator.join_in_flight(idx, b, ld, t, dt, self.box)
+            members[idx] = 1
+            rows = self.own_row[idx]
+            rows = rows[rows >= 0]
+            self.carried["sub"][rows] = 1
+            self.carried["joined"][rows] = 1
 
     # -- observables ------------------------------------------------------------------------
     def _sum(self, value):
