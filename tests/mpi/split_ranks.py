@@ -14,7 +14,9 @@ then under a drag-like load towards a steady cellular flow, F = m (u(x) - v) / t
 over each particle step as the fluid force is. The selection's safety factor is 0.1, below the
 kinematic bound, so that particles the look-ahead leaves out are reached inside the sub-steps
 and join them (the hand-over); 60 particle steps of 20 sub-steps, the forces reused within each
-run of 5 steps (as within a fluid step of n_p = 5).
+run of 5 steps (as within a fluid step of n_p = 5). The steps of the second half begin with the
+coupled stepper's look-ahead check of the list (cover_flight), those of the first do not, so that
+the list is rebuilt inside the sub-steps in the first half and between the steps in the second.
 
 Then a Newton's cradle across the first slab edge e (:func:`cradle`): four particles in a row
 along x, l just below e and k, j, i above it, i moving towards the others, which are at rest.
@@ -32,7 +34,7 @@ from dem_ranks import system
 from turbagg.backends.mpi_dem import DistributedDEM
 from turbagg.coupling.mts import substep_mask
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import rebuild
+from turbagg.particles.contacts import cover_flight, rebuild
 from turbagg.particles.handover import advance_split
 from turbagg.particles.material import Material
 from turbagg.particles.state import ParticleState
@@ -56,7 +58,7 @@ def every(check) -> bool:
     return bool(COMM.allreduce(bool(check), op=MPI.LAND))
 
 
-def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C):
+def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C, cover=True):
     """One split particle step of both, each from its own selection; returns (whether the
     ranks' selection is the serial one bit for bit on every rank, whether their state, history,
     grown set and counts after the step are, the serial step's counts, the serial selection
@@ -64,6 +66,12 @@ def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C):
     s, cs = serial.state, serial.contacts
     accel = f / s.mass[:, None]
     delta_sep = float(serial.law.separation_gap(s.radius))
+    own = ranks.gid[ranks.own_idx]
+    # the look-ahead check of the coupled stepper, with the kinematic bound at least
+    covered, same_cover = (False, False), True
+    if cover:
+        covered = cover_flight(cs, s, s.v, accel, dt_p, max(safety, 1.0), delta_sep)
+        same_cover = every(ranks.cover_flight(accel[own], dt_p, max(safety, 1.0), delta_sep) == covered)
     mask = np.empty(s.n, dtype=np.uint8)
     _, late = substep_mask(cs.nlist.pi, cs.nlist.pj, cs.hist[:, H_BONDED], s.x, s.v, accel, s.radius, s.box,
                            dt_p, delta_sep, safety, mask)
@@ -71,7 +79,7 @@ def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C):
     before = sub.copy()
     own = ranks.gid[ranks.own_idx]
     sub_r, late_r = ranks.substep_mask(accel[own], dt_p, delta_sep, safety)
-    same_selection = every(np.array_equal(sub_r, sub[own]) and late_r == late)
+    same_selection = same_cover and every(np.array_equal(sub_r, sub[own]) and late_r == late)
     res = advance_split(s, sub, n_c, dt_p, f, m, cs, reuse_forces=reuse)
     res_r = ranks.advance_split(sub_r, n_c, dt_p, f[own], m[own], reuse_forces=reuse)
     whole, hist, h = ranks.state, ranks.get_history(), serial.get_history()
@@ -79,12 +87,14 @@ def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C):
         and np.array_equal(hist["keys"], h["keys"]) and np.array_equal(hist["hist"], h["hist"]) \
         and np.array_equal(res_r["sub"], sub[ranks.gid[ranks.own_idx]]) and res_r["added"] == res["added"] \
         and res_r["rebuilds"] == res["rebuilds"]
+    res["covered"] = covered
     return same_selection, every(same), res, before, sub
 
 
 def cradle():
     """The cradle of the module docstring over 3 particle steps: whether the ranks give the
-    serial bits, the joins of the first step, and whether j is absent from l's rank."""
+    serial bits, the joins of the first step, whether j is absent from l's rank, and whether
+    the look-ahead widened the skin (i's flight over a step is longer than the skin)."""
     r, gap = 0.05, 0.005
     e = 2.0 / SIZE  # the first slab edge of R equal slabs of the box of side 2
     x0 = e - 0.03 + np.array([0.0, 2 * r + 0.0005, 4 * r + 0.0005 + gap, 6 * r + 0.0005 + 2 * gap])
@@ -100,13 +110,15 @@ def cradle():
     l_here = np.any(ranks.gid[ranks.own_idx] == 0)
     j_absent = every(not l_here or not np.any(ranks.gid == 2))
     zero = np.zeros((4, 3))
-    out = []
+    out, widened = [], False
     for k in range(3):
         sel, same, res, _, _ = step_both(serial, ranks, zero, zero, 2.0, k > 0, dt_p=0.01, n_c=200)
         out.append(sel and same)
+        widened = widened or res["covered"][1]
         if k == 0:
             joined = res["added"]
-    return {"same": all(out), "joined_first_step": joined, "j_absent_from_l_rank": j_absent}
+    return {"same": all(out), "joined_first_step": joined, "j_absent_from_l_rank": j_absent,
+            "skin_widened": bool(widened)}
 
 
 def main(out):
@@ -120,14 +132,16 @@ def main(out):
         s, cs = serial.state, serial.contacts
         owner, pi, pj = ranks.domain.owner(s.x), cs.nlist.pi.copy(), cs.nlist.pj.copy()
         f, m = loads(s)
-        same_selection, same, res, before, sub = step_both(serial, ranks, f, m, SAFETY, k % N_P > 0)
+        # the look-ahead check in the second half only, so that the first has rebuilds inside the sub-steps
+        same_selection, same, res, before, sub = step_both(serial, ranks, f, m, SAFETY, k % N_P > 0,
+                                                           cover=k >= STEPS // 2)
         joined = sub & ~before
         # pairs of a particle that joined and a member of the step's start on another rank
         across = (joined[pi] & before[pj]) | (before[pi] & joined[pj])
         owner_now = ranks.domain.owner(s.x)
         bonded = serial.bonded_pairs()
         steps.append({"same_selection": same_selection, "same": same, "added": res["added"],
-                      "rebuilds": res["rebuilds"], "substepped": int(np.count_nonzero(before)),
+                      "rebuilds": res["rebuilds"], "covered": list(res["covered"]), "substepped": int(np.count_nonzero(before)),
                       "joined_across": int(np.count_nonzero(across & (owner[pi] != owner[pj]))),
                       "bonded_across": int(np.count_nonzero(owner_now[bonded[:, 0]] != owner_now[bonded[:, 1]]))})
     result = {"ranks": SIZE, "steps": steps, "cradle": cradle()}

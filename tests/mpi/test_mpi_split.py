@@ -1,18 +1,19 @@
-"""The split particle step of the multiple-time-step loop on the distributed DEM (the particles
-decomposed in space; turbagg.backends.mpi_dem.DistributedDEM.advance_split and substep_mask) on
-2 and 3 MPI ranks against the serial step: tests/mpi/split_ranks.py.
+"""The particle step of the multiple-time-step loop on the distributed DEM (the particles
+decomposed in space; turbagg.backends.mpi_dem.DistributedDEM.cover_flight, substep_mask and
+advance_split) on 2 and 3 MPI ranks against the serial step: tests/mpi/split_ranks.py.
 
-Measure: bit for bit. The selection of the sub-stepped set, and after every particle step the
-whole state, the contact history, the grown set and the counts of joins and rebuilds, must be
-the serial ones exactly: each owned particle sees its serial pairs from the same bits, and sums
-them in the serial order.
+Measure: bit for bit. The look-ahead check's decision, the selection of the sub-stepped set,
+and after every particle step the whole state, the contact history, the grown set and the
+counts of joins and rebuilds, must be the serial ones exactly: each owned particle sees its
+serial pairs from the same bits, and sums them in the serial order.
 
 Checked as not vacuous (2 ranks): the run has sub-stepped clusters bonded across the rank
-boundaries, free particles joining next to a member of another rank, and rebuilds inside the
-sub-steps. In the cradle a particle joins on its rank only through one that joined on another:
+boundaries, free particles joining next to a member of another rank, rebuilds inside the
+sub-steps and between the steps, and in the cradle a widened skin. In the cradle a particle joins on its rank only through one that joined on another:
 with the ranks' own findings used in place of the owners' (no exchange), the cradle differs
 from the serial step; without the refresh of the ghosts before the selection the selection
-differs from the eighth particle step on.
+differs from the eighth particle step on; with the ghosts' halo held at the first skin when the
+look-ahead widens it, the cradle differs.
 """
 import pytest
 
@@ -30,7 +31,7 @@ def test_split_step_on_ranks_is_the_serial_step(ranks, tmp_path):
     assert min(s["substepped"] for s in steps) > 0
     assert max(s["bonded_across"] for s in steps) > 0
     assert sum(s["joined_across"] for s in steps) > 0
-    assert sum(s["rebuilds"] for s in steps) > 0
+    assert sum(s["rebuilds"] for s in steps) > 0 and sum(s["covered"][0] for s in steps) > 0
     cradle = result["cradle"]
-    assert cradle["joined_first_step"] == 2 and cradle["j_absent_from_l_rank"]
+    assert cradle["joined_first_step"] == 2 and cradle["j_absent_from_l_rank"] and cradle["skin_widened"]
     assert cradle["same"]

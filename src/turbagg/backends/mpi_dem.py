@@ -28,8 +28,10 @@ owner of its first particle to the new owners of both, takes the ghosts within t
 whose pairs take their rows by gid key as a serial rebuild carries them by index key. A bonded
 pair missing from the new list raises (the halo would not have covered it).
 
-**The split step of the multiple-time-step loop** (:meth:`DistributedDEM.advance_split`,
-:meth:`DistributedDEM.substep_mask`): the collision sub-steps of a selected set with the exact
+**The particle step of the multiple-time-step loop** (:meth:`DistributedDEM.cover_flight`,
+:meth:`DistributedDEM.substep_mask`, :meth:`DistributedDEM.advance_split`): the look-ahead
+check of the list (the maxima reduced over the ranks; a widened skin widens the ghosts' halo
+with it), the selection of the set to sub-step, and the collision sub-steps of that set with the exact
 hand-over (:mod:`turbagg.particles.handover`) and the free flight of the others, under fixed
 external loads, bit for bit the serial step: the members of the set and the loads of the
 ghosts come from their owners, a pair of two members across a rank boundary is evaluated on
@@ -53,9 +55,9 @@ from turbagg.coupling.mts import substep_mask
 from turbagg.particles import integrator
 from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import ContactSet, adopt_list, check_scales
+from turbagg.particles.contacts import SKIN_GROWTH, ContactSet, adopt_list, check_scales
 from turbagg.particles.history import carry_rows, match_keys, merge_history
-from turbagg.particles.neighbors import build_neighbor_list, needs_rebuild
+from turbagg.particles.neighbors import build_neighbor_list, lookahead, needs_rebuild
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
 from turbagg.particles.state import ParticleState
 
@@ -86,7 +88,7 @@ class DistributedDEM:
         g = system.state
         self.box, self.n_global = g.box, g.n
         self.domain = SlabDomain.equal(comm, g.box)
-        self.halo = HALO_FACTOR * (2.0 * float(g.radius.max(initial=0.0)) + self.gap + self.skin)
+        self.r_max = float(g.radius.max(initial=0.0))
         self.time, self.n_steps = system.time, system.n_steps
         self._no_loads = integrator._external_loads(None, None, 0)
         self.cs = None
@@ -95,6 +97,11 @@ class DistributedDEM:
         self.carried: dict[str, np.ndarray] = {}
         mine = np.flatnonzero(self.domain.owner(g.x) == self.domain.rank)
         self._install(mine, {k: getattr(g, k)[mine] for k in PARTICLE_ROWS}, *self._pairs_of(system, mine))
+
+    @property
+    def halo(self) -> float:
+        """The ghosts' reach: :data:`HALO_FACTOR` times the list's cutoff 2 r_max + gap + skin."""
+        return HALO_FACTOR * (2.0 * self.r_max + self.gap + self.skin)
 
     # -- the local particles ----------------------------------------------------------------
     def _pairs_of(self, system, mine):
@@ -244,6 +251,27 @@ class DistributedDEM:
         out[self.own_idx] = owned
         out[self.ghost_idx] = self.ghosts.forward(owned)[0]
         return out
+
+    def cover_flight(self, accel, dt_p: float, safety: float, margin: float):
+        """:func:`turbagg.particles.contacts.cover_flight` on the ranks, the same decision and
+        skin as the serial one (the maxima of the look-ahead reduced over the ranks): rebuild,
+        widening the skin first where the flight needs it, when a pair missing from the lists
+        could come within ``margin`` of contact over ``dt_p``. ``accel``: the owned particles'
+        accelerations. Returns (rebuilt, widened)."""
+        s, own = self.local, self.own_idx
+        total, reach = lookahead(s.x[own], self.cs.nlist.x_ref[own], s.v[own], np.asarray(accel, dtype=np.float64),
+                                 self.box, dt_p, safety)
+        both = np.array([total, reach])
+        self.comm.Allreduce(MPI.IN_PLACE, both, op=MPI.MAX)
+        total, reach = float(both[0]), float(both[1])
+        if total < 0.5 * (self.gap + self.skin - margin):
+            return False, False
+        need = 2.0 * reach + margin - self.gap
+        widened = self.skin <= need
+        if widened:
+            self.skin = SKIN_GROWTH * need
+        self._redistribute()
+        return True, widened
 
     def substep_mask(self, accel, dt_p: float, delta_sep: float, safety: float):
         """:func:`turbagg.coupling.mts.substep_mask` on the ranks: the owned particles (bool,
