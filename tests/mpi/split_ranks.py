@@ -21,8 +21,10 @@ the list is rebuilt inside the sub-steps in the first half and between the steps
 Then a Newton's cradle across the first slab edge e (:func:`cradle`): four particles in a row
 along x, l just below e and k, j, i above it, i moving towards the others, which are at rest.
 The selection takes i and j; inside the first particle step (of 200 sub-steps of 5e-5) j
-pushes k and k pushes l, which join one after the other. j lies beyond the halo of l's slab, so l's rank learns that k joined only from k's
-owner: the chain of joins across a rank boundary.
+pushes k and k pushes l, which join one after the other. Without the look-ahead check j lies
+beyond the ghosts' halo of l's slab, so l's rank learns that k joined only from k's owner: the
+chain of joins across a rank boundary. With the check, i's flight over a step is longer than
+the skin, which the check widens, and the halo with it.
 """
 import json
 import sys
@@ -91,33 +93,36 @@ def step_both(serial, ranks, f, m, safety, reuse, dt_p=DT_P, n_c=N_C, cover=True
     return same_selection, every(same), res, before, sub
 
 
-def cradle():
-    """The cradle of the module docstring over 3 particle steps: whether the ranks give the
-    serial bits, the joins of the first step, whether j is absent from l's rank, and whether
-    the look-ahead widened the skin (i's flight over a step is longer than the skin)."""
+def cradle(cover: bool, speed: float = 2.0):
+    """The cradle of the module docstring over 4 particle steps, with the look-ahead check of
+    the list (``cover``) or without, i moving at ``speed`` (0: no particle is sub-stepped, and
+    the step is the free flight alone): whether the ranks give the serial bits, the particles
+    sub-stepped at the start of each step and those that joined in it, whether j was absent
+    from l's rank before each step, and whether the look-ahead widened the skin."""
     r, gap = 0.05, 0.005
     e = 2.0 / SIZE  # the first slab edge of R equal slabs of the box of side 2
     x0 = e - 0.03 + np.array([0.0, 2 * r + 0.0005, 4 * r + 0.0005 + gap, 6 * r + 0.0005 + 2 * gap])
     x = np.column_stack([x0, np.full(4, 0.5), np.full(4, 0.5)])
     v = np.zeros_like(x)
-    v[3, 0] = -2.0
+    v[3, 0] = -speed
 
     def make():
         return DEMSystem(ParticleState(x.copy(), v.copy(), np.zeros_like(x), r, 10.0, 2.0),
                          Material.from_physical(1e6, surface_energy=0.2))
 
     serial, ranks = make(), DistributedDEM(COMM, make())
-    l_here = np.any(ranks.gid[ranks.own_idx] == 0)
-    j_absent = every(not l_here or not np.any(ranks.gid == 2))
     zero = np.zeros((4, 3))
     out, widened = [], False
-    for k in range(3):
-        sel, same, res, _, _ = step_both(serial, ranks, zero, zero, 2.0, k > 0, dt_p=0.01, n_c=200)
+    joined, j_absent = [], []
+    for k in range(4):
+        l_here = np.any(ranks.gid[ranks.own_idx] == 0)
+        j_absent.append(every(not l_here or not np.any(ranks.gid == 2)))
+        sel, same, res, before, _ = step_both(serial, ranks, zero, zero, 2.0, k > 0, dt_p=0.01, n_c=200,
+                                              cover=cover)
         out.append(sel and same)
         widened = widened or res["covered"][1]
-        if k == 0:
-            joined = res["added"]
-    return {"same": all(out), "joined_first_step": joined, "j_absent_from_l_rank": j_absent,
+        joined.append([int(np.count_nonzero(before)), res["added"]])
+    return {"same": all(out), "substepped_and_joined": joined, "j_absent_from_l_rank": j_absent,
             "skin_widened": bool(widened)}
 
 
@@ -144,7 +149,8 @@ def main(out):
                       "rebuilds": res["rebuilds"], "covered": list(res["covered"]), "substepped": int(np.count_nonzero(before)),
                       "joined_across": int(np.count_nonzero(across & (owner[pi] != owner[pj]))),
                       "bonded_across": int(np.count_nonzero(owner_now[bonded[:, 0]] != owner_now[bonded[:, 1]]))})
-    result = {"ranks": SIZE, "steps": steps, "cradle": cradle()}
+    result = {"ranks": SIZE, "steps": steps, "cradle": cradle(False), "cradle_covered": cradle(True),
+              "cradle_at_rest": cradle(True, 0.0)}
     if RANK == 0:
         with open(out, "w") as fh:
             json.dump(result, fh, indent=1)

@@ -9,11 +9,12 @@ serial pairs from the same bits, and sums them in the serial order.
 
 Checked as not vacuous (2 ranks): the run has sub-stepped clusters bonded across the rank
 boundaries, free particles joining next to a member of another rank, rebuilds inside the
-sub-steps and between the steps, and in the cradle a widened skin. In the cradle a particle joins on its rank only through one that joined on another:
-with the ranks' own findings used in place of the owners' (no exchange), the cradle differs
-from the serial step; without the refresh of the ghosts before the selection the selection
+sub-steps and between the steps; the cradle's chain of joins, once without the look-ahead check
+and once with it (widening the skin), and once at rest (no particle sub-stepped). In the cradle (without the look-ahead) a particle joins on its rank only through one that
+joined on another: with the ranks' own findings used in place of the owners' (no exchange),
+the cradle differs from the serial step; without the refresh of the ghosts before the selection the selection
 differs from the eighth particle step on; with the ghosts' halo held at the first skin when the
-look-ahead widens it, the cradle differs.
+look-ahead widens it, the cradle with the look-ahead differs.
 """
 import pytest
 
@@ -32,6 +33,9 @@ def test_split_step_on_ranks_is_the_serial_step(ranks, tmp_path):
     assert max(s["bonded_across"] for s in steps) > 0
     assert sum(s["joined_across"] for s in steps) > 0
     assert sum(s["rebuilds"] for s in steps) > 0 and sum(s["covered"][0] for s in steps) > 0
-    cradle = result["cradle"]
-    assert cradle["joined_first_step"] == 2 and cradle["j_absent_from_l_rank"] and cradle["skin_widened"]
-    assert cradle["same"]
+    # the chain of joins across the boundary, without and with the look-ahead (a widened skin)
+    cradle, covered, at_rest = result["cradle"], result["cradle_covered"], result["cradle_at_rest"]
+    assert cradle["substepped_and_joined"][0] == [2, 2] and cradle["j_absent_from_l_rank"][0]
+    assert covered["substepped_and_joined"][0] == [2, 2] and covered["skin_widened"]
+    assert all(n == [0, 0] for n in at_rest["substepped_and_joined"])  # the free flight alone
+    assert cradle["same"] and covered["same"] and at_rest["same"]

@@ -75,6 +75,30 @@ MOVING_ROWS = ("x", "v", "omega")
 PAIR_ROWS = ("hist", "f_pair", "ti_pair", "tj_pair")
 
 
+class _Call:
+    """What one :meth:`DistributedDEM.advance_split` call holds on the local particles, rebuilt
+    after a rebuild moves them: the members (uint8), those of them owned (advanced here), the
+    loads, the pairs of a member and a free particle (the hand-over's watch), and whether any
+    rank has such a pair (else the watch is skipped)."""
+
+    def __init__(self, dem):
+        c = dem.carried
+        self.dem = dem
+        self.members = dem.local_rows(c["sub"])
+        self.ld = Loads(dem.local_rows(c["f_ext"]), dem.local_rows(c["m_ext"]), True)
+        self._derive()
+
+    def _derive(self):
+        self.advanced = self.members & self.dem.active
+        self.boundary = pairs_with_active(self.dem.cs.nlist, self.members, 1)
+        self.watched = bool(self.dem.comm.allreduce(self.boundary.size, op=MPI.MAX))
+
+    def grow(self, idx) -> None:
+        """The particles ``idx`` (local) joined."""
+        self.members[idx] = 1
+        self._derive()
+
+
 class DistributedDEM:
     """The particles of ``system`` (a :class:`~turbagg.particles.system.DEMSystem` of the whole
     set, the same on every rank of ``comm``) decomposed in equal slabs along x, with its law,
@@ -330,60 +354,58 @@ class DistributedDEM:
                 self.carried.pop(k, None)
         return out
 
-    def _call_rows(self):
-        """(members, loads) of the local particles, from the owned ones' carried rows."""
-        c = self.carried
-        return self.local_rows(c["sub"]), Loads(self.local_rows(c["f_ext"]), self.local_rows(c["m_ext"]), True)
-
     def _split(self, n_c: int, dt_p: float, reuse_forces: bool) -> int:
         """The sub-steps of :meth:`advance_split` (``integrator.advance`` with held particles
         in flight, then the free flight); returns the rebuilds."""
         dt = dt_p / n_c
-        members, ld = self._call_rows()
         rebuilds = 0
         if not self._sum(int(np.count_nonzero(self.carried["sub"]))):  # free flight alone
+            c = self.carried
+            ld = Loads(self.local_rows(c["f_ext"]), self.local_rows(c["m_ext"]), True)
             b, _, _ = self._records()
             integrator.free_flight_kernel(b, ld, self.active, dt_p, self.box)
             return rebuilds
-        if self._rebuild_due(mask=members & self.active):  # the opening list check of advance
+        call = _Call(self)
+        if self._rebuild_due(mask=call.advanced):  # the opening list check of advance
             self._redistribute()
             rebuilds += 1
-            members, ld = self._call_rows()
+            call = _Call(self)
         else:
             self._forward()
         if not (reuse_forces and self.cs.current):
-            self._pair_eval(0.0, members)  # forces at the current state, springs frozen
+            self._pair_eval(0.0, call.members)  # forces at the current state, springs frozen
         self.cs.current = False
         for s in range(n_c):
             b, pl, pa = self._records()
-            d2 = integrator.gather_kick_drift(pl, pa, b, ld, members & self.active, dt, self.box, s > 0, True)
+            d2 = integrator.gather_kick_drift(pl, pa, b, call.ld, call.advanced, dt, self.box, s > 0, True)
             if self._rebuild_due(self.comm.allreduce(d2, op=MPI.MAX)):
                 self._redistribute()
                 rebuilds += 1
-                members, ld = self._call_rows()
+                call = _Call(self)
             else:
                 self._forward()
-            self._join(members, ld, (s + 1) * dt, dt)
-            self._pair_eval(dt, members)
+            if call.watched:
+                self._join(call, (s + 1) * dt, dt)
+            self._pair_eval(dt, call.members)
         b, pl, pa = self._records()
-        integrator.gather_kick_drift(pl, pa, b, ld, members & self.active, dt, self.box, n_c > 0, False)
-        free = ((members == 0) & (self.active != 0)).astype(np.uint8)
-        integrator.free_flight_kernel(b, ld, free, dt_p, self.box)
+        integrator.gather_kick_drift(pl, pa, b, call.ld, call.advanced, dt, self.box, n_c > 0, False)
+        free = ((call.members == 0) & (self.active != 0)).astype(np.uint8)
+        integrator.free_flight_kernel(b, call.ld, free, dt_p, self.box)
         self.cs.current = True
         return rebuilds
 
-    def _join(self, members, ld, t: float, dt: float) -> None:
+    def _join(self, call, t: float, dt: float) -> None:
         """The hand-over at time ``t`` of the call (module docstring of
         :mod:`turbagg.particles.handover`): free particles within contact range of a member at
         their flight position join, in their flight state, and their own pairs are checked in
-        turn, until no rank finds another. ``members`` (local) and the carried ``sub`` and
-        ``joined`` rows are grown in place."""
+        turn, until no rank finds another. ``call`` and the carried ``sub`` and ``joined`` rows
+        are updated in place."""
         while True:
             b, pl, _ = self._records()
-            boundary = pairs_with_active(self.cs.nlist, members, 1)
+            members = call.members
             touched = np.zeros(members.size, dtype=np.uint8)
-            if boundary.size:
-                held_partner_hits(boundary, pl, members, b, ld, self.box, t, False, touched)
+            if call.boundary.size:
+                held_partner_hits(call.boundary, pl, members, b, call.ld, self.box, t, False, touched)
             touched &= members == 0
             if not self._sum(int(np.count_nonzero(touched))):
                 return
@@ -391,12 +413,12 @@ class DistributedDEM:
             # ghosts' states and membership as their owners have them) and tell every copy
             new = self.local_rows(touched[self.own_idx])
             idx = np.flatnonzero(new)
-            integrator.join_in_flight(idx, b, ld, t, dt, self.box)
-            members[idx] = 1
+            integrator.join_in_flight(idx, b, call.ld, t, dt, self.box)
             rows = self.own_row[idx]
             rows = rows[rows >= 0]
             self.carried["sub"][rows] = 1
             self.carried["joined"][rows] = 1
+            call.grow(idx)
 
     # -- observables ------------------------------------------------------------------------
     def _sum(self, value):
