@@ -221,13 +221,23 @@ def claims(series: str, tables) -> list[dict]:
                                   _field(tables, "run", f"case{hi}-{m}", q), _field(tables, "run", f"case{lo}-{m}", q), 1))
     elif series == "spectra":
         (a0, b0), (a1, b1) = STOKES_PAIRS[0], STOKES_PAIRS[-1]
-        for tag in ("adhesive", "no_adhesion"):
-            out.append(_claim(f"q_run_{tag}: largest − smallest St_K < 0 (attenuation grows with St_K)",
-                              _field(tables, "cases", f"{a1} / {b1}", f"q_run_{tag}"),
-                              _field(tables, "cases", f"{a0} / {b0}", f"q_run_{tag}"), -1))
-        out.append(_claim(f"cases {a1} / {b1}: q_run adhesive − without adhesion < 0 (adhesion attenuates more)",
-                          _field(tables, "cases", f"{a1} / {b1}", "q_run_adhesive"),
-                          _field(tables, "cases", f"{a1} / {b1}", "q_run_no_adhesion"), -1))
+        first, last = f"{a0} / {b0}", f"{a1} / {b1}"
+        for q, grows in (("q_run", -1), ("drag_share", 1)):
+            for tag in ("adhesive", "no_adhesion"):
+                out.append(_claim(f"{q}_{tag}: largest − smallest St_K {'<' if grows < 0 else '>'} 0 "
+                                  "(attenuation grows with St_K)",
+                                  _field(tables, "cases", last, f"{q}_{tag}"),
+                                  _field(tables, "cases", first, f"{q}_{tag}"), grows))
+        ones = [1.0] * len(tables)
+        out.append(_claim(f"cases {first}: q_run adhesive − 1 < 0 (attenuation at the smallest St_K; the paper: "
+                          "almost none)", _field(tables, "cases", first, "q_run_adhesive"), ones, -1))
+        out.append(_claim(f"cases {last}: q_run adhesive − without adhesion < 0 (adhesion attenuates more)",
+                          _field(tables, "cases", last, "q_run_adhesive"),
+                          _field(tables, "cases", last, "q_run_no_adhesion"), -1))
+        for a, b in STOKES_PAIRS[1:]:  # not a claim of the paper: the reduced study's finding
+            out.append(_claim(f"cases {a} / {b}: drag share adhesive − without adhesion < 0 (adhesion drains less "
+                              "through slip)", _field(tables, "cases", f"{a} / {b}", "drag_share_adhesive"),
+                              _field(tables, "cases", f"{a} / {b}", "drag_share_no_adhesion"), -1))
     return out
 
 

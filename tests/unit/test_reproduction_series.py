@@ -148,6 +148,14 @@ def test_spectra_over_realisations_mean_standard_error_and_verdicts(tmp_path, ca
     d = np.subtract(ratios["4"], ratios["8"])  # −0.10, −0.02, −0.09: 2.8 SE
     assert more["verdict"].z == pytest.approx(-d.mean() / (np.std(d, ddof=1) / np.sqrt(3)), rel=1e-9)
     assert more["verdict"].word == "reproduced"
+    least = next(j for j in judged if "q_run adhesive − 1" in j["claim"])
+    d = np.subtract(ratios["1"], 1.0)  # −0.05, −0.04, −0.03
+    assert least["verdict"].z == pytest.approx(-d.mean() / (np.std(d, ddof=1) / np.sqrt(3)), rel=1e-9)
+    # the drag share of these runs is 0.1 q / 0.015, so it falls with St_K here: contradicted
+    share = next(j for j in judged if j["claim"].startswith("drag_share_adhesive"))
+    d = np.subtract(ratios["4"], ratios["1"]) * 0.1 * 0.1 / 0.015
+    assert share["difference"].mean == pytest.approx(d.mean(), rel=1e-9)
+    assert share["verdict"].word == "contradicted"
     mod.main(["spectra", str(tmp_path), "--csv", str(tmp_path / "s.csv")])
     out = capsys.readouterr().out
     assert "3 realisation(s)" in out and "reproduced (+" in out
