@@ -1,6 +1,8 @@
 """The coupling's interpolation and spreading on x-slabs of the grid (turbagg.backends.mpi_coupling)
 on 1, 2 and 3 MPI ranks against one process's: tests/mpi/coupling_ranks.py, with slabs of
-unequal plane counts and particles on and one ulp either side of every slab edge.
+unequal plane counts and particles on and one ulp either side of every slab edge; every
+particle on every rank (coupling_kernels), and each held by one rank, some up to 1.7 grid
+spacings outside its slab (SlabCoupling, as a decomposition of the particles holds them).
 
 Measures:
 - interpolation: bit for bit (each particle's stencil is summed by the rank whose slab holds
@@ -12,7 +14,8 @@ Measures:
 Checked as not vacuous: with the ghost planes below a slab left at zero, both interpolation
 checks fail (trilinear too, whose stencil reaches below its slab only for a centre on the edge
 whose X / h rounds below it); with the ghost planes below a slab not folded back, the spreading
-grid differs by 18 % of its largest entry.
+grid differs by 18 % of its largest entry; for the particles held outside their slab, without
+the ghost planes that grow to reach them, the stencil check stops the run with its message.
 """
 import pytest
 
@@ -27,6 +30,9 @@ def test_slabs_interpolate_and_spread_as_one_process(ranks, tmp_path):
     assert result["ranks"] == ranks
     for rank, r in enumerate(result["per_rank"]):
         bits = [k for k, v in r.items() if k.endswith("_bits")]
-        assert len(bits) >= 2 and all(r[k] for k in bits), f"rank {rank}: {r}"
+        assert len(bits) >= 4 and all(r[k] for k in bits), f"rank {rank}: {r}"
         diffs = [k for k in r if k.endswith("_diff")]
-        assert len(diffs) >= 4 and all(r[k] <= TOL for k in diffs), f"rank {rank}: {r}"
+        assert len(diffs) >= 8 and all(r[k] <= TOL for k in diffs), f"rank {rank}: {r}"
+    if ranks > 1:  # some particles were held off their slab, beyond its first ghost plane
+        assert sum(r["held_outside"] for r in result["per_rank"]) > 0
+        assert max(max(r["held_planes_out"]) for r in result["per_rank"]) > 1.0

@@ -32,6 +32,11 @@ slab, one plane on each side included for the round-off of X / h at a slab's edg
 Each particle is spread by one rank, so the total reaction, and the two-way momentum identity,
 hold as in a serial run. What the ranks share per call: ``lo + hi`` planes of each field, and
 the interpolated values, phi, or the fluid forces of all particles.
+
+The interpolation and spreading of the particles a rank holds are :class:`SlabCoupling`'s, on
+which :func:`coupling_kernels` builds the above. It also serves particles decomposed in space,
+which may lie outside their rank's slab between two rebuilds of the decomposition: the ghost
+planes then grow by the planes to the farthest of them (a reduction over the ranks per call).
 """
 from __future__ import annotations
 
@@ -45,7 +50,7 @@ from turbagg.coupling import interpolation, kernels, spreading
 from turbagg.coupling.stencil import locate
 from turbagg.fluid.grid import BOX_LENGTH
 
-__all__ = ["coupling_kernels", "reach"]
+__all__ = ["SlabCoupling", "coupling_kernels", "reach"]
 
 
 def reach(st) -> tuple[int, int]:
@@ -58,65 +63,130 @@ def reach(st) -> tuple[int, int]:
     return lo, hi
 
 
-def coupling_kernels(comm):
-    """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
-    (module docstring): the CPU's functions except interpolate, flow_at_particles, store_pair,
-    spread_add, local_volume_fraction and fluid_forces."""
-    from turbagg.backends import cpu
+class SlabCoupling:
+    """Interpolation and spreading of particles that this rank holds, on its x-slab of the grid
+    and ghost planes on both sides: the particles may lie up to any distance outside the slab
+    (a decomposition of the particles in space moves them to the owner of their centre only at
+    its rebuilds), and the ghost planes grow to cover the farthest of them (one reduction over
+    the ranks per call). Every rank calls each method together with the others."""
 
-    base = cpu.coupling()
-    slabs = _Slabs(comm)
-    blocks = _Blocks()
+    def __init__(self, comm):
+        self.slabs = _Slabs(comm)
+        self.blocks = _Blocks()
 
-    def store_pair(phys_a, phys_b, fields_nm, comp):
-        base.store_pair(phys_a, phys_b, fields_nm, comp)
-        blocks.written(fields_nm)
+    def written(self, fields_nm) -> None:
+        """``fields_nm`` was written: a ghosted block of it is stale."""
+        self.blocks.written(fields_nm)
 
-    def ghosted(fields, lo: int, hi: int):
+    def ghosted(self, fields, lo: int, hi: int):
         """This rank's planes of ``fields`` (c, nx, N, N) node-major, with the previous rank's
         last ``lo`` planes before them and the next rank's first ``hi`` after them:
         (lo + nx + hi, N, N, c)."""
         nx = fields.shape[1]
         nm = np.moveaxis(fields, 0, -1)
-        block = blocks.get(nm, (lo, hi))
+        block = self.blocks.get(nm, (lo, hi))
         if block is None:
             block = np.empty((lo + nx + hi,) + nm.shape[1:], dtype=fields.dtype)
             block[lo:lo + nx] = nm
-            slabs.fill_ghosts(block, lo, nx, hi)
-            blocks.put(nm, (lo, hi), block)
+            self.slabs.fill_ghosts(block, lo, nx, hi)
+            self.blocks.put(nm, (lo, hi), block)
         return block
 
-    def located(x, n, nx, st, what):
-        """(this rank's particles, their stencil bases in its ghosted block's coordinates, their
-        weights, lo, hi) for the stencil ``st`` on this rank's ``nx`` planes."""
+    def located(self, x, n: int, nx: int, st, what: str, inside: bool = False):
+        """(the stencil bases of the points ``x`` (M, 3), wrapped, in this rank's ghosted block's
+        coordinates, their weights, lo, hi) for the stencil ``st`` on this rank's ``nx`` planes
+        of an N = ``n`` grid. The ghost planes are :func:`reach`'s, and more where a point lies
+        outside the slab (``inside``: the caller vouches that none does: no reduction)."""
+        slabs = self.slabs
         lo, hi = reach(st)
-        x0 = slabs.start(nx, max(lo, hi), what)
-        mine = np.flatnonzero(slabs.domain(nx, n).owner(x) == slabs.rank)
-        pts, w = locate(np.asarray(x)[mine], n, st)
+        x0 = slabs.start(nx, 0)
+        x = np.asarray(x)
+        if not inside:
+            from mpi4py import MPI
+
+            below, above = slabs.domain(nx, n).outside(x)
+            h = BOX_LENGTH / n
+            extra = np.array([math.ceil(below / h), math.ceil(above / h)], dtype=np.int64)
+            slabs.comm.Allreduce(MPI.IN_PLACE, extra, op=MPI.MAX)
+            lo, hi = lo + int(extra[0]), hi + int(extra[1])
+        slabs.start(nx, max(lo, hi), what)
+        pts, w = locate(x, n, st)
         pts[:, 0] = np.mod(pts[:, 0] - x0 + lo, n)
         if np.any(pts[:, 0] + st.width > lo + nx + hi):
             from turbagg.backends import BackendError
 
             raise BackendError(f"{what}: a particle's stencil reaches beyond the ghost planes of "
                                f"rank {slabs.rank} (positions not wrapped into the box?)")
-        return mine, pts, w, lo, hi
+        return pts, w, lo, hi
 
-    def interpolate(fields, x, scheme, out=None):
-        """:func:`turbagg.coupling.interpolation.interpolate` of fields held in x-slabs:
-        fields (c, nx, N, N) this rank's planes; x (M, 3) every particle, wrapped."""
+    def interpolate(self, fields, x, scheme: str, inside: bool = False):
+        """Values (M, c) at this rank's points ``x`` (M, 3) of the fields (c, nx, N, N) held in
+        x-slabs: each a serial gather's sum, the same terms in the same order."""
         st = interpolation.get_scheme(scheme)
         nc, nx, n = fields.shape[0], fields.shape[1], fields.shape[2]
-        mine, local, w, lo, hi = located(x, n, nx, st, f"the {scheme} interpolation")
-        out = interpolation.check_out(out, np.asarray(x).shape[0], nc)
-        block = ghosted(fields, lo, hi)
-        part = np.zeros((out.shape[0], nc))
-        values = np.empty((len(mine), nc))
+        local, w, lo, hi = self.located(x, n, nx, st, f"the {scheme} interpolation", inside)
+        block = self.ghosted(fields, lo, hi)
+        values = np.empty((local.shape[0], nc))
         order, _ = kernels.column_order(local, n, n, 1)
         if nc == 6:
             kernels.gather6_node_major(block, local, w, order, values)
         else:
             kernels.gather(np.moveaxis(block, -1, 0), local, w, order, values)
-        part[mine] = values
+        return values
+
+    def spread_add(self, grid, x, force, kernel: str = "roma", scale: float = 1.0, parallel: bool = True,
+                   inside: bool = False):
+        """:func:`turbagg.coupling.spreading.spread_add` of this rank's points ``x`` and forces
+        into the grid's x-slabs (this rank's planes (3, nx, N, N)): each rank spreads into its
+        slab and the ghost planes, which it sends to its neighbours, who add them to their edge
+        planes."""
+        st = spreading.get_kernel(kernel)
+        nx, n = grid.shape[1], grid.shape[2]
+        local, w, lo, hi = self.located(x, n, nx, st, f"the {kernel} spreading kernel", inside)
+        block = np.zeros((3, lo + nx + hi, n, n))
+        f = np.ascontiguousarray(force, dtype=np.float64)
+        s = float(scale) / (BOX_LENGTH / n) ** 3
+        try:
+            n_slabs, width = spreading._slabs(lo + nx + hi, st.width)
+        except ValueError:  # a block too thin for two slabs: one after another
+            parallel = False
+        if parallel:
+            order, start = kernels.column_order(local, n, n_slabs, width)
+            kernels.scatter_slabs(block, local, w, f, s, order, start)
+        else:
+            kernels.scatter_serial(block, local, w, f, s)
+        self.slabs.fold_ghosts(block, lo, nx, hi)
+        grid += block[:, lo:lo + nx]
+        return grid
+
+
+def coupling_kernels(comm):
+    """:class:`turbagg.backends.CouplingKernels` for fields in x-slabs on the ranks of ``comm``
+    with every particle on every rank (module docstring): the CPU's functions except
+    interpolate, flow_at_particles, store_pair, spread_add, local_volume_fraction and
+    fluid_forces, which each rank computes for the particles of its slab (by centre) with a
+    :class:`SlabCoupling`."""
+    from turbagg.backends import cpu
+
+    base = cpu.coupling()
+    sc = SlabCoupling(comm)
+    slabs = sc.slabs
+
+    def store_pair(phys_a, phys_b, fields_nm, comp):
+        base.store_pair(phys_a, phys_b, fields_nm, comp)
+        sc.written(fields_nm)
+
+    def mine(x, nx, n):
+        return np.flatnonzero(slabs.domain(nx, n).owner(x) == slabs.rank)
+
+    def interpolate(fields, x, scheme, out=None):
+        """:func:`turbagg.coupling.interpolation.interpolate` of fields held in x-slabs:
+        fields (c, nx, N, N) this rank's planes; x (M, 3) every particle, wrapped."""
+        x = np.asarray(x)
+        out = interpolation.check_out(out, x.shape[0], fields.shape[0])
+        idx = mine(x, fields.shape[1], fields.shape[2])
+        part = np.zeros((x.shape[0], fields.shape[0]))
+        part[idx] = sc.interpolate(fields, x[idx], scheme, inside=True)
         slabs.add(part, out)
         return out
 
@@ -133,24 +203,10 @@ def coupling_kernels(comm):
 
     def spread_add(grid, x, force, kernel="roma", scale=1.0, parallel=True):
         """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""
-        st = spreading.get_kernel(kernel)
-        nx, n = grid.shape[1], grid.shape[2]
-        mine, local, w, lo, hi = located(x, n, nx, st, f"the {kernel} spreading kernel")
-        block = np.zeros((3, lo + nx + hi, n, n))
-        f = np.ascontiguousarray(np.asarray(force, dtype=np.float64)[mine])
-        s = float(scale) / (BOX_LENGTH / n) ** 3
-        try:
-            n_slabs, width = spreading._slabs(lo + nx + hi, st.width)
-        except ValueError:  # a block too thin for two slabs: one after another
-            parallel = False
-        if parallel:
-            order, start = kernels.column_order(local, n, n_slabs, width)
-            kernels.scatter_slabs(block, local, w, f, s, order, start)
-        else:
-            kernels.scatter_serial(block, local, w, f, s)
-        slabs.fold_ghosts(block, lo, nx, hi)
-        grid += block[:, lo:lo + nx]
-        return grid
+        x = np.asarray(x)
+        idx = mine(x, grid.shape[1], grid.shape[2])
+        return sc.spread_add(grid, x[idx], np.asarray(force, dtype=np.float64)[idx], kernel, scale, parallel,
+                             inside=True)
 
     def local_volume_fraction(x, radius, r_phi_factor):
         """:func:`turbagg.coupling.volume_fraction.local_volume_fraction`, each rank computing

@@ -131,6 +131,17 @@ class SlabDomain:
         d = np.minimum(np.mod(a - x0, self.box), np.mod(x0 - b, self.box))
         return np.where(inside, 0.0, d)
 
+    def outside(self, x: np.ndarray) -> tuple[float, float]:
+        """How far the farthest of the centres ``x`` (N, 3), wrapped, lies outside this rank's
+        slab below it and above it along x (periodic; 0 where none does): a point outside is
+        below the slab when it is nearer to its lower edge than to its upper one."""
+        a, b = self.edges[self.rank], self.edges[self.rank + 1]
+        x0 = np.asarray(x)[:, 0]
+        out = (x0 < a) | (x0 >= b)
+        d_below, d_above = np.mod(a - x0[out], self.box), np.mod(x0[out] - b, self.box)
+        below = d_below <= d_above
+        return float(d_below[below].max(initial=0.0)), float(d_above[~below].max(initial=0.0))
+
     def ghosts(self, gid: np.ndarray, x: np.ndarray, halo: float) -> "Ghosts":
         """The ghost exchange of this rank's owned particles (``gid`` sorted, ``x`` (N, 3) their
         centres, every one in this rank's slab): each goes to every other rank whose slab is
