@@ -264,7 +264,7 @@ def _max():
 
 
 def _ranks_table(res):
-    rows = [f"| system | N | ranks | step (ms) | serial, 1 thread (ms) | speed-up | particles per rank | ghosts per rank |",
+    rows = ["| system | N | ranks | step (ms) | serial, 1 thread (ms) | speed-up | particles per rank | ghosts per rank |",
             "|---|---|---|---|---|---|---|---|"]
     for kind, r in res["systems"].items():
         rows.append(f"| {kind} | {r['n']} | {res['ranks']} | {r['step_s'] * 1e3:.2f} | {r['serial_step_s'] * 1e3:.2f} | "
