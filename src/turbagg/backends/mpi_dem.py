@@ -55,7 +55,7 @@ from turbagg.coupling.mts import substep_mask
 from turbagg.particles import integrator
 from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import SKIN_GROWTH, ContactSet, adopt_list, check_scales
+from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, covering_skin
 from turbagg.particles.history import carry_rows, match_keys, merge_history
 from turbagg.particles.neighbors import build_neighbor_list, lookahead, needs_rebuild
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
@@ -287,13 +287,11 @@ class DistributedDEM:
                                  self.box, dt_p, safety)
         both = np.array([total, reach])
         self.comm.Allreduce(MPI.IN_PLACE, both, op=MPI.MAX)
-        total, reach = float(both[0]), float(both[1])
-        if total < 0.5 * (self.gap + self.skin - margin):
+        due, skin = covering_skin(float(both[0]), float(both[1]), self.gap, self.skin, margin)
+        if not due:
             return False, False
-        need = 2.0 * reach + margin - self.gap
-        widened = self.skin <= need
-        if widened:
-            self.skin = SKIN_GROWTH * need
+        widened = skin != self.skin
+        self.skin = skin
         self._redistribute()
         return True, widened
 

@@ -139,14 +139,22 @@ def cover_flight(cs, state, v, accel, dt, safety, margin):
     :data:`SKIN_GROWTH` (2 max s_i + margin - gap) when it is below 2 max s_i + margin - gap.
     Neither changes a result. Returns (rebuilt, widened)."""
     total, reach = lookahead(state.x, cs.nlist.x_ref, v, accel, state.box, dt, safety)
-    if total < 0.5 * (cs.gap + cs.skin - margin):
+    due, skin = covering_skin(total, reach, cs.gap, cs.skin, margin)
+    if not due:
         return False, False
-    need = 2.0 * reach + margin - cs.gap
-    widened = cs.skin <= need
-    if widened:
-        cs.skin = SKIN_GROWTH * need
+    widened = skin != cs.skin
+    cs.skin = skin
     rebuild(cs, state)
     return True, widened
+
+
+def covering_skin(total: float, reach: float, gap: float, skin: float, margin: float) -> tuple[bool, float]:
+    """The rule of :func:`cover_flight` on the look-ahead's maxima ``total`` = max_i (d_i + s_i)
+    and ``reach`` = max_i s_i: (whether the list must be rebuilt, the skin to build it with)."""
+    if total < 0.5 * (gap + skin - margin):
+        return False, skin
+    need = 2.0 * reach + margin - gap
+    return True, (SKIN_GROWTH * need if skin <= need else skin)
 
 
 def listed_pairs(cs):
