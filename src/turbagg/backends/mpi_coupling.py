@@ -99,7 +99,6 @@ class SlabCoupling:
         outside the slab (``inside``: the caller vouches that none does: no reduction)."""
         slabs = self.slabs
         lo, hi = reach(st)
-        x0 = slabs.start(nx, 0)
         x = np.asarray(x)
         if not inside:
             from mpi4py import MPI
@@ -109,7 +108,7 @@ class SlabCoupling:
             extra = np.array([math.ceil(below / h), math.ceil(above / h)], dtype=np.int64)
             slabs.comm.Allreduce(MPI.IN_PLACE, extra, op=MPI.MAX)
             lo, hi = lo + int(extra[0]), hi + int(extra[1])
-        slabs.start(nx, max(lo, hi), what)
+        x0 = slabs.start(nx, max(lo, hi), what)
         pts, w = locate(x, n, st)
         pts[:, 0] = np.mod(pts[:, 0] - x0 + lo, n)
         if np.any(pts[:, 0] + st.width > lo + nx + hi):

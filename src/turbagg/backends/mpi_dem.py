@@ -85,7 +85,8 @@ class _Call:
         c = dem.carried
         self.dem = dem
         self.members = dem.local_rows(c["sub"])
-        self.ld = Loads(dem.local_rows(c["f_ext"]), dem.local_rows(c["m_ext"]), True)
+        loads = dem.local_rows(np.concatenate([c["f_ext"], c["m_ext"]], axis=1))  # one exchange for both
+        self.ld = Loads(np.ascontiguousarray(loads[:, :3]), np.ascontiguousarray(loads[:, 3:]), True)
         self._derive()
 
     def _derive(self):
@@ -304,14 +305,19 @@ class DistributedDEM:
         s, cs = self.local, self.cs
         self._forward()  # the ghosts as their owners left them after the last step
         a = self.local_rows(np.asarray(accel, dtype=np.float64))
-        mask = np.empty(s.n, dtype=np.uint8)
-        mine = self._owned_pairs()
         pi, pj, bonded = cs.nlist.pi, cs.nlist.pj, cs.hist[:, H_BONDED]
-        substep_mask(pi, pj, bonded, s.x, s.v, a, s.radius, s.box, dt_p, delta_sep, safety, mask)
-        # the late contacts of the pairs this rank speaks for
-        _, late = substep_mask(pi[mine], pj[mine], bonded[mine], s.x, s.v, a, s.radius, s.box, dt_p, delta_sep,
-                               safety, np.empty(s.n, dtype=np.uint8))
-        return mask[self.own_idx] != 0, int(self._sum(late))
+        first, second = self._owned_pairs(), self.active[pj] != 0
+        # the pairs this rank speaks for (their late contacts are counted once over the ranks),
+        # then the other pairs of an owned particle; pairs of two ghosts are left out
+        def select(take):
+            mask = np.empty(s.n, dtype=np.uint8)
+            _, late = substep_mask(pi[take], pj[take], bonded[take], s.x, s.v, a, s.radius, s.box, dt_p, delta_sep,
+                                   safety, mask)
+            return mask[self.own_idx] != 0, late
+
+        spoken, late = select(first)
+        rest, _ = select(second & ~first)
+        return spoken | rest, int(self._sum(late))
 
     def advance_split(self, sub, n_c: int, dt_p: float, f_ext=None, m_ext=None, reuse_forces=False) -> dict:
         """:func:`turbagg.particles.handover.advance_split` (the exact hand-over, ``"join"``)
@@ -358,10 +364,11 @@ class DistributedDEM:
         dt = dt_p / n_c
         rebuilds = 0
         if not self._sum(int(np.count_nonzero(self.carried["sub"]))):  # free flight alone
-            c = self.carried
-            ld = Loads(self.local_rows(c["f_ext"]), self.local_rows(c["m_ext"]), True)
+            c, own = self.carried, self.own_idx  # the owned particles' loads; the ghosts' are not read
+            f, m = np.zeros((self.gid.size, 3)), np.zeros((self.gid.size, 3))
+            f[own], m[own] = c["f_ext"], c["m_ext"]
             b, _, _ = self._records()
-            integrator.free_flight_kernel(b, ld, self.active, dt_p, self.box)
+            integrator.free_flight_kernel(b, Loads(f, m, True), self.active, dt_p, self.box)
             return rebuilds
         call = _Call(self)
         if self._rebuild_due(mask=call.advanced):  # the opening list check of advance
