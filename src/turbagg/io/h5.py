@@ -27,6 +27,15 @@ import numpy as np
 __all__ = ["RunWriter", "read_timeseries"]
 
 
+def writable(path, mode: str, **kwargs) -> h5py.File:
+    """An output file opened for writing without HDF5's file lock: another program that holds
+    it open to read (h5py, ParaView) while a run writes must not stop the run (with the lock,
+    the write fails with "Resource temporarily unavailable"). The run opens its files per
+    write, so such a reader sees every sample written before it opened the file, and may see
+    the one being written in part."""
+    return h5py.File(path, mode, locking=False, **kwargs)
+
+
 class RunWriter:
     """Append-only writer of ``run.h5``.
 
@@ -41,13 +50,13 @@ class RunWriter:
         self.path = Path(path)
         if append and not self.path.is_file():
             raise FileNotFoundError(f"cannot resume: {self.path} does not exist")
-        with h5py.File(self.path, "a" if append else "w", track_order=True) as f:
+        with writable(self.path, "a" if append else "w", track_order=True) as f:
             for k, v in attrs.items():
                 f.attrs[k] = v
             _group(f, "timeseries")
 
     def _open(self) -> h5py.File:
-        return h5py.File(self.path, "a")
+        return writable(self.path, "a")
 
     # -- timeseries -------------------------------------------------------------------------
     def append_timeseries(self, row: Mapping[str, float | np.ndarray]) -> None:
@@ -194,7 +203,7 @@ class FieldWriter:
 
     def __init__(self, path: str | Path, attrs: Mapping[str, str], append: bool = False):
         self.path = Path(path)
-        with h5py.File(self.path, "a" if append and self.path.is_file() else "w", track_order=True) as f:
+        with writable(self.path, "a" if append and self.path.is_file() else "w", track_order=True) as f:
             for k, v in attrs.items():
                 f.attrs[k] = v
             _relayout(_group(f, "fields"))
@@ -202,7 +211,7 @@ class FieldWriter:
 
     def write(self, t: float, u: np.ndarray) -> str:
         """Store the physical velocity ``u`` (3, N, N, N) at time ``t``."""
-        with h5py.File(self.path, "a") as f:
+        with writable(self.path, "a") as f:
             g = _group(f, "fields")
             name = f"{len(g):06d}"
             try:
@@ -218,5 +227,5 @@ class FieldWriter:
 
     def truncate_after(self, t: float, tol: float = 1e-9) -> None:
         """Drop every field later than ``t`` (+tol), and a partial one."""
-        with h5py.File(self.path, "a") as f:
+        with writable(self.path, "a") as f:
             _drop_groups_after(_group(f, "fields"), t + tol)

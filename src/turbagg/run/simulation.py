@@ -416,8 +416,8 @@ class Simulation:
         good = self._last_good
         if good is None or not good.path.exists():
             return "no checkpoint to continue from: start the run again once there is space"
-        return (f"kept: {good.path} (t = {good.t:.6g}) and every output written before; make space and continue "
-                f"with 'turbagg run --resume {self.out}'")
+        return (f"kept: {good.path} (t = {good.t:.6g}) and every output written before; once the cause is removed "
+                f"(space made, say), continue with 'turbagg run --resume {self.out}'")
 
     def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule,
                 every_snap: StepSchedule, force=False) -> None:
