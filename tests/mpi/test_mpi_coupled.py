@@ -5,8 +5,9 @@ The particles: 48 pairs of spheres, every other pair touching (overlap 0.1 % of 
 the others 2 % of the radius apart, a third of them across each of the two planes where the
 ranks' slabs meet (x = 0 and x = pi at 16^3 on 2 ranks), in a forced 16^3 flow whose shear
 brings pairs into contact.
-On the ranks the fields are slabs and the particles are on every rank, each interpolated and
-spread by the rank whose slab holds its stencil's base (backends/mpi_coupling.py).
+On the ranks the fields are slabs and the particles are decomposed in the same slabs: each rank
+steps, interpolates and spreads the particles whose centres its slab holds, against ghost
+copies of its neighbours' (backends/mpi_stepper.py).
 
 Measures (50 fluid steps):
 - the two-way momentum identity on the ranks: fluid plus particle momentum constant to 1e-12
@@ -15,9 +16,14 @@ Measures (50 fluid steps):
   sample and the agglomerates (the ranks' round-off, 1e-16 relative, does not move a contact
   decision over 50 steps here);
 - fluid and particle states equal to 1e-10 of their largest entry (round-off grown over 50
-  steps of a chaotic particle system; 2e-16 for u_hat and x, 2e-14 for v and omega seen);
-- a checkpoint of the ranks resumes in one process and ends where the ranks' run ends.
+  steps of a chaotic particle system; 1e-16 for u_hat, 4e-16 for x, 2e-14 to 3e-14 for v and
+  omega seen);
+- a checkpoint of the ranks resumes in one process and ends where the ranks' run ends, and one
+  of one process resumes on the ranks and ends where the process ends (to 1e-10 as above); one
+  of the ranks resumed on as many ranks ends with the same bits as the run that went straight
+  through.
 """
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -119,12 +125,22 @@ def test_two_ranks_couple_as_one_process(tmp_path):
         assert np.abs(final(tmp_path / "two")[key] - value).max() <= 1e-10 * scale, key
 
     # the ranks' checkpoint at t = 0.25 resumes in one process and ends where the ranks ended
-    moved = tmp_path / "moved"
+    moved, cut = tmp_path / "moved", tmp_path / "cut"
     run(2, moved, case, "--set", "time.t_end=0.25")
+    shutil.copytree(moved, cut)
     run(1, moved, "--resume", moved, "--set", "time.t_end=0.5")
+    # resumed on as many ranks, the same steps bit for bit (the particles migrate to the owners
+    # of their centres before each checkpoint, as a resumed run has them)
+    run(2, cut, "--resume", cut, "--set", "time.t_end=0.5")
     for key, value in final(tmp_path / "two").items():
-        scale = np.abs(value).max()
-        assert np.abs(final(moved)[key] - value).max() <= 1e-10 * scale, key
+        np.testing.assert_array_equal(final(cut)[key], value, err_msg=f"cut: {key}")
+    spread = tmp_path / "spread"
+    run(1, spread, case, "--set", "time.t_end=0.25")
+    run(2, spread, "--resume", spread, "--set", "time.t_end=0.5")
+    for resumed, straight in ((moved, "two"), (spread, "one")):
+        for key, value in final(tmp_path / straight).items():
+            scale = np.abs(value).max()
+            assert np.abs(final(resumed)[key] - value).max() <= 1e-10 * scale, (resumed.name, key)
 
 
 def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
@@ -138,18 +154,3 @@ def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into a neighbouring MPI rank's slab, "
                              "but a rank holds 2") == 1, done.stderr
-
-
-def test_ranks_whose_particles_differ_stop_the_run(tmp_path):
-    """Every rank holds all particles; if their states ever differed (ranks on machines that
-    round differently), the state check says so on every rank with the same message, which
-    stops the run before a checkpoint (RunError); states that agree pass."""
-    import json
-
-    out = tmp_path / "check.json"
-    cmd = [mpiexec_or_skip(), "-n", "2", sys.executable, str(Path(__file__).parent / "particles_diverged.py"), str(out)]
-    done = subprocess.run(cmd, env=run_env(), capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    r = json.loads(out.read_text())
-    assert r["same"] is None
-    assert r["moved"][0] == r["moved"][1] and "the particles differ between the MPI ranks" in r["moved"][0]

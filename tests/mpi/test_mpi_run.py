@@ -197,16 +197,18 @@ def test_ctrl_c_stops_every_rank_at_one_step_and_the_run_resumes(tmp_path):
 
 
 def test_benchmarks_on_ranks_time_the_distributed_entry_once(tmp_path):
-    """``mpiexec -n 2 turbagg bench coupled`` times the mpi entry (the clusters' collision
-    sub-steps shared out) and reports once; the DEM benchmark on ranks times the particles
-    decomposed in space beside the serial system (here for 2 steps of the dilute system)."""
+    """``mpiexec -n 2 turbagg bench coupled`` times the mpi entry (the particles decomposed in
+    the fluid's slabs: each rank holds a part of them) and reports once; the DEM benchmark on
+    ranks times the particles decomposed in space beside the serial system (here for 2 steps
+    of the dilute system)."""
     js = tmp_path / "bench.json"
     done = turbagg(2, "bench", "coupled", "--case", "demo", "--set", "fluid.n=16", "--set", "particles.n_per_side=6",
                    "--repeats", "1", "--json", js)
     assert done.stdout.count("coupled demo:") == 1, done.stdout
     res = json.loads(js.read_text())
     assert res["run_backend"] == "mpi" and "2 MPI ranks" in res["device"]
-    assert all("redone_particle_steps" in r for r in res["states"]["two_way"].values())
+    for r in res["states"]["two_way"].values():
+        assert sum(r["owned_per_rank"]) == res["n_particles"] == 216 and max(r["owned_per_rank"]) < 216
     dem_js = tmp_path / "dem.json"
     script = ("import json, sys; from mpi4py import MPI; from turbagg.bench.dem import bench_dem_ranks; "
               "r = bench_dem_ranks(MPI.COMM_WORLD, steps={'dilute': 2}, repeats=1, systems=('dilute',)); "

@@ -116,3 +116,34 @@ def test_cell_images_are_the_pair_minimum_images_bit_for_bit(nc_radius):
     assert (phi[False] > 0).sum() > m // 10
     np.testing.assert_array_equal(phi[True], phi[False])
     np.testing.assert_allclose(phi[True], _brute(xw, r, vf.R_PHI_FACTOR), rtol=1e-13, atol=0)
+
+
+def test_a_slab_with_its_neighbours_on_the_whole_sets_cells_has_the_whole_bits():
+    """phi of the particles of a slab, computed over them and every particle within R_phi of
+    the slab (in index order, as an MPI rank holds its owned particles and ghosts) on the whole
+    set's cells per side, is the whole set's phi bit for bit. Polydisperse radii make the sum
+    order matter: on the cells of the subset alone (fewer particles, fewer cells here) the
+    values differ in the last bits."""
+    rng = np.random.default_rng(5)
+    box, factor = 2 * np.pi, 4.0
+    x = rng.uniform(0.0, box, (25000, 3))  # about 3 neighbours per ball
+    radius = rng.uniform(0.03, 0.05, 25000)
+    whole = vf.local_volume_fraction(x, radius, factor, box)
+    r_phi = factor * radius.max()
+    slab = (x[:, 0] >= 1.0) & (x[:, 0] < 1.1)
+    held = np.flatnonzero((x[:, 0] >= 1.0 - r_phi) & (x[:, 0] < 1.1 + r_phi))  # index order
+    cells = vf.cells_per_side(r_phi, x.shape[0], box)
+    assert vf.cells_per_side(r_phi, held.size, box) != cells
+    mine = slab[held]
+    part = vf.local_volume_fraction(x[held], radius[held], factor, box, cells=cells)
+    np.testing.assert_array_equal(part[mine].view(np.int64), whole[held[mine]].view(np.int64))
+    own_cells = vf.local_volume_fraction(x[held], radius[held], factor, box)
+    assert not np.array_equal(own_cells[mine], whole[held[mine]])
+    np.testing.assert_allclose(own_cells[mine], whole[held[mine]], rtol=1e-14)
+
+
+@pytest.mark.parametrize("cells", [0, 2, 100])
+def test_cells_too_small_or_too_few_are_refused(cells):
+    x = np.random.default_rng(1).uniform(0.0, 2 * np.pi, (50, 3))
+    with pytest.raises(ValueError, match="cells"):
+        vf.local_volume_fraction(x, 0.05, 4.0, cells=cells)

@@ -13,10 +13,12 @@ one run never start silently.
 What runs here: fluid, coupled and particle runs (``PARTS``). The kernels are the CPU's
 (:mod:`turbagg.fluid.kernels`) on each rank's block; the sums and maxima over the grid (the
 forcing's E_low, the diagnostics, the spectrum, the CFL number, the finiteness check) are the
-local ones reduced over the ranks (:class:`turbagg.fluid.layout.Layout`). In a coupled run the
-particles are on every rank, and the coupling interpolates and spreads across the slabs
-(:mod:`turbagg.backends.mpi_coupling`); a run of particles alone decomposes them in space
-(:mod:`turbagg.backends.mpi_dem`). Checkpoints
+local ones reduced over the ranks (:class:`turbagg.fluid.layout.Layout`). The particles are
+decomposed in space (:mod:`turbagg.backends.mpi_dem`): in a coupled run in the fluid's slabs,
+each rank stepping, interpolating and spreading its own (:mod:`turbagg.backends.mpi_stepper`,
+:mod:`turbagg.backends.mpi_coupling`). The entry's particle kernels share the collision
+sub-steps out by cluster with every particle on every rank (:mod:`turbagg.backends.mpi_particles`;
+a whole-set system on the ranks, as benchmarks use it). Checkpoints
 and outputs hold the whole grid (gathered on rank 0, which writes them), so the serial tools
 read them and a checkpoint written on R ranks resumes on any number of ranks, 1 included.
 """

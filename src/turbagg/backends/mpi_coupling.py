@@ -133,6 +133,20 @@ class SlabCoupling:
             kernels.gather(np.moveaxis(block, -1, 0), local, w, order, values)
         return values
 
+    def gradient_row(self, u_hat, backward, i):
+        """Row i of [u; grad u] on this rank's planes from its block of the spectrum (its k_y
+        share; :func:`turbagg.coupling.interpolation.velocity_gradient_row`)."""
+        y0 = self.slabs.start(u_hat.shape[2])
+        return interpolation.velocity_gradient_row(u_hat, backward, i,
+                                                   k_slices=(slice(None), slice(y0, y0 + u_hat.shape[2]), slice(None)))
+
+    def flow_at_particles(self, u_hat, x, scheme: str, backward):
+        """:func:`turbagg.coupling.interpolation.flow_at_particles` at this rank's points ``x``
+        from its block of the spectrum ``u_hat``."""
+        return interpolation.flow_at_particles(
+            u_hat, x, scheme, backward, interpolate=lambda f, p, sch, out=None: self.interpolate(f, p, sch),
+            gradient_row=self.gradient_row)
+
     def spread_add(self, grid, x, force, kernel: str = "roma", scale: float = 1.0, parallel: bool = True,
                    inside: bool = False):
         """:func:`turbagg.coupling.spreading.spread_add` of this rank's points ``x`` and forces
@@ -189,16 +203,9 @@ def coupling_kernels(comm):
         slabs.add(part, out)
         return out
 
-    def gradient_row(u_hat, backward, i):
-        """Row i of [u; grad u] on this rank's planes from its block of the spectrum (its k_y
-        share)."""
-        y0 = slabs.start(u_hat.shape[2])
-        return interpolation.velocity_gradient_row(u_hat, backward, i,
-                                                   k_slices=(slice(None), slice(y0, y0 + u_hat.shape[2]), slice(None)))
-
     def flow_at_particles(u_hat, x, scheme, backward):
         return interpolation.flow_at_particles(u_hat, x, scheme, backward, interpolate=interpolate,
-                                               gradient_row=gradient_row)
+                                               gradient_row=sc.gradient_row)
 
     def spread_add(grid, x, force, kernel="roma", scale=1.0, parallel=True):
         """:func:`turbagg.coupling.spreading.spread_add` into this rank's planes (3, nx, N, N)."""

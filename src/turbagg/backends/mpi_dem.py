@@ -37,8 +37,9 @@ external loads, bit for bit the serial step: the members of the set and the load
 ghosts come from their owners, a pair of two members across a rank boundary is evaluated on
 both sides, and a free particle reached by a member joins on every rank that holds it in the
 same sub-step. The rows of a call (the set, the loads) travel with their particles when a
-rebuild inside the sub-steps moves them (``carried``). Used on its own for now: the coupled
-stepper on ranks still holds every particle on every rank (:mod:`turbagg.backends.mpi_particles`).
+rebuild inside the sub-steps moves them (``carried``). The coupled stepper on ranks
+(:mod:`turbagg.backends.mpi_stepper`) runs its particle steps so, and carries its own rows of a
+fluid step (the impulse, the spreading positions) the same way.
 
 **Observables and outputs** reduce over the ranks: counts exactly, energies and momenta to
 round-off of the sum order. ``state``, ``bonded_pairs`` and ``get_history`` gather everything
@@ -102,18 +103,23 @@ class _Call:
 
 class DistributedDEM:
     """The particles of ``system`` (a :class:`~turbagg.particles.system.DEMSystem` of the whole
-    set, the same on every rank of ``comm``) decomposed in equal slabs along x, with its law,
-    skin, rebuild schedule and history (module docstring)."""
+    set, the same on every rank of ``comm``) decomposed in the slabs of ``domain`` along x
+    (default: equal slabs), with its law, skin, rebuild schedule and history (module
+    docstring). ``reach``: a distance within which each owned particle must see every other
+    particle besides its contacts (the ball of the local volume fraction in a coupled run); the
+    ghosts' halo covers it."""
 
-    def __init__(self, comm, system):
+    def __init__(self, comm, system, domain=None, reach: float = 0.0):
         self.comm = comm
         self.law = system.law
+        self.backend = system.backend
         cs = system.contacts
         self.gap, self.skin, self.rebuild_every = cs.gap, cs.skin, cs.rebuild_every
         g = system.state
         self.box, self.n_global = g.box, g.n
-        self.domain = SlabDomain.equal(comm, g.box)
+        self.domain = domain or SlabDomain.equal(comm, g.box)
         self.r_max = float(g.radius.max(initial=0.0))
+        self.reach = float(reach)
         self.time, self.n_steps = system.time, system.n_steps
         self._no_loads = integrator._external_loads(None, None, 0)
         self.cs = None
@@ -125,8 +131,16 @@ class DistributedDEM:
 
     @property
     def halo(self) -> float:
-        """The ghosts' reach: :data:`HALO_FACTOR` times the list's cutoff 2 r_max + gap + skin."""
-        return HALO_FACTOR * (2.0 * self.r_max + self.gap + self.skin)
+        """The ghosts' reach: :data:`HALO_FACTOR` times the list's cutoff 2 r_max + gap + skin, or
+        times ``reach`` + skin where that is larger (a particle within ``reach`` of an owned one
+        between two rebuilds was within ``reach`` + skin of the slab at the last: each moved at
+        most half the skin)."""
+        return HALO_FACTOR * (max(2.0 * self.r_max + self.gap, self.reach) + self.skin)
+
+    @property
+    def contacts(self) -> ContactSet:
+        """The contact set of the local particles (as :attr:`DEMSystem.contacts`)."""
+        return self.cs
 
     # -- the local particles ----------------------------------------------------------------
     def _pairs_of(self, system, mine):
@@ -194,6 +208,11 @@ class DistributedDEM:
         (each pair of the whole set on exactly one rank)."""
         return self.active[self.cs.nlist.pi] != 0
 
+    def redistribute(self) -> None:
+        """Rebuild now (:meth:`_redistribute`), every rank together: a rebuild changes no
+        result of the particles."""
+        self._redistribute()
+
     def _redistribute(self) -> None:
         """The rebuild of the module docstring."""
         self._forward()
@@ -211,7 +230,8 @@ class DistributedDEM:
         rows = {k: getattr(s, k)[own] for k in PARTICLE_ROWS}
         rows.update({("carried", k): a for k, a in self.carried.items()})
         gid, moved = d.migrate(self.gid[own], s.x[own], rows)
-        self.carried = {k: moved.pop(("carried", k)) for k in self.carried}
+        for k in self.carried:  # in place: a caller may hold the dict
+            self.carried[k] = moved.pop(("carried", k))
         self._install(gid, moved, pairs, pair_rows)
 
     # -- stepping ---------------------------------------------------------------------------
@@ -459,14 +479,19 @@ class DistributedDEM:
         """Each array's rows of every rank, concatenated (rank order)."""
         return [np.concatenate(self.comm.allgather(np.ascontiguousarray(a))) for a in arrays]
 
+    def in_gid_order(self, *owned):
+        """Rows of the owned particles (each array in their order) of every rank, gathered on
+        every rank in gid order: the whole set's rows."""
+        gid, *rows = self._gathered(self.gid[self.own_idx], *owned)
+        order = np.argsort(gid, kind="stable")
+        return [a[order] for a in rows]
+
     @property
     def state(self) -> ParticleState:
         """All particles, in gid order (a copy gathered on every rank; the ranks' own particles
         and ghosts are ``local``)."""
         own = self.own_idx
-        gid, *rows = self._gathered(self.gid[own], *(getattr(self.local, k)[own] for k in PARTICLE_ROWS))
-        order = np.argsort(gid, kind="stable")
-        x, v, omega, image, radius, density = (a[order] for a in rows)
+        x, v, omega, image, radius, density = self.in_gid_order(*(getattr(self.local, k)[own] for k in PARTICLE_ROWS))
         return ParticleState(x, v, omega, radius, density, self.box, image)
 
     def _my_pairs(self):

@@ -1,8 +1,10 @@
 """The collision sub-steps on MPI ranks: the contact clusters of a particle step shared out among
 the ranks, each advanced by one rank, with the result the step of one process bit for bit.
 
-The particles are on every rank (:mod:`turbagg.backends.mpi_coupling`), and every rank runs the
-whole particle step of the multiple-time-step loop except its costly part: the ``n_c``
+These are the kernels of a DEM system that holds every particle on every rank (a coupled run
+on ranks decomposes its particles in space instead: :mod:`turbagg.backends.mpi_stepper`; these
+remain for a whole-set system on the ranks, as ``benchmarks/mpi_collision_steps.py`` times
+them). Every rank runs the whole particle step of the multiple-time-step loop except its costly part: the ``n_c``
 collision sub-steps of the sub-stepped set S (:func:`turbagg.particles.handover.advance_split`).
 S is split into its clusters, the connected components of the graph whose edges are the listed
 pairs (:mod:`turbagg.particles.contacts`) with both ends in S. Two clusters share no listed

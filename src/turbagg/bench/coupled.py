@@ -165,19 +165,16 @@ def tree_agglomerates_state(n_particles: int, radius: float, density: float, del
 def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substepping="adaptive"):
     from dataclasses import replace
 
-    from turbagg.coupling.stepper import CoupledStepper
-    from turbagg.run.coupled import coupling_settings
+    from turbagg.run.coupled import coupled_stepper, coupling_settings
     from turbagg.run.particles import dem_system
 
     be = solver.backend
-    dem = dem_system(cfg, state, backend=be)
-    stepper = CoupledStepper(solver, dem, replace(coupling_settings(cfg), mode=mode, substepping=substepping))
+    dem, stepper = coupled_stepper(solver, dem_system(cfg, state, backend=be),
+                                   replace(coupling_settings(cfg), mode=mode, substepping=substepping))
     fs = fluid_state.copy()
     stepper.init_particles_from_fluid(fs)
     for _ in range(warmup):
         stepper.step(fs)
-    split_step = be.particles.advance_split
-    redone0 = getattr(split_step, "redone", None)  # MPI ranks: particle steps redone the serial way
     totals, splits, sub = [], [], []
     for _ in range(steps):
         be.synchronize()
@@ -191,8 +188,9 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
     out = {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
            "contacts": dem.n_bonded()}
-    if redone0 is not None:
-        out["redone_particle_steps"] = (split_step.redone - redone0) / (steps * stepper.n_p)
+    if be.comm is not None:  # MPI ranks: the particles each holds, as the last step left them
+        out["owned_per_rank"] = be.comm.allgather(int(dem.own_idx.size))
+        out["ghosts_per_rank"] = be.comm.allgather(int(dem.ghost_idx.size))
     return out
 
 

@@ -38,16 +38,20 @@ class Reaction:
 
     solver : the :class:`turbagg.fluid.solver.FluidSolver` that will apply it;  kernel : the
     spreading kernel (:data:`turbagg.coupling.spreading.SPREADING_KERNELS`);  workers : threads
-    running the three component transforms concurrently.
+    running the three component transforms concurrently;  spread_add : the spreading, with the
+    signature of :func:`turbagg.coupling.spreading.spread_add` (default: the backend's); one
+    given is called also when there are no points (on MPI ranks every rank takes part).
     """
 
-    def __init__(self, solver, kernel: str, dt_fluid: float, rho_f: float = 1.0, workers: int = 1):
+    def __init__(self, solver, kernel: str, dt_fluid: float, rho_f: float = 1.0, workers: int = 1,
+                 spread_add=None):
         if not dt_fluid > 0.0:
             raise ValueError(f"dt_fluid must be > 0, got {dt_fluid}")
         fft, grid = solver.fft, solver.grid
         n = solver.n
         self.kernel, self.dt_fluid, self.rho_f = kernel, float(dt_fluid), float(rho_f)
         self._ck = solver.backend.coupling  # spreading on the fluid's backend
+        self._spread = spread_add
         self._executor = ComponentExecutor(workers)
         self._fp_hat = fft.empty_spectral(3)
         if fft.real_dtype == np.float64:
@@ -67,7 +71,9 @@ class Reaction:
         spread at ``x`` ((M, 3) each; impulse = sum_k dt_k F_F^k).  Returns the object's buffer,
         valid until the next call."""
         self._ck.fill_zero(self._density)
-        if len(x):
+        if self._spread is not None:
+            self._spread(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
+        elif len(x):
             self._ck.spread_add(self._density, x, impulse, self.kernel, scale=-1.0 / self.dt_fluid)
         if self._fft_in is not self._density:
             self._fft_in[...] = self._density

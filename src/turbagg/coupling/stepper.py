@@ -226,9 +226,16 @@ class CoupledStepper:
         self._fields_nm = xp.empty(fft.real_shape + (6,), dtype=fft.real_dtype)
         self._fields = xp.moveaxis(self._fields_nm, -1, 0)  # (6, N, N, N), node-major memory
         if self.two_way:
-            self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers)
+            self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers, self._spreading())
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
         self._alloc_particles(state.n)
+
+    def _spreading(self):
+        """The reaction's spreading (:class:`.momentum.Reaction`): None, the backend's."""
+        return None
+
+    def before_checkpoint(self) -> None:
+        """Called before the run writes a checkpoint; one process keeps nothing to settle."""
 
     # ------------------------------------------------------------------ buffers
     def _alloc_particles(self, m):

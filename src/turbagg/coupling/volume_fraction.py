@@ -45,7 +45,7 @@ def wrap_positions(x: np.ndarray, box: float = BOX_LENGTH, xp=np) -> np.ndarray:
 
 
 def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FACTOR,
-                          box: float = BOX_LENGTH, share: tuple[int, int] = (0, 1)) -> np.ndarray:
+                          box: float = BOX_LENGTH, share: tuple[int, int] = (0, 1), cells: int | None = None) -> np.ndarray:
     """phi (M,) at each particle (module docstring).
 
     x : (M, 3) centres (wrapped here).   radius : (M,) or scalar particle radii.
@@ -53,6 +53,11 @@ def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FAC
     share : (k, K): phi of the k-th of K equal runs of the particles in cell order only, 0 for
         the others (the MPI ranks' shares, summed over the ranks; each value is the one the
         whole computation gives, bit for bit).
+    cells : the cell list's cells per side (default :func:`cells_per_side` of these particles).
+        The sum of each phi runs over the cells around it in a fixed order and over each cell's
+        particles in index order, so particles given in the order of a larger set, with every
+        neighbour within R_phi of those read among them, get that set's bits when ``cells`` is
+        that set's count (the MPI ranks' owned particles among their ghosts).
     The ball must be smaller than half the box (a unique minimum image): ValueError otherwise.
     """
     x, radius, r_phi = check_inputs(x, radius, r_phi_factor, box)
@@ -60,7 +65,10 @@ def local_volume_fraction(x: np.ndarray, radius, r_phi_factor: float = R_PHI_FAC
     phi = np.zeros(m)
     if m < 2:
         return phi
-    nc = cells_per_side(float(r_phi.max()), m, box)
+    nc = cells_per_side(float(r_phi.max()), m, box) if cells is None else int(cells)
+    if not (nc == 1 or (nc >= 3 and box / nc >= float(r_phi.max()))):
+        raise ValueError(f"cells = {nc}: one cell, or at least 3 per side of at least R_phi = "
+                         f"{float(r_phi.max()):g} each")
     start, order, cell = _cell_sort(x, box, nc)
     k, n_shares = share
     _phi_kernel(x, radius, r_phi, box, nc, cell, start, order, phi, m * k // n_shares, m * (k + 1) // n_shares,

@@ -18,7 +18,7 @@ from turbagg.coupling.momentum import fluid_momentum
 from turbagg.coupling.stepper import TIMING_KEYS
 from turbagg.run.part import Part
 
-__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "coupling_settings"]
+__all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "coupling_settings", "coupled_stepper"]
 
 #: Step statistics averaged over each sampling interval (timeseries names): the hand-over counts
 #: (free particles that joined the sub-steps, contacts the look-ahead took late) are means per
@@ -43,6 +43,21 @@ def coupling_settings(cfg: RunConfig):
                             phi_radius_factor=c.phi_radius, phi_update=c.phi_update)
 
 
+def coupled_stepper(solver, system, settings):
+    """(the particles as stepped, the stepper) of the fluid ``solver``'s backend and the
+    particles ``system``: a :class:`turbagg.coupling.stepper.CoupledStepper` of ``system`` in one
+    process; on MPI ranks the particles decomposed in the fluid's slabs and a
+    :class:`turbagg.backends.mpi_stepper.DecomposedStepper` (:func:`~turbagg.backends.mpi_stepper.decomposed`)."""
+    comm = solver.backend.comm
+    if comm is None or comm.Get_size() == 1:
+        from turbagg.coupling.stepper import CoupledStepper
+
+        return system, CoupledStepper(solver, system, settings)
+    from turbagg.backends.mpi_stepper import decomposed
+
+    return decomposed(solver, system, settings)
+
+
 class CoupledPart(Part):
     """Couples a :class:`turbagg.run.fluid.FluidPart` and a :class:`turbagg.run.particles.DEMPart`
     and drives both: a new run first spins the fluid up without particles, then inserts them."""
@@ -63,9 +78,8 @@ class CoupledPart(Part):
         self.timing_total = dict.fromkeys(TIMING_KEYS, 0.0)
 
     def _build(self) -> None:
-        from turbagg.coupling.stepper import CoupledStepper
-
-        self.stepper = CoupledStepper(self.fluid.solver, self.particles.system, coupling_settings(self.cfg))
+        self.particles.system, self.stepper = coupled_stepper(self.fluid.solver, self.particles.system,
+                                                              coupling_settings(self.cfg))
 
     def start(self, progress: bool | None) -> None:
         self.fluid.spin_up(self.fluid.spinup_time(), progress)
@@ -129,5 +143,6 @@ class CoupledPart(Part):
         return out
 
     def checkpoint(self) -> dict[str, np.ndarray]:
+        self.stepper.before_checkpoint()
         return {"coupling/accumulated": self._acc.copy(),
                 "coupling/accumulated_steps": np.array(self._count, dtype=np.int64)}

@@ -102,8 +102,8 @@ class DEMPart(Part):
     def _on_ranks(self, system):
         """A run of particles alone on MPI ranks decomposes them in space
         (:class:`turbagg.backends.mpi_dem.DistributedDEM`, from the whole set every rank built
-        or read); a coupled run keeps every particle on every rank
-        (:mod:`turbagg.backends.mpi_particles`)."""
+        or read); a coupled run decomposes them in the fluid's slabs when it builds its
+        stepper (:func:`turbagg.run.coupled.coupled_stepper`)."""
         if self.cfg.kind != "dem" or self._comm() is None:
             return system
         from turbagg.backends.mpi_dem import DistributedDEM
@@ -148,18 +148,9 @@ class DEMPart(Part):
                 "contacts": self.system.bonded_pairs().astype(np.int64).reshape(-1, 2)}
 
     def check_state(self, step: int, t: float) -> str | None:
-        """A message naming the first particle with a non-finite value, or None. On MPI ranks,
-        where in a coupled run every rank holds all particles and advances them alike, also a
-        message (the same on every rank) when their states differ between the ranks."""
+        """A message naming the first particle with a non-finite value, or None (on MPI ranks
+        the same on every rank: the state is gathered)."""
         s = self.system.state
-        comm = self._comm()
-        if comm is not None and self.cfg.kind != "dem":
-            import hashlib
-
-            digest = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in (s.x, s.v, s.omega)))
-            if len(set(comm.allgather(digest.hexdigest()))) > 1:
-                return (f"the particles differ between the MPI ranks at step {step}, t = {t:.6g}: every rank holds "
-                        "all of them and must advance them alike (ranks on machines of different kinds?)")
         for name in ("x", "v", "omega"):
             bad = ~np.isfinite(getattr(s, name)).all(axis=1)
             if bad.any():
