@@ -39,7 +39,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from turbagg.coupling.stepper import BOX_VOLUME, TIMING_KEYS, CoupledStepper
+from turbagg.coupling.stepper import HANDOVER_STATS, CoupledStepper
 from turbagg.coupling.volume_fraction import cells_per_side
 
 from .mpi_coupling import SlabCoupling
@@ -95,10 +95,7 @@ class DecomposedStepper(CoupledStepper):
         """The owned particles change at every rebuild: their arrays are made per step."""
 
     def _check_fluid(self, fluid_state):
-        u = fluid_state.u_hat
-        shape = (3,) + self.solver.layout.spectral_shape
-        if u.shape != shape:
-            raise ValueError(f"fluid_state.u_hat must have shape {shape}, got {u.shape}")
+        self._check_shape(fluid_state)
 
     def _build_fields(self, fluid_state):
         super()._build_fields(fluid_state)
@@ -132,19 +129,14 @@ class DecomposedStepper(CoupledStepper):
     def step(self, fluid_state) -> dict:
         """Advance fluid and particles by one fluid step dt_f; returns the step statistics of
         :meth:`CoupledStepper.step`, over all ranks."""
-        self._check_fluid(fluid_state)
+        timing = self._opening(fluid_state)
         dem = self.dem
-        timing = dict.fromkeys(TIMING_KEYS, 0.0)
         clock = time.perf_counter
-        t0 = clock()
-        self._build_fields(fluid_state)
-        timing["interpolation"] += clock() - t0
-
         carried = dem.carried
         carried["impulse"] = np.zeros((dem.own_idx.size, 3))
         sums = np.zeros(2)  # drag dissipation, power to the particles
         n_sub = rebuilds = late = 0
-        counts = {"handover_added": 0, "frozen_contacts": 0, "missed_contacts": 0}
+        counts = dict.fromkeys(HANDOVER_STATS, 0)
         mid, held = self.n_p // 2, self.phi_update == "fluid_step"
         try:
             for k in range(self.n_p):
@@ -182,24 +174,13 @@ class DecomposedStepper(CoupledStepper):
         finally:
             for key in FLUID_STEP_ROWS:
                 carried.pop(key, None)
-        t0 = clock()
-        self.solver.step(fluid_state, f_p_hat, fields_ready=True)
-        timing["fluid"] += clock() - t0
-        dem.time += self.dt_f
-
+        self._closing(fluid_state, f_p_hat, timing)
         totals = np.concatenate([sums, impulse, [n_sub]])
         self.comm.Allreduce(MPI.IN_PLACE, totals, op=MPI.SUM)
         m = dem.n_global
-        return {
-            "substepped_fraction": float(totals[5]) / (self.n_p * m) if m else 0.0,
-            "drag_dissipation": float(totals[0]) / self.n_p / BOX_VOLUME,
-            "power_to_particles": float(totals[1]) / self.n_p / BOX_VOLUME,
-            "impulse": totals[2:5].copy(),
-            "list_rebuilds": rebuilds,
-            "late_contacts": late,
-            **counts,
-            "timing": timing,
-        }
+        frac = float(totals[5]) / (self.n_p * m) if m else 0.0
+        return self._statistics(frac, float(totals[0]), float(totals[1]), totals[2:5].copy(), rebuilds, late,
+                                counts, timing)
 
     # ------------------------------------------------------------------ pieces of a step
     def _phi(self, k: int, held: bool):

@@ -248,11 +248,14 @@ class CoupledStepper:
         self._x_spread = np.empty((m, 3))
         self._mask = np.empty(m, dtype=np.uint8)
 
-    def _check_fluid(self, fluid_state):
+    def _check_shape(self, fluid_state):
         u = fluid_state.u_hat
         shape = (3,) + self.solver.layout.spectral_shape
         if u.shape != shape:
             raise ValueError(f"fluid_state.u_hat must have shape {shape}, got {u.shape}")
+
+    def _check_fluid(self, fluid_state):
+        self._check_shape(fluid_state)
         if self.dem.state.n != self._m:
             self._alloc_particles(self.dem.state.n)
 
@@ -306,15 +309,9 @@ class CoupledStepper:
     def step(self, fluid_state) -> dict:
         """Advance fluid and particles by one fluid step dt_f (module docstring); returns the
         step statistics."""
-        self._check_fluid(fluid_state)
-        dem, s, cs = self.dem, self.dem.state, self.dem.contacts
-        timing = dict.fromkeys(TIMING_KEYS, 0.0)
+        timing = self._opening(fluid_state)
+        s, cs = self.dem.state, self.dem.contacts
         clock = time.perf_counter
-
-        t0 = clock()
-        self._build_fields(fluid_state)
-        timing["interpolation"] += clock() - t0
-
         m = s.n
         dt_p = self.dt_p
         diameter = 2.0 * s.radius
@@ -370,15 +367,33 @@ class CoupledStepper:
             t0 = clock()
             f_p_hat = self._reaction.force_hat(self._x_spread, impulse)
             timing["spreading"] += clock() - t0
-        t0 = clock()
+        self._closing(fluid_state, f_p_hat, timing)
+        return self._statistics(frac / self.n_p, diss, power, impulse.sum(axis=0), rebuilds, late, counts, timing)
+
+    def _opening(self, fluid_state) -> dict:
+        """The start of a step: the state checked and the fields built; the step's timing."""
+        self._check_fluid(fluid_state)
+        timing = dict.fromkeys(TIMING_KEYS, 0.0)
+        t0 = time.perf_counter()
+        self._build_fields(fluid_state)
+        timing["interpolation"] += time.perf_counter() - t0
+        return timing
+
+    def _closing(self, fluid_state, f_p_hat, timing) -> None:
+        """The end of a step: the fluid step with the reaction ``f_p_hat`` (None one-way)."""
+        t0 = time.perf_counter()
         self.solver.step(fluid_state, f_p_hat, fields_ready=True)
-        timing["fluid"] += clock() - t0
-        dem.time += self.dt_f
+        timing["fluid"] += time.perf_counter() - t0
+        self.dem.time += self.dt_f
+
+    def _statistics(self, frac, diss, power, impulse, rebuilds, late, counts, timing) -> dict:
+        """The step statistics (module docstring) from the sums over the particle steps
+        (``frac``: already their mean)."""
         return {
-            "substepped_fraction": frac / self.n_p,
+            "substepped_fraction": frac,
             "drag_dissipation": diss / self.n_p / BOX_VOLUME,
             "power_to_particles": power / self.n_p / BOX_VOLUME,
-            "impulse": impulse.sum(axis=0),
+            "impulse": impulse,
             "list_rebuilds": rebuilds,
             "late_contacts": late,
             **counts,
