@@ -21,7 +21,9 @@ Measures (50 fluid steps):
 - a checkpoint of the ranks resumes in one process and ends where the ranks' run ends, and one
   of one process resumes on the ranks and ends where the process ends (to 1e-10 as above); one
   of the ranks resumed on as many ranks ends with the same bits as the run that went straight
-  through.
+  through;
+- with weak adhesion in stronger turbulence, bonds across the rank boundaries break, and the
+  contact events are still those of one process exactly.
 """
 import shutil
 import subprocess
@@ -154,3 +156,32 @@ def test_too_many_ranks_for_the_stencil_is_one_clear_error(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("the lagrange4 interpolation reaches 3 grid planes into a neighbouring MPI rank's slab, "
                              "but a rank holds 2") == 1, done.stderr
+
+
+def test_bonds_across_the_rank_boundaries_break_as_in_one_process(tmp_path):
+    """Weak adhesion (surface energy 0.005 instead of 0.5) in stronger turbulence (forcing power
+    2 instead of 0.05, dt 0.005) to t = 1: the shear breaks most of the bonds that formed, among
+    them bonds of pairs placed across the planes where the ranks' slabs meet (x = 0 and pi). The
+    bonds, contacts and agglomerates at every sample are those of one process, exactly (the
+    ranks' round-off, 4e-13 of the particle velocities at t = 1 seen, moves no contact
+    decision here), and the momentum identity holds to 1e-12 as above."""
+    mpiexec_or_skip()
+    pairs_csv(tmp_path / "pairs.csv")
+    case = tmp_path / "pairs.toml"
+    case.write_text(CASE.format(pairs=tmp_path / "pairs.csv"))
+    weak = ("--set", "contact.surface_energy=0.005", "--set", "forcing.power=2.0", "--set", "fluid.dt=0.005",
+            "--set", "time.t_end=1.0")
+    run(1, tmp_path / "one", case, *weak)
+    run(2, tmp_path / "two", case, *weak)
+    a, b = read_timeseries(tmp_path / "one" / "run.h5"), read_timeseries(tmp_path / "two" / "run.h5")
+    for key in ("n_contacts", "n_bonded", "n_agglomerates"):
+        np.testing.assert_array_equal(b[key], a[key], err_msg=key)
+    total = np.asarray(b["momentum_fluid"]) + np.asarray(b["momentum_particles"])
+    assert np.abs(total - total[0]).max() <= 1e-12 * np.abs(b["momentum_particles"]).max()
+    with h5py.File(tmp_path / "two" / "run.h5") as f:
+        snaps = [f["snapshots"][k] for k in sorted(f["snapshots"])]
+        formed = {tuple(p) for p in snaps[1]["contacts"][()]}  # t = 0.25: the bonds of the first contacts
+        broken = formed - {tuple(p) for p in snaps[-1]["contacts"][()]}
+    assert len(broken) >= len(formed) // 3, (formed, broken)
+    across = {(i // 2) % 3 for i, _ in broken}  # pairs_csv: pair k across x = 0 (k % 3 = 0) or pi (1)
+    assert {0, 1} <= across, broken
