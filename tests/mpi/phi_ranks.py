@@ -31,7 +31,7 @@ def main(out: str) -> None:
     steps = []
     for _ in range(CALLS):
         whole = local_volume_fraction(serial.state.x, serial.state.radius, FACTOR, BOX)
-        ranked._forward()
+        ranked.refresh_ghosts()
         s = ranked.local
         mine = local_volume_fraction(s.x, s.radius, FACTOR, BOX, cells=cells)[ranked.own_idx]
         same = np.array_equal(mine.view(np.int64), whole[ranked.gid[ranked.own_idx]].view(np.int64))

@@ -208,6 +208,11 @@ class DistributedDEM:
         (each pair of the whole set on exactly one rank)."""
         return self.active[self.cs.nlist.pi] != 0
 
+    def refresh_ghosts(self) -> None:
+        """The ghosts' x, v and Omega from their owners (after the owned ones were changed or
+        moved outside a step: a free flight, the start's velocities)."""
+        self._forward()
+
     def redistribute(self) -> None:
         """Rebuild now (:meth:`_redistribute`), every rank together: a rebuild changes no
         result of the particles."""

@@ -116,7 +116,7 @@ class DecomposedStepper(CoupledStepper):
         own = dem.own_idx
         dem.local.v[own] = flow[:, :3]
         dem.local.omega[own] = 0.5 * flow[:, 3:]
-        dem._forward()
+        dem.refresh_ghosts()
 
     def particle_fields(self, fluid_state) -> dict:
         """:meth:`CoupledStepper.particle_fields` of every particle, in gid order on every rank."""
@@ -192,7 +192,7 @@ class DecomposedStepper(CoupledStepper):
         if held and k > 0:
             return carried["phi"]
         dem = self.dem
-        dem._forward()  # the ghosts where their owners' last free flight left them
+        dem.refresh_ghosts()  # where their owners' last free flight left them
         s = dem.local
         phi = self._base.local_volume_fraction(s.x, s.radius, self.phi_radius_factor,
                                                cells=self._phi_cells)[dem.own_idx]

@@ -188,7 +188,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
     split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
     out = {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),
            "contacts": dem.n_bonded()}
-    if be.comm is not None:  # MPI ranks: the particles each holds, as the last step left them
+    if be.comm is not None and be.comm.Get_size() > 1:  # the particles each rank holds after the last step
         out["owned_per_rank"] = be.comm.allgather(int(dem.own_idx.size))
         out["ghosts_per_rank"] = be.comm.allgather(int(dem.ghost_idx.size))
     return out
