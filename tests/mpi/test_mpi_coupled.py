@@ -185,3 +185,25 @@ def test_bonds_across_the_rank_boundaries_break_as_in_one_process(tmp_path):
     assert len(broken) >= len(formed) // 3, (formed, broken)
     across = {(i // 2) % 3 for i, _ in broken}  # pairs_csv: pair k across x = 0 (k % 3 = 0) or pi (1)
     assert {0, 1} <= across, broken
+
+
+def test_particles_start_at_rest_on_the_ranks_as_in_one_process(tmp_path):
+    """``coupling.initial_velocity = "rest"`` with a particle file that gives velocities: the
+    particles start at rest on the ranks as in one process (their kinetic energy at t = 0 is
+    exactly 0), and the runs end to the 1e-10 above."""
+    mpiexec_or_skip()
+    pairs_csv(tmp_path / "pairs.csv")
+    rows = np.loadtxt(tmp_path / "pairs.csv", delimiter=",", skiprows=1)
+    rows[:, 3:] = np.random.default_rng(5).normal(scale=0.1, size=(len(rows), 3))
+    np.savetxt(tmp_path / "pairs.csv", rows, delimiter=",", header="x,y,z,vx,vy,vz", comments="")
+    case = tmp_path / "pairs.toml"
+    case.write_text(CASE.format(pairs=tmp_path / "pairs.csv"))
+    rest = ("--set", "coupling.initial_velocity=rest", "--set", "time.t_end=0.25")
+    run(1, tmp_path / "one", case, *rest)
+    run(2, tmp_path / "two", case, *rest)
+    a, b = read_timeseries(tmp_path / "one" / "run.h5"), read_timeseries(tmp_path / "two" / "run.h5")
+    assert a["kinetic_energy"][0] == 0.0 and b["kinetic_energy"][0] == 0.0, (a["kinetic_energy"][0],
+                                                                             b["kinetic_energy"][0])
+    for key, value in final(tmp_path / "one").items():
+        scale = np.abs(value).max()
+        assert np.abs(final(tmp_path / "two")[key] - value).max() <= 1e-10 * scale, key

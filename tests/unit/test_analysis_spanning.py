@@ -131,6 +131,7 @@ def test_coupled_sample_writes_both_forms(tmp_path):
     name, with the agglomerate measures of analyze_snapshot."""
     from turbagg.coupling.stepper import TIMING_KEYS
     from turbagg.run.coupled import COUPLED_SERIES, STEP_STATS, CoupledPart
+    from turbagg.run.ranks import Ranks
 
     x, c = snapshot()
     n = len(x)
@@ -145,6 +146,7 @@ def test_coupled_sample_writes_both_forms(tmp_path):
                                                         mean_mode=lambda st: np.zeros(3, complex)))
     part._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
     part._count = 0
+    part._ranks = Ranks(None)
     row = part.sample()
     assert set(row) == set(COUPLED_SERIES)
     res = analyze_snapshot(x, R_P, c, L, v=v, u=u)

@@ -41,11 +41,13 @@ rebuild inside the sub-steps moves them (``carried``). The coupled stepper on ra
 (:mod:`turbagg.backends.mpi_stepper`) runs its particle steps so, and carries its own rows of a
 fluid step (the impulse, the spreading positions) the same way.
 
-**Observables and outputs** reduce over the ranks: counts exactly, energies and momenta to
-round-off of the sum order. ``state``, ``bonded_pairs`` and ``get_history`` gather everything
-on every rank, in gid order: a checkpoint is the serial one, and resumes on any number of
-ranks. Start and restore hand every rank the whole particle set (the run builds it, or rank 0
-reads it), from which each keeps its slab's.
+**Start, observables and outputs.** A run holds the whole particle set on the root rank only,
+and only while it starts or writes: the root builds it or reads it from a checkpoint
+(:class:`RootSet`), and sends each rank its slab's particles and the rows of their pairs; the
+outputs gather them there, in gid order, so a checkpoint is the serial one and resumes on any
+number of ranks. The observables reduce over the ranks: counts exactly, energies and momenta
+to round-off of the sum order. Built from a system that every rank holds, the decomposition
+gathers the whole set on every rank instead (:attr:`DistributedDEM.gather_root`).
 """
 from __future__ import annotations
 
@@ -57,14 +59,14 @@ from turbagg.particles import integrator
 from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
 from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, covering_skin
-from turbagg.particles.history import carry_rows, match_keys, merge_history
+from turbagg.particles.history import carry_rows, empty_history, match_keys, merge_history
 from turbagg.particles.neighbors import build_neighbor_list, lookahead, needs_rebuild
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
 from turbagg.particles.state import ParticleState
 
 from .mpi_domain import SlabDomain
 
-__all__ = ["DistributedDEM", "HALO_FACTOR"]
+__all__ = ["DistributedDEM", "HALO_FACTOR", "RootSet"]
 
 #: The ghosts' halo in units of the neighbour list's cutoff (the largest listed separation at a
 #: build): the margin above 1 only adds ghosts, and keeps a pair at the cutoff to round-off.
@@ -101,33 +103,105 @@ class _Call:
         self._derive()
 
 
+class RootSet:
+    """A particle set held whole on the root rank only, as a run starts or resumes on ranks
+    (the root built it, or read it from a checkpoint): :class:`DistributedDEM` sends each rank
+    the particles of its slab and the rows of their pairs, so that no other rank ever holds the
+    whole set.
+
+    On every rank: the contact ``law`` and its ``backend``, the list's ``rebuild_every``, and,
+    from the root, the box, the number of particles, the largest radius and the list's ``gap``
+    and ``skin``. On the root: ``state`` (a :class:`~turbagg.particles.state.ParticleState`),
+    ``pairs`` ((P, 2) gids i < j, sorted) and their ``pair_rows`` ({name: (P, ...)} of
+    :data:`PAIR_ROWS`; a row left out is zero); None on the other ranks, where ``gap`` and
+    ``skin`` are not read either. ``time`` and ``n_steps`` go on from the set's."""
+
+    def __init__(self, comm, law, backend, state=None, gap=None, skin=None, rebuild_every: int = 0, pairs=None,
+                 pair_rows=None, time: float = 0.0, n_steps: int = 0):
+        self.law, self.backend, self.rebuild_every = law, backend, int(rebuild_every)
+        self.time, self.n_steps = time, n_steps
+        self.root = comm.Get_rank() == 0
+        facts = None
+        if self.root:
+            self.rows = {k: getattr(state, k) for k in PARTICLE_ROWS}
+            pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            self.pairs = pairs
+            self.pair_rows = {k: np.asarray(pair_rows[k]) if k in pair_rows else np.zeros((pairs.shape[0], 3))
+                              for k in PAIR_ROWS}
+            empty = {k: a[:0] for k, a in self.rows.items()}, {k: a[:0] for k, a in self.pair_rows.items()}
+            facts = (state.box, state.n, float(state.radius.max(initial=0.0)), float(gap), float(skin), empty)
+        self.box, self.n_particles, self.r_max, self.gap, self.skin, empty = comm.bcast(facts, root=0)
+        if not self.root:  # rows of the shapes and types of the root's, and none of them
+            self.rows, self.pair_rows = empty
+            self.pairs = np.zeros((0, 2), dtype=np.int64)
+
+    @classmethod
+    def of_system(cls, comm, system) -> "RootSet":
+        """The set of a :class:`~turbagg.particles.system.DEMSystem` that every rank holds the
+        same: its state, list parameters, history and last pair results (rank 0's copy is
+        sent)."""
+        cs = system.contacts
+        pairs = np.column_stack([cs.nlist.pi, cs.nlist.pj])
+        return cls(comm, system.law, system.backend, system.state, cs.gap, cs.skin, cs.rebuild_every, pairs,
+                   {k: getattr(cs, k) for k in PAIR_ROWS}, system.time, system.n_steps)
+
+    @classmethod
+    def of_history(cls, comm, law, backend, state=None, gap=None, skin=None, keys=None, hist=None) -> "RootSet":
+        """The set of ``state`` with the pair history ``keys`` (i N + j, strictly increasing,
+        as :func:`~turbagg.particles.contacts.history_rows` checks them) and ``hist``, all on
+        the root, as a checkpoint holds them (None: no history yet)."""
+        pairs, rows = None, None
+        if comm.Get_rank() == 0:
+            keys = np.zeros(0, dtype=np.int64) if keys is None else keys
+            hist = empty_history(0) if hist is None else hist
+            pairs, rows = np.column_stack([keys // max(state.n, 1), keys % max(state.n, 1)]), {"hist": hist}
+        return cls(comm, law, backend, state, gap, skin, 0, pairs, rows)
+
+    def scatter(self, domain):
+        """(gid, rows, pairs, pair_rows) on each rank of ``domain``: its owned particles (those
+        whose centres its slab holds, sorted by gid) with their rows, and the pairs with one of
+        them (sorted) with theirs, sent from the root. A pair whose rows are all zero stays
+        behind: a pair listed without rows starts from zero rows, as it would with them."""
+        rows, pairs, pair_rows = self.rows, self.pairs, self.pair_rows
+        keep = np.zeros(pairs.shape[0], dtype=bool)
+        for a in pair_rows.values():
+            keep |= np.any(a != 0.0, axis=1)
+        pairs, pair_rows = pairs[keep], {k: a[keep] for k, a in pair_rows.items()}
+        x = rows["x"]
+        pairs, pair_rows = domain.send_pairs(pairs, pair_rows, domain.owner(x[pairs[:, 0]]),
+                                             domain.owner(x[pairs[:, 1]]))
+        gid, rows = domain.migrate(np.arange(x.shape[0], dtype=np.int64), x, rows)
+        return gid, rows, pairs, pair_rows
+
+
 class DistributedDEM:
-    """The particles of ``system`` (a :class:`~turbagg.particles.system.DEMSystem` of the whole
-    set, the same on every rank of ``comm``) decomposed in the slabs of ``domain`` along x
-    (default: equal slabs), with its law, skin, rebuild schedule and history (module
-    docstring). ``reach``: a distance within which each owned particle must see every other
+    """The particles of ``source`` decomposed in the slabs of ``domain`` along x (default: equal
+    slabs), with its law, skin, rebuild schedule and history (module docstring). ``source``: a
+    :class:`RootSet`, whose particles the root holds, or a
+    :class:`~turbagg.particles.system.DEMSystem` of the whole set that every rank holds the
+    same. The whole set is gathered where it came from (:attr:`gather_root`): on the root
+    alone for a :class:`RootSet` (a run, whose root writes the outputs), on every rank for a
+    system. ``reach``: a distance within which each owned particle must see every other
     particle besides its contacts (the ball of the local volume fraction in a coupled run); the
     ghosts' halo covers it."""
 
-    def __init__(self, comm, system, domain=None, reach: float = 0.0):
-        self.comm = comm
-        self.law = system.law
-        self.backend = system.backend
-        cs = system.contacts
-        self.gap, self.skin, self.rebuild_every = cs.gap, cs.skin, cs.rebuild_every
-        g = system.state
-        self.box, self.n_global = g.box, g.n
-        self.domain = domain or SlabDomain.equal(comm, g.box)
-        self.r_max = float(g.radius.max(initial=0.0))
+    def __init__(self, comm, source, domain=None, reach: float = 0.0):
+        #: whether :attr:`state`, :meth:`bonded_pairs`, :meth:`get_history` and
+        #: :meth:`in_gid_order` gather the whole set on the root alone (None on the other ranks)
+        self.gather_root = isinstance(source, RootSet)
+        src = source if self.gather_root else RootSet.of_system(comm, source)
+        self.comm, self.law, self.backend = comm, src.law, src.backend
+        self.gap, self.skin, self.rebuild_every = src.gap, src.skin, src.rebuild_every
+        self.box, self.n_particles, self.r_max = src.box, src.n_particles, src.r_max
+        self.domain = domain or SlabDomain.equal(comm, self.box)
         self.reach = float(reach)
-        self.time, self.n_steps = system.time, system.n_steps
+        self.time, self.n_steps = src.time, src.n_steps
         self._no_loads = integrator._external_loads(None, None, 0)
         self.cs = None
         #: rows of the owned particles (in their order, ``gid[own_idx]``) that travel with them
         #: when they change rank: the per-call rows of :meth:`advance_split`
         self.carried: dict[str, np.ndarray] = {}
-        mine = np.flatnonzero(self.domain.owner(g.x) == self.domain.rank)
-        self._install(mine, {k: getattr(g, k)[mine] for k in PARTICLE_ROWS}, *self._pairs_of(system, mine))
+        self._install(*src.scatter(self.domain))
 
     @property
     def halo(self) -> float:
@@ -143,17 +217,6 @@ class DistributedDEM:
         return self.cs
 
     # -- the local particles ----------------------------------------------------------------
-    def _pairs_of(self, system, mine):
-        """The pairs (gids) of a whole-set system's list with a particle in ``mine``, and their
-        rows."""
-        nl, cs = system.contacts.nlist, system.contacts
-        owned = np.zeros(system.state.n, dtype=bool)
-        owned[mine] = True
-        keep = owned[nl.pi] | owned[nl.pj]
-        rows = {"hist": cs.hist[keep], "f_pair": cs.f_pair[keep], "ti_pair": cs.ti_pair[keep],
-                "tj_pair": cs.tj_pair[keep]}
-        return np.column_stack([nl.pi[keep], nl.pj[keep]]), rows
-
     def _install(self, gid, rows, pairs, pair_rows):
         """Make the owned particles ``gid`` (sorted, ``rows``), their ghosts and the local list,
         whose pairs take their rows from ``pairs`` (gids, sorted) where listed."""
@@ -176,8 +239,8 @@ class DistributedDEM:
                                    self.box, local["image"])
         self.masses = integrator.mass_terms(self.local)
         new = build_neighbor_list(self.local.x, self.local.radius, self.box, self.gap, self.skin)
-        old_keys = pairs[:, 0] * self.n_global + pairs[:, 1]
-        new_keys = self.gid[new.pi] * self.n_global + self.gid[new.pj]
+        old_keys = pairs[:, 0] * self.n_particles + pairs[:, 1]
+        new_keys = self.gid[new.pi] * self.n_particles + self.gid[new.pj]
         pos, found = match_keys(old_keys, new_keys)
         results = [carry_rows(pair_rows[k], pos, found, new.n_pairs) for k in PAIR_ROWS[1:]]
         try:
@@ -470,6 +533,19 @@ class DistributedDEM:
         """Pairs in mechanical contact, over all ranks."""
         return int(self._sum(int(np.count_nonzero(self._owned_pairs() & (self.cs.hist[:, H_BONDED] != 0.0)))))
 
+    def first_nonfinite(self):
+        """(name, gid) of the first of x, v, Omega with a non-finite value and its first such
+        particle, over all ranks (as :meth:`DEMSystem.first_nonfinite`); None when all are
+        finite."""
+        s, own = self.local, self.own_idx
+        for name in ("x", "v", "omega"):
+            bad = ~np.isfinite(getattr(s, name)[own]).all(axis=1)
+            first = int(self.gid[own][np.argmax(bad)]) if bad.any() else self.n_particles
+            first = self.comm.allreduce(first, op=MPI.MIN)
+            if first < self.n_particles:
+                return name, first
+        return None
+
     def n_contacts(self) -> int:
         """Pairs with positive overlap, over all ranks."""
         s, nl = self.local, self.cs.nlist
@@ -479,42 +555,54 @@ class DistributedDEM:
         gap = s.radius[nl.pi[mine]] + s.radius[nl.pj[mine]] - np.sqrt(np.sum(d * d, axis=1))
         return int(self._sum(int(np.count_nonzero(gap > 0))))
 
-    # -- the whole set, gathered on every rank ----------------------------------------------
+    # -- the whole set, gathered ------------------------------------------------------------
     def _gathered(self, *arrays):
-        """Each array's rows of every rank, concatenated (rank order)."""
-        return [np.concatenate(self.comm.allgather(np.ascontiguousarray(a))) for a in arrays]
+        """Each array's rows of every rank, concatenated (rank order), on every rank; on the
+        root alone where :attr:`gather_root` (None for each on the others)."""
+        if not self.gather_root:
+            return [np.concatenate(self.comm.allgather(np.ascontiguousarray(a))) for a in arrays]
+        got = [self.comm.gather(np.ascontiguousarray(a), root=0) for a in arrays]  # one at a time
+        return [None if g is None else np.concatenate(g) for g in got]
 
     def in_gid_order(self, *owned):
-        """Rows of the owned particles (each array in their order) of every rank, gathered on
-        every rank in gid order: the whole set's rows."""
+        """Rows of the owned particles (each array in their order) of every rank, gathered in
+        gid order: the whole set's rows (on every rank, or on the root: :attr:`gather_root`)."""
         gid, *rows = self._gathered(self.gid[self.own_idx], *owned)
+        if gid is None:
+            return rows
         order = np.argsort(gid, kind="stable")
         return [a[order] for a in rows]
 
     @property
-    def state(self) -> ParticleState:
-        """All particles, in gid order (a copy gathered on every rank; the ranks' own particles
-        and ghosts are ``local``)."""
+    def state(self) -> ParticleState | None:
+        """All particles, in gid order (a copy gathered on every rank, or on the root:
+        :attr:`gather_root`; the ranks' own particles and ghosts are ``local``)."""
         own = self.own_idx
         x, v, omega, image, radius, density = self.in_gid_order(*(getattr(self.local, k)[own] for k in PARTICLE_ROWS))
-        return ParticleState(x, v, omega, radius, density, self.box, image)
+        return None if x is None else ParticleState(x, v, omega, radius, density, self.box, image)
 
     def _my_pairs(self):
         mine = self._owned_pairs()
         nl = self.cs.nlist
         return self.gid[nl.pi[mine]], self.gid[nl.pj[mine]], self.cs.hist[mine]
 
-    def bonded_pairs(self) -> np.ndarray:
-        """(M, 2) int64 bonded pairs i < j of all particles (gids), sorted."""
+    def bonded_pairs(self) -> np.ndarray | None:
+        """(M, 2) int64 bonded pairs i < j of all particles (gids), sorted (gathered as
+        :attr:`state`)."""
         gi, gj, hist = self._my_pairs()
         b = hist[:, H_BONDED] != 0.0
         gi, gj = self._gathered(gi[b], gj[b])
+        if gi is None:
+            return None
         order = np.lexsort((gj, gi))
         return np.stack([gi[order], gj[order]], axis=1)
 
-    def get_history(self) -> dict:
-        """The history of the whole set's list, as :meth:`DEMSystem.get_history` gives it."""
+    def get_history(self) -> dict | None:
+        """The history of the whole set's list, as :meth:`DEMSystem.get_history` gives it
+        (gathered as :attr:`state`)."""
         gi, gj, hist = self._my_pairs()
-        keys, hist = self._gathered(gi * self.n_global + gj, hist)
+        keys, hist = self._gathered(gi * self.n_particles + gj, hist)
+        if keys is None:
+            return None
         order = np.argsort(keys, kind="stable")
         return {"keys": keys[order], "hist": hist[order]}

@@ -30,7 +30,8 @@ docstring states the step) with the particle arrays of a rank's owned particles.
   the sum order; the counts exactly).
 
 Outputs gather the owned rows of every rank in gid order (:meth:`particle_fields`,
-``DistributedDEM.state``): a run's outputs and checkpoints are those of one process.
+``DistributedDEM.state``), on the root in a run: a run's outputs and checkpoints are those of
+one process.
 """
 from __future__ import annotations
 
@@ -53,13 +54,14 @@ FLUID_STEP_ROWS = ("impulse", "x_spread", "phi", "force", "moment")
 
 
 def decomposed(solver, system, settings):
-    """(the particles of ``system``, a whole-set DEM system the same on every rank, decomposed in
-    the x-slabs of the fluid ``solver``'s grid with ghosts out to the ball of phi, their
-    :class:`DecomposedStepper`)."""
+    """(the particles of ``system`` decomposed in the x-slabs of the fluid ``solver``'s grid with
+    ghosts out to the ball of phi, their :class:`DecomposedStepper`). ``system``: a
+    :class:`~turbagg.backends.mpi_dem.RootSet` (the run's, on the root) or a whole-set DEM
+    system the same on every rank (:class:`~turbagg.backends.mpi_dem.DistributedDEM`)."""
     comm = solver.backend.comm
     domain = SlabDomain.planes(comm, comm.allgather(solver.layout.real_shape[0]), solver.n, solver.grid.length)
-    r_max = float(system.state.radius.max(initial=0.0))
-    dem = DistributedDEM(comm, system, domain, settings.phi_radius_factor * r_max if settings.drag_crowding else 0.0)
+    reach = settings.phi_radius_factor * system.r_max if settings.drag_crowding else 0.0
+    dem = DistributedDEM(comm, system, domain, reach)
     return dem, DecomposedStepper(solver, dem, settings)
 
 
@@ -80,7 +82,7 @@ class DecomposedStepper(CoupledStepper):
         self._base = cpu.coupling()  # the point functions, on the owned particles
         super().__init__(solver, dem, settings)
         # phi's cell list as one process has it for the whole set: the same bits (module docstring)
-        self._phi_cells = cells_per_side(self.phi_radius_factor * dem.r_max, dem.n_global, dem.box)
+        self._phi_cells = cells_per_side(self.phi_radius_factor * dem.r_max, dem.n_particles, dem.box)
 
     def _spreading(self):
         return self._sc.spread_add
@@ -118,13 +120,19 @@ class DecomposedStepper(CoupledStepper):
         dem.local.omega[own] = 0.5 * flow[:, 3:]
         dem.refresh_ghosts()
 
+    def init_particles_at_rest(self) -> None:
+        s = self.dem.local  # the owned particles and their ghosts
+        s.v[...] = 0.0
+        s.omega[...] = 0.0
+
     def particle_fields(self, fluid_state) -> dict:
-        """:meth:`CoupledStepper.particle_fields` of every particle, in gid order on every rank."""
+        """:meth:`CoupledStepper.particle_fields` of every particle, in gid order, gathered as
+        the particles' state is (``DistributedDEM.gather_root``: None on the other ranks)."""
         self._check_fluid(fluid_state)
         x, v = self._owned()[:2]
         flow = self._sc.flow_at_particles(fluid_state.u_hat, x, self.interpolation, self._backward)
         u, w, strain, v = self.dem.in_gid_order(flow.u, flow.omega, flow.s, v)
-        return {"u_fluid": u, "vorticity_fluid": w, "strain_rate": strain, "slip": v - u}
+        return {"u_fluid": u, "vorticity_fluid": w, "strain_rate": strain, "slip": None if u is None else v - u}
 
     def step(self, fluid_state) -> dict:
         """Advance fluid and particles by one fluid step dt_f; returns the step statistics of
@@ -177,7 +185,7 @@ class DecomposedStepper(CoupledStepper):
         self._closing(fluid_state, f_p_hat, timing)
         totals = np.concatenate([sums, impulse, [n_sub]])
         self.comm.Allreduce(MPI.IN_PLACE, totals, op=MPI.SUM)
-        m = dem.n_global
+        m = dem.n_particles
         frac = float(totals[5]) / (self.n_p * m) if m else 0.0
         return self._statistics(frac, float(totals[0]), float(totals[1]), totals[2:5].copy(), rebuilds, late,
                                 counts, timing)

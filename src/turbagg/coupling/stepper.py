@@ -181,10 +181,10 @@ class CoupledStepper:
         self.handover = c.handover
         self.n_p, self.n_c = int(c.particle_substeps), int(c.collision_substeps)
         phi_radius_factor = c.phi_radius_factor
-        state = dem.state
-        if abs(state.box - BOX_LENGTH) > 1e-12 * BOX_LENGTH:
-            raise ValueError(f"the particle box side {state.box} must be the fluid box 2 pi")
-        if state.n and not phi_radius_factor * float(state.radius.max()) < 0.5 * BOX_LENGTH:
+        n = dem.n_particles  # the whole set's (it may be spread over MPI ranks)
+        if abs(dem.box - BOX_LENGTH) > 1e-12 * BOX_LENGTH:
+            raise ValueError(f"the particle box side {dem.box} must be the fluid box 2 pi")
+        if n and not phi_radius_factor * dem.r_max < 0.5 * BOX_LENGTH:
             raise ValueError(f"phi_radius_factor = {phi_radius_factor} must give a ball smaller than half the box")
         self.solver, self.dem = solver, dem
         # the kernels of the fluid's backend (turbagg.backends); the DEM must run on it too
@@ -205,7 +205,7 @@ class CoupledStepper:
         self.params = FluidForceParams(self.rho_f * solver.nu, self.rho_f, drag=True,
                                        crowding=self.drag_crowding, torque=True,
                                        saffman=self.lift, magnus=self.lift)
-        self.delta_sep = float(dem.contacts.law.separation_gap(state.radius)) if state.n else 0.0
+        self.delta_sep = float(dem.contacts.gap) if n else 0.0  # the law's separation gap
 
         # grid buffers and FFT plans, once (planning may scribble on the buffers).  The fields
         # [u; omega] come from the solver (FluidSolver.physical_fields: the transforms its step
@@ -228,7 +228,7 @@ class CoupledStepper:
         if self.two_way:
             self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers, self._spreading())
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
-        self._alloc_particles(state.n)
+        self._alloc_particles(n)
 
     def _spreading(self):
         """The reaction's spreading (:class:`.momentum.Reaction`): None, the backend's."""
@@ -291,6 +291,12 @@ class CoupledStepper:
         u, w = self._sample(s.x)
         s.v[...] = u
         s.omega[...] = 0.5 * w
+
+    def init_particles_at_rest(self) -> None:
+        """Set v = 0 and Omega = 0 (``coupling.initial_velocity = "rest"``)."""
+        s = self.dem.state
+        s.v[...] = 0.0
+        s.omega[...] = 0.0
 
     def particle_fields(self, fluid_state) -> dict:
         """Fluid quantities at the particle centres for snapshots and analysis.

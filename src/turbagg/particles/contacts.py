@@ -69,12 +69,20 @@ class ContactSet:
     _since_rebuild: int = 0
 
 
-def make_contact_set(law, state, skin=None, rebuild_every=0):
-    """ContactSet for ``state`` with the search gap set to the law's separation gap; builds the
-    first neighbour list with empty history."""
+def list_parameters(law, state, skin=None):
+    """(gap, skin) of the neighbour list of ``state``: the search gap is the law's separation
+    gap, the skin ``skin`` or :func:`default_skin`; the law is checked against the set's radii
+    and densities at that gap (``validate_setup``)."""
     skin = default_skin(state.radius, state.box) if skin is None else float(skin)
     gap = law.separation_gap(state.radius)
     validate_setup(law, state.radius, state.density, gap)
+    return gap, skin
+
+
+def make_contact_set(law, state, skin=None, rebuild_every=0):
+    """ContactSet for ``state`` with the list parameters of :func:`list_parameters`; builds the
+    first neighbour list with empty history."""
+    gap, skin = list_parameters(law, state, skin)
     cs = ContactSet(law, gap, skin, int(rebuild_every))
     n = state.n
     cs.force = np.zeros((n, 3))
@@ -206,8 +214,9 @@ def get_history(cs):
     return {"keys": cs.nlist.keys.copy(), "hist": cs.hist.copy()}
 
 
-def set_history(cs, state, data):
-    """Restore a history saved by :func:`get_history` onto a fresh list for ``state``."""
+def history_rows(data):
+    """(keys (P,) int64, hist (P, HIST_SIZE) float64) of a history saved by :func:`get_history`,
+    checked: a ValueError names a wrong shape or keys that do not strictly increase."""
     keys = np.asarray(data["keys"], dtype=np.int64)
     hist = np.asarray(data["hist"], dtype=np.float64)
     if hist.shape != (keys.shape[0], HIST_SIZE):
@@ -215,6 +224,12 @@ def set_history(cs, state, data):
                          f"got {hist.shape}")
     if keys.shape[0] > 1 and np.any(np.diff(keys) <= 0):
         raise ValueError("history keys must be strictly increasing")
+    return keys, hist
+
+
+def set_history(cs, state, data):
+    """Restore a history saved by :func:`get_history` onto a fresh list for ``state``."""
+    keys, hist = history_rows(data)
     new = build_neighbor_list(state.x, state.radius, state.box, cs.gap, cs.skin)
     cs.hist = merge_history(keys, hist, new.keys)
     _install_list(cs, state, new)

@@ -6,6 +6,22 @@ from .contacts import get_history as _get_history, make_contact_set, set_history
 from .state import OVERLAP_TOL, validate_state
 
 
+def checked_law(state, material, models=None, jkr_break="delta_c", lever_arm="contact_point", dt=None,
+                v_impact=None, min_substeps=20, overlap_tol=OVERLAP_TOL):
+    """The compiled contact law of :class:`DEMSystem` (its parameters) after its checks of
+    ``state``: the state itself (``validate_state``, with the initial-overlap check unless
+    ``overlap_tol`` is None), and, given ``dt``, that dt resolves the stiffest contact at impact
+    speed ``v_impact``. ``state`` None: the law alone, unchecked (a process that does not hold
+    the particles, whose set was checked where it is held). A failed check is a ValueError."""
+    if state is not None:
+        validate_state(state, overlap_tol=overlap_tol or 0.0, check_overlaps=overlap_tol is not None)
+    law = build_contact_law(material, jkr_break=jkr_break, lever_arm=lever_arm, **(models or {}))
+    if state is not None and dt is not None:
+        validate_setup(law, state.radius, state.density, law.separation_gap(state.radius), dt_c=dt,
+                       v_impact=v_impact, min_substeps=min_substeps)
+    return law
+
+
 class DEMSystem:
     """A particle set with one contact law.
 
@@ -31,17 +47,28 @@ class DEMSystem:
         from turbagg.backends import get_backend
 
         self.backend = backend or get_backend("cpu")
-        validate_state(state, overlap_tol=overlap_tol or 0.0,
-                       check_overlaps=overlap_tol is not None)
+        self.law = checked_law(state, material, models, jkr_break, lever_arm, dt, v_impact, min_substeps,
+                               overlap_tol)
         self.state = state
-        self.law = build_contact_law(material, jkr_break=jkr_break, lever_arm=lever_arm,
-                                     **(models or {}))
-        if dt is not None:
-            validate_setup(self.law, state.radius, state.density, self.law.separation_gap(
-                state.radius), dt_c=dt, v_impact=v_impact, min_substeps=min_substeps)
         self.contacts = make_contact_set(self.law, state, skin=skin, rebuild_every=rebuild_every)
         self.time = 0.0
         self.n_steps = 0
+
+    # -- the set as a whole (what the coupled stepper asks of any particle system) ---------
+    @property
+    def box(self) -> float:
+        """Side L of the periodic box."""
+        return self.state.box
+
+    @property
+    def n_particles(self) -> int:
+        """Number of particles."""
+        return self.state.n
+
+    @property
+    def r_max(self) -> float:
+        """Largest radius (0 for an empty set)."""
+        return float(self.state.radius.max(initial=0.0))
 
     # -- stepping ---------------------------------------------------------------------------
     def step(self, dt, n=1, f_ext=None, m_ext=None, subset=None):
@@ -64,6 +91,15 @@ class DEMSystem:
     def n_bonded(self):
         """Pairs in mechanical contact (JKR: bonded, including necking at negative overlap)."""
         return int(np.count_nonzero(self._bonded()))
+
+    def first_nonfinite(self):
+        """(name, i) of the first of x, v, Omega with a non-finite value and its first such
+        particle; None when all are finite."""
+        for name in ("x", "v", "omega"):
+            bad = ~np.isfinite(getattr(self.state, name)).all(axis=1)
+            if bad.any():
+                return name, int(np.argmax(bad))
+        return None
 
     def n_contacts(self):
         """Pairs with positive overlap delta > 0 (geometric contacts)."""

@@ -17,6 +17,7 @@ from turbagg.config import ConfigError, RunConfig
 from turbagg.coupling.momentum import fluid_momentum
 from turbagg.coupling.stepper import TIMING_KEYS
 from turbagg.run.part import Part
+from turbagg.run.ranks import Ranks
 
 __all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "coupling_settings", "coupled_stepper"]
 
@@ -25,11 +26,13 @@ __all__ = ["CoupledPart", "COUPLED_SERIES", "STEP_STATS", "coupling_settings", "
 #: fluid step (turbagg.coupling.stepper, turbagg.particles.handover).
 STEP_STATS = ("substepped_fraction", "drag_dissipation", "power_to_particles", "handover_added",
               "late_contacts")
-#: Timeseries a coupled run adds to the fluid and particle ones. mean_n and rgyr_weighted leave
-#: box-spanning agglomerates out (turbagg.analysis.analyze_snapshot); mean_n_all and
-#: rgyr_weighted_all keep them; n_spanning counts them.
-COUPLED_SERIES = STEP_STATS + ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted",
-                               "rgyr_weighted_all", "v_par", "v_rel", "penetration", "momentum_fluid")
+#: The agglomerate measures of the timeseries. mean_n and rgyr_weighted leave box-spanning
+#: agglomerates out (turbagg.analysis.analyze_snapshot); mean_n_all and rgyr_weighted_all keep
+#: them; n_spanning counts them.
+AGGLOMERATE_SERIES = ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted", "rgyr_weighted_all",
+                      "v_par", "v_rel", "penetration")
+#: Timeseries a coupled run adds to the fluid and particle ones.
+COUPLED_SERIES = STEP_STATS + AGGLOMERATE_SERIES + ("momentum_fluid",)
 
 
 def coupling_settings(cfg: RunConfig):
@@ -76,6 +79,7 @@ class CoupledPart(Part):
         self._acc = np.zeros(len(STEP_STATS) + len(TIMING_KEYS))
         self._count = 0
         self.timing_total = dict.fromkeys(TIMING_KEYS, 0.0)
+        self._ranks = Ranks(fluid.solver.backend.comm)
 
     def _build(self) -> None:
         self.particles.system, self.stepper = coupled_stepper(self.fluid.solver, self.particles.system,
@@ -86,10 +90,8 @@ class CoupledPart(Part):
         self._build()
         if self.cfg.coupling.initial_velocity == "fluid":
             self.stepper.init_particles_from_fluid(self.fluid.state)
-        else:  # at rest
-            s = self.stepper.dem.state
-            s.v[...] = 0.0
-            s.omega[...] = 0.0
+        else:
+            self.stepper.init_particles_at_rest()
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         self._build()
@@ -122,13 +124,13 @@ class CoupledPart(Part):
         self._acc[:] = 0.0
         self._count = 0
         fields = self.stepper.particle_fields(self.fluid.state)
-        s = self.particles.system.state
-        res = analyze_snapshot(s.x, s.radius, self.particles.system.bonded_pairs(), s.box, v=s.v,
-                               u=fields["u_fluid"])
-        for k in ("n_agglomerates", "n_spanning", "mean_n", "mean_n_all", "rgyr_weighted", "rgyr_weighted_all",
-                  "v_par", "v_rel", "penetration"):
-            v = res.get(k)
-            row[k] = np.nan if v is None else float(v)
+        system = self.particles.system
+        s, bonded = system.state, system.bonded_pairs()  # on MPI ranks on the root alone
+        measures = None
+        if s is not None:
+            res = analyze_snapshot(s.x, s.radius, bonded, s.box, v=s.v, u=fields["u_fluid"])
+            measures = {k: np.nan if res.get(k) is None else float(res[k]) for k in AGGLOMERATE_SERIES}
+        row.update(self._ranks.agree(measures))
         mean_mode = self.fluid.solver.mean_mode(self.fluid.state)  # k = 0 only
         row["momentum_fluid"] = fluid_momentum(mean_mode.reshape(3, 1, 1, 1))
         return row
@@ -138,8 +140,10 @@ class CoupledPart(Part):
         from turbagg.analysis import agglomerate_labels
 
         out = dict(self.stepper.particle_fields(self.fluid.state))
-        sys = self.particles.system
-        out["agglomerate_id"] = agglomerate_labels(sys.state.n, sys.bonded_pairs()).astype(np.int64)
+        system = self.particles.system
+        bonded = system.bonded_pairs()  # on MPI ranks on the root alone
+        out["agglomerate_id"] = (None if bonded is None else
+                                 agglomerate_labels(system.n_particles, bonded).astype(np.int64))
         return out
 
     def checkpoint(self) -> dict[str, np.ndarray]:

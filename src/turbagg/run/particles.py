@@ -8,6 +8,7 @@ coupled run the coupling part advances it.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +17,15 @@ from turbagg.config import DEFAULT_SURFACE_ENERGY, DEFAULT_YOUNG_MODULUS, Config
 from turbagg.fluid.grid import BOX_LENGTH
 from turbagg.run.part import Part
 
-__all__ = ["DEMPart", "DEM_SERIES", "material_from_config", "contact_models", "collision_dt", "dem_system"]
+__all__ = ["DEMPart", "DEM_SERIES", "material_from_config", "contact_models", "collision_dt", "dem_system",
+           "dem_root_set"]
 
 #: Timeseries of the particles (after ``t``); momentum_particles is T×3.
 DEM_SERIES = ("kinetic_energy", "kinetic_energy_rot", "n_contacts", "n_bonded", "momentum_particles")
+#: Snapshot fields and checkpoint arrays of the particles.
+SNAPSHOT_NAMES = ("x", "v", "omega", "radius", "contacts")
+CHECKPOINT_NAMES = ("particles/x", "particles/v", "particles/omega", "particles/radius", "particles/density",
+                    "particles/image", "particles/history_keys", "particles/history")
 
 
 def collision_dt(cfg: RunConfig) -> float:
@@ -51,19 +57,64 @@ def contact_models(cfg: RunConfig) -> dict[str, str]:
     return {axis: getattr(cfg.contact, axis) for axis in FAMILIES}
 
 
+def _system_options(cfg: RunConfig, overlap_tol: float | None) -> dict:
+    """The keyword arguments of :class:`turbagg.particles.system.DEMSystem` (after the state and
+    the material) that ``cfg`` sets: the models, Δt_c and the contact-resolution check."""
+    c = cfg.contact
+    return dict(models=contact_models(cfg), jkr_break=c.jkr_break, lever_arm=c.lever_arm, dt=collision_dt(cfg),
+                v_impact=c.impact_velocity, overlap_tol=overlap_tol)
+
+
+@contextmanager
+def _as_config_error():
+    """A failed check of the particles or of Δt_c (ValueError) as the ConfigError of the config."""
+    try:
+        yield
+    except ValueError as err:
+        raise ConfigError(f"time.collision_substeps / contact: {err}") from None
+
+
 def dem_system(cfg: RunConfig, state, overlap_tol: float | None = None, backend=None):
     """The :class:`turbagg.particles.system.DEMSystem` of ``cfg`` on particle ``state`` (on
     ``backend``, default CPU); the contact-resolution check of Δt_c (``contact.impact_velocity``)
     failing is a ConfigError."""
     from turbagg.particles.system import DEMSystem
 
-    c = cfg.contact
-    try:
-        return DEMSystem(state, material_from_config(cfg), models=contact_models(cfg), jkr_break=c.jkr_break,
-                         lever_arm=c.lever_arm, dt=collision_dt(cfg), v_impact=c.impact_velocity,
-                         overlap_tol=overlap_tol, backend=backend)
-    except ValueError as err:
-        raise ConfigError(f"time.collision_substeps / contact: {err}") from None
+    with _as_config_error():
+        return DEMSystem(state, material_from_config(cfg), **_system_options(cfg, overlap_tol), backend=backend)
+
+
+def dem_root_set(cfg: RunConfig, comm, make_state, make_history=None, overlap_tol: float | None = None,
+                 backend=None):
+    """The :class:`turbagg.backends.mpi_dem.RootSet` of ``cfg`` on the MPI ranks of ``comm``: the
+    state ``make_state()`` and the pair history ``make_history()`` (None: none yet), both made
+    on the root alone, with the checks of :func:`dem_system` there. A failed check raises the
+    same ConfigError on every rank."""
+    from turbagg.backends.mpi_dem import RootSet
+    from turbagg.particles.contacts import history_rows, list_parameters
+    from turbagg.particles.system import checked_law
+    from turbagg.run.ranks import Ranks
+
+    material, options = material_from_config(cfg), _system_options(cfg, overlap_tol)
+
+    def made():
+        state = make_state()
+        with _as_config_error():
+            law = checked_law(state, material, **options)
+            gap, skin = list_parameters(law, state)
+        if make_history is None:
+            return state, law, gap, skin, None, None
+        try:
+            keys, hist = history_rows(make_history())
+        except ValueError as err:
+            raise ConfigError(f"the checkpoint's particle history: {err}") from None
+        return state, law, gap, skin, keys, hist
+
+    ranks = Ranks(comm)
+    state, law, gap, skin, keys, hist = ranks.on_root(made) or (None,) * 6
+    if law is None:  # the law is built on every rank; the root checked the set against it
+        law = checked_law(None, material, **options)
+    return RootSet.of_history(comm, law, backend, state, gap, skin, keys, hist)
 
 
 class DEMPart(Part):
@@ -81,34 +132,45 @@ class DEMPart(Part):
 
     # -- set-up -----------------------------------------------------------------------------
     def start(self, progress: bool | None) -> None:
-        self.system = self._on_ranks(dem_system(self.cfg, self._initial_state(), overlap_tol=5e-3,
-                                                backend=self.backend))
+        self.system = self._build(self._initial_state, overlap_tol=5e-3)
 
     def restore(self, arrays: dict[str, np.ndarray], step: int) -> None:
         from turbagg.particles.state import ParticleState
 
-        state = ParticleState(arrays["particles/x"], arrays["particles/v"], arrays["particles/omega"],
-                              arrays["particles/radius"], arrays["particles/density"], self.box,
-                              arrays["particles/image"])
-        system = dem_system(self.cfg, state, backend=self.backend)
-        system.set_history({"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]})
-        self.system = self._on_ranks(system)
+        def state():
+            return ParticleState(arrays["particles/x"], arrays["particles/v"], arrays["particles/omega"],
+                                 arrays["particles/radius"], arrays["particles/density"], self.box,
+                                 arrays["particles/image"])
+
+        def history():
+            return {"keys": arrays["particles/history_keys"], "hist": arrays["particles/history"]}
+
+        self.system = self._build(state, history)
 
     def _comm(self):
         """The communicator of the ranks when the run is on more than one, else None."""
         comm = getattr(self.backend, "comm", None)
         return comm if comm is not None and comm.Get_size() > 1 else None
 
-    def _on_ranks(self, system):
-        """A run of particles alone on MPI ranks decomposes them in space
-        (:class:`turbagg.backends.mpi_dem.DistributedDEM`, from the whole set every rank built
-        or read); a coupled run decomposes them in the fluid's slabs when it builds its
-        stepper (:func:`turbagg.run.coupled.coupled_stepper`)."""
-        if self.cfg.kind != "dem" or self._comm() is None:
+    def _build(self, make_state, make_history=None, overlap_tol: float | None = None):
+        """The particles of the state ``make_state()`` with the pair history ``make_history()``
+        (None: none yet). In one process a DEMSystem. On MPI ranks the root alone makes the
+        state, and each rank gets the particles of its slab (:func:`dem_root_set`): a run of
+        particles alone decomposes them now (:class:`turbagg.backends.mpi_dem.DistributedDEM`),
+        a coupled run in the fluid's slabs when it builds its stepper
+        (:func:`turbagg.run.coupled.coupled_stepper`)."""
+        comm = self._comm()
+        if comm is None:
+            system = dem_system(self.cfg, make_state(), overlap_tol=overlap_tol, backend=self.backend)
+            if make_history is not None:
+                system.set_history(make_history())
             return system
+        root_set = dem_root_set(self.cfg, comm, make_state, make_history, overlap_tol, self.backend)
+        if self.cfg.kind != "dem":
+            return root_set
         from turbagg.backends.mpi_dem import DistributedDEM
 
-        return DistributedDEM(self._comm(), system)
+        return DistributedDEM(comm, root_set)
 
     def _initial_state(self):
         from turbagg.particles.initial import lattice, read_particles
@@ -143,23 +205,27 @@ class DEMPart(Part):
         }
 
     def snapshot(self) -> dict[str, np.ndarray]:
-        s = self.system.state
+        """x, v, omega, radius and the bonded pairs (on MPI ranks on the root; None on the
+        others)."""
+        s, bonded = self.system.state, self.system.bonded_pairs()
+        if s is None:
+            return dict.fromkeys(SNAPSHOT_NAMES)
         return {"x": s.x, "v": s.v, "omega": s.omega, "radius": s.radius,
-                "contacts": self.system.bonded_pairs().astype(np.int64).reshape(-1, 2)}
+                "contacts": bonded.astype(np.int64).reshape(-1, 2)}
 
     def check_state(self, step: int, t: float) -> str | None:
         """A message naming the first particle with a non-finite value, or None (on MPI ranks
-        the same on every rank: the state is gathered)."""
-        s = self.system.state
-        for name in ("x", "v", "omega"):
-            bad = ~np.isfinite(getattr(s, name)).all(axis=1)
-            if bad.any():
-                return f"non-finite particle {name} (particle {int(np.argmax(bad))}) at step {step}, t = {t:.6g}"
-        return None
+        the same on every rank)."""
+        bad = self.system.first_nonfinite()
+        if bad is None:
+            return None
+        return f"non-finite particle {bad[0]} (particle {bad[1]}) at step {step}, t = {t:.6g}"
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        s = self.system.state
-        h = self.system.get_history()
+        """The particles and their pair history (on MPI ranks on the root; None on the others)."""
+        s, h = self.system.state, self.system.get_history()
+        if s is None:
+            return dict.fromkeys(CHECKPOINT_NAMES)
         return {"particles/x": s.x, "particles/v": s.v, "particles/omega": s.omega, "particles/radius": s.radius,
                 "particles/density": s.density, "particles/image": s.image,
                 "particles/history_keys": h["keys"], "particles/history": h["hist"]}

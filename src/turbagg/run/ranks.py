@@ -11,6 +11,8 @@ argument.
 """
 from __future__ import annotations
 
+from turbagg.config import ConfigError
+
 __all__ = ["Ranks"]
 
 
@@ -42,6 +44,23 @@ class Ranks:
     def agree(self, value):
         """The root's ``value`` on every rank."""
         return value if self.size == 1 else self.comm.bcast(value, root=0)
+
+    def on_root(self, fn, errors=(ConfigError,)):
+        """``fn()`` on the root rank alone: its value there, None on the others. An exception of
+        a type in ``errors`` that it raises there is raised on every rank (the same type and
+        message), so that no rank waits for one that stopped."""
+        if self.size == 1:
+            return fn()
+        value, failed = None, None
+        if self.root:
+            try:
+                value = fn()
+            except errors as err:
+                failed = (type(err), str(err))
+        failed = self.agree(failed)
+        if failed is not None:
+            raise failed[0](failed[1])
+        return value
 
     def any(self, flag: bool) -> bool:
         """Whether ``flag`` holds on any rank."""

@@ -52,6 +52,9 @@ __all__ = ["Simulation", "RunError", "OutputError", "RESUMABLE_KEYS", "SPACE_MAR
 #: checkpoint's arrays are NumPy whichever backend wrote them). Anything else would make the
 #: continued run a different run.
 RESUMABLE_KEYS = ("time.t_end", "output.", "run.backend")
+#: Checkpoint arrays that a resume on MPI ranks keeps on the root, which reads them: the root
+#: sends each rank its block of the grid and the particles its slab holds.
+ROOT_HELD = ("fluid/", "particles/")
 
 
 #: Free bytes a write must leave on the disk of the run folder. Stopping cleanly before the disk
@@ -158,23 +161,28 @@ class Simulation:
     def particles(self) -> dict[str, np.ndarray]:
         """The particles now, as a snapshot of ``run.h5`` stores them: x (N, 3) centres, v, omega,
         radius, contacts (M, 2) bonded pairs, and in a coupled run u_fluid and strain_rate at the
-        particles and agglomerate_id."""
+        particles and agglomerate_id (on MPI ranks on rank 0; None on the others)."""
         out: dict[str, np.ndarray] = {}
         for name in ("particles", "coupling"):
             if any(p.name == name for p in self.parts):
-                out.update({k: np.array(v) for k, v in self.part(name).snapshot().items()})
+                out.update(self.part(name).snapshot())
         if not out:
             raise KeyError("this run has no particles")
-        return out
+        if not self.ranks.root:
+            return None
+        return {k: np.array(v) for k, v in out.items()}
 
     def agglomerates(self, options=None) -> dict:
         """The agglomerate measures now: :func:`turbagg.analysis.analyze_snapshot` of
         :meth:`particles` (what ``turbagg analyze`` gives for a snapshot at this time), with
-        :class:`turbagg.analysis.AnalysisOptions` ``options``."""
+        :class:`turbagg.analysis.AnalysisOptions` ``options`` (on MPI ranks on rank 0; None on
+        the others)."""
         from turbagg.analysis import analyze_snapshot
 
         p = self.particles()
-        return analyze_snapshot(p["x"], p["radius"], p["contacts"], self.part("particles").system.state.box,
+        if p is None:
+            return None
+        return analyze_snapshot(p["x"], p["radius"], p["contacts"], self.part("particles").box,
                                 v=p.get("v"), u=p.get("u_fluid"), strain_rate=p.get("strain_rate"), t=self.t,
                                 options=options)
 
@@ -495,27 +503,15 @@ class Simulation:
 
 def _load_on_root(out: Path, ranks: Ranks):
     """(arrays, attrs, path, verified) of :func:`_load_for_resume`, read and checked on rank 0
-    only: the other ranks get the attributes, the arrays of the particles and None for the
-    fields (the fluid takes its blocks from rank 0), and a checkpoint that fails there fails on
-    every rank."""
-    loaded, message = None, None
-    if ranks.root:
-        try:
-            loaded = _load_for_resume(out)
-        except ConfigError as err:
-            if ranks.size == 1:
-                raise
-            message = str(err)
-    message = ranks.agree(message)
-    if message is not None:
-        raise ConfigError(message)
+    only: the other ranks get the attributes, None for the fields and the particles (the root
+    sends each rank its block of the grid and its particles), and every other array; a
+    checkpoint that fails there fails on every rank."""
+    loaded = ranks.on_root(lambda: _load_for_resume(out))
     if ranks.size == 1:
         return loaded.arrays, loaded.attrs, loaded.path, loaded.verified
     attrs, names, path, verified = ranks.agree(
         (loaded.attrs, list(loaded.arrays), loaded.path, loaded.verified) if ranks.root else None)
-    # the fields stay on rank 0, which sends each rank its block; the particles' arrays (every
-    # rank holds all particles) go to every rank
-    rest = ranks.agree({k: v for k, v in loaded.arrays.items() if not k.startswith("fluid/")} if ranks.root else None)
+    rest = ranks.agree({k: v for k, v in loaded.arrays.items() if not k.startswith(ROOT_HELD)} if ranks.root else None)
     return (loaded.arrays if ranks.root else dict.fromkeys(names) | rest), attrs, path, verified
 
 
