@@ -78,6 +78,15 @@ MOVING_ROWS = ("x", "v", "omega")
 PAIR_ROWS = ("hist", "f_pair", "ti_pair", "tj_pair")
 
 
+def _nonzero(pair_rows: dict, n_pairs: int) -> np.ndarray:
+    """Mask of the pairs with a nonzero entry in any of their ``pair_rows`` (the pairs that
+    travel: a pair without one starts from zero rows wherever it is listed)."""
+    keep = np.zeros(n_pairs, dtype=bool)
+    for a in pair_rows.values():
+        keep |= np.any(a != 0.0, axis=1)
+    return keep
+
+
 class _Call:
     """What one :meth:`DistributedDEM.advance_split` call holds on the local particles, rebuilt
     after a rebuild moves them: the members (uint8), those of them owned (advanced here), the
@@ -163,9 +172,7 @@ class RootSet:
         them (sorted) with theirs, sent from the root. A pair whose rows are all zero stays
         behind: a pair listed without rows starts from zero rows, as it would with them."""
         rows, pairs, pair_rows = self.rows, self.pairs, self.pair_rows
-        keep = np.zeros(pairs.shape[0], dtype=bool)
-        for a in pair_rows.values():
-            keep |= np.any(a != 0.0, axis=1)
+        keep = _nonzero(pair_rows, pairs.shape[0])
         pairs, pair_rows = pairs[keep], {k: a[keep] for k, a in pair_rows.items()}
         x = rows["x"]
         pairs, pair_rows = domain.send_pairs(pairs, pair_rows, domain.owner(x[pairs[:, 0]]),
@@ -287,10 +294,7 @@ class DistributedDEM:
         s, cs, d = self.local, self.cs, self.domain
         nl = cs.nlist
         rows = {k: getattr(cs, k) for k in PAIR_ROWS}
-        nonzero = np.zeros(nl.n_pairs, dtype=bool)
-        for a in rows.values():
-            nonzero |= np.any(a != 0.0, axis=1)
-        send = np.flatnonzero(self._owned_pairs() & nonzero)
+        send = np.flatnonzero(self._owned_pairs() & _nonzero(rows, nl.n_pairs))
         pi, pj = nl.pi[send], nl.pj[send]
         pairs, pair_rows = d.send_pairs(np.column_stack([self.gid[pi], self.gid[pj]]),
                                         {k: a[send] for k, a in rows.items()}, d.owner(s.x[pi]), d.owner(s.x[pj]))

@@ -389,19 +389,11 @@ class Simulation:
     def _write(self, target: Path, write: Callable[[], Any], nbytes: int = 0):
         """``write()`` of ``target`` under :meth:`_writing`, on the root rank only (None on the
         others); a failure there raises the same :class:`OutputError` on every rank."""
-        result, message = None, None
-        if self.ranks.root:
-            try:
-                with self._writing(target, nbytes):
-                    result = write()
-            except OutputError as err:
-                if self.ranks.size == 1:
-                    raise
-                message = str(err)
-        message = self.ranks.agree(message)
-        if message is not None:
-            raise OutputError(message)
-        return result
+        def written():
+            with self._writing(target, nbytes):
+                return write()
+
+        return self.ranks.on_root(written, errors=(OutputError,))
 
     @contextmanager
     def _writing(self, target: Path, nbytes: int = 0):
