@@ -8,7 +8,8 @@ on the GPU, one thread per particle:
   (:func:`turbagg.coupling.kernels.gather_one`, :func:`~turbagg.coupling.kernels.gather6_one`),
   the same terms in the same order as on the CPU (no visiting order is needed on the GPU);
 * :func:`fluid_forces_kernel`: the fluid force and torque
-  (:func:`turbagg.coupling.forces.fluid_load`, eqs. 6-8 with Saffman and Magnus lift);
+  (:func:`turbagg.coupling.forces.fluid_load_one`, the CPU kernel's body:
+  :func:`~turbagg.coupling.forces.fluid_load`, eqs. 6-8 with Saffman and Magnus lift);
 * :func:`substep_mask`: the multiple-time-step selection, one thread per listed pair
   (:func:`turbagg.coupling.mts.pair_selection`); both endpoints of an active pair write 1 to
   the mask (equal writes, so no race matters) and the two counts are integer atomic additions
@@ -37,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from numba import cuda
 
-from turbagg.coupling.forces import fluid_load
+from turbagg.coupling.forces import fluid_load_one
 from turbagg.coupling.kernels import gather6_one, gather_one, spread_term
 from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import check_positions, locate_axis
@@ -51,21 +52,14 @@ __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "sub
            "make_local_volume_fraction", "make_spread_add", "coupling_kernels"]
 
 _gather_one, _gather6_one = _device(gather_one), _device(gather6_one)
+_fluid_load_one = _device(fluid_load_one)
 
 
 def _fluid_forces(u, vorticity, v, omega, diameter, phi, model, force, moment):
     p = cuda.grid(1)
     if p >= u.shape[0]:
         return
-    f0, f1, f2, m0, m1, m2 = fluid_load((u[p, 0] - v[p, 0], u[p, 1] - v[p, 1], u[p, 2] - v[p, 2]),
-                                        (vorticity[p, 0], vorticity[p, 1], vorticity[p, 2]),
-                                        (omega[p, 0], omega[p, 1], omega[p, 2]), diameter[p], phi[p], model)
-    force[p, 0] = f0
-    force[p, 1] = f1
-    force[p, 2] = f2
-    moment[p, 0] = m0
-    moment[p, 1] = m1
-    moment[p, 2] = m2
+    _fluid_load_one(u, vorticity, v, omega, diameter, phi, model, p, force, moment)
 
 
 def _locate_body(weights, shift, half):

@@ -5,7 +5,8 @@ Each function here has the signature of its CPU namesake in :mod:`turbagg.fluid.
 launches one kernel on the arrays it is given (device arrays, e.g. CuPy's, through the CUDA
 array interface; NumPy arrays in numba's CUDA simulator). The point functions are ``njit``
 functions that numba-cuda compiles for the device when a kernel calls them, so the formulas
-exist once. Per mode the arithmetic is that of the CPU kernel: in the simulator the results
+exist once; the spectral update calls the CPU kernel's body for one mode
+(:func:`turbagg.fluid.kernels.update_mode`). Per mode the arithmetic is that of the CPU kernel: in the simulator the results
 are the same bits; on a device they agree to round-off (the CUDA compiler may contract a
 multiply and an add into one fused multiply-add).
 
@@ -20,13 +21,16 @@ from __future__ import annotations
 import numpy as np
 from numba import cuda
 
-from turbagg.fluid.points import (abs_sum_point, advance_mode, curl_mode, lamb_point, mode_energy2,
-                                  particle_force_mode, project_mode, rhs_mode)
+from turbagg.fluid.kernels import update_mode
+from turbagg.fluid.points import abs_sum_point, curl_mode, lamb_point, mode_energy2
 
-from .cuda_launch import BLOCK, blocks3 as _blocks
+from .cuda_launch import BLOCK, blocks3 as _blocks, device_function as _device
 
 __all__ = ["build_inverse_inputs", "cross_product", "spectral_update", "low_mode_energy", "max_abs_sum",
            "KERNELS"]
+
+
+_update_mode = _device(update_mode)
 
 
 def _inverse_inputs_kernel(u_hat, md, nz_end, iu, out):
@@ -63,35 +67,14 @@ def _cross_product_kernel(uw, out):
 
 def _spectral_update_kernel(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_force, kf2):
     kx, ky, kz, keep_x, keep_y, nz_keep = md
-    ex, ey, ez, scale, dt, dt_ab1, dt_ab2 = fac
+    ex, ey, ez = fac[0], fac[1], fac[2]
     l, j, i = cuda.grid(3)
     if i >= u_hat.shape[1] or j >= u_hat.shape[2] or l >= u_hat.shape[3]:
         return
     exy = ex[i] * ey[j]
     if keep_x[i] and keep_y[j] and l < nz_keep:
-        kxi, kyj, kzl = kx[i], ky[j], kz[l]
-        k2 = kxi * kxi + kyj * kyj + kzl * kzl
-        e = exy * ez[l]
-        ux = u_hat[0, i, j, l]
-        uy = u_hat[1, i, j, l]
-        uz = u_hat[2, i, j, l]
-        fx, fy, fz = rhs_mode(kxi, kyj, kzl, k2, scale * f_raw[0, i, j, l], scale * f_raw[1, i, j, l],
-                              scale * f_raw[2, i, j, l], ux, uy, uz, c_force, kf2)
-        nx = advance_mode(e, ux, fx, rhs_prev[0, i, j, l], first, dt, dt_ab1, dt_ab2)
-        ny = advance_mode(e, uy, fy, rhs_prev[1, i, j, l], first, dt, dt_ab1, dt_ab2)
-        nz = advance_mode(e, uz, fz, rhs_prev[2, i, j, l], first, dt, dt_ab1, dt_ab2)
-        if has_fp:
-            px, py, pz = project_mode(kxi, kyj, kzl, k2, fp_hat[0, i, j, l], fp_hat[1, i, j, l],
-                                      fp_hat[2, i, j, l])
-            nx = particle_force_mode(e, dt, nx, px)
-            ny = particle_force_mode(e, dt, ny, py)
-            nz = particle_force_mode(e, dt, nz, pz)
-        u_hat[0, i, j, l] = nx
-        u_hat[1, i, j, l] = ny
-        u_hat[2, i, j, l] = nz
-        rhs_prev[0, i, j, l] = fx
-        rhs_prev[1, i, j, l] = fy
-        rhs_prev[2, i, j, l] = fz
+        _update_mode(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, i, j, l, kx[i], ky[j], kz[l], exy * ez[l], fac,
+                     c_force, kf2)
     else:
         for c in range(3):
             v = u_hat[c, i, j, l]

@@ -143,6 +143,21 @@ def fluid_load(slip, vorticity, omega, d, phi, model):
     return fx, fy, fz, 0.0, 0.0, 0.0
 
 
+@njit(cache=True, inline="always")
+def fluid_load_one(u, vorticity, v, omega, diameter, phi, model, p, force, moment):
+    """:func:`fluid_load` of particle p into row p of ``force`` and ``moment`` (the body of
+    :func:`fluid_forces_kernel` on every backend)."""
+    f0, f1, f2, m0, m1, m2 = fluid_load((u[p, 0] - v[p, 0], u[p, 1] - v[p, 1], u[p, 2] - v[p, 2]),
+                                        (vorticity[p, 0], vorticity[p, 1], vorticity[p, 2]),
+                                        (omega[p, 0], omega[p, 1], omega[p, 2]), diameter[p], phi[p], model)
+    force[p, 0] = f0
+    force[p, 1] = f1
+    force[p, 2] = f2
+    moment[p, 0] = m0
+    moment[p, 1] = m1
+    moment[p, 2] = m2
+
+
 @njit(cache=True, parallel=True)
 def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, moment):
     """F_F (M, 3) into ``force`` and M_F (M, 3) into ``moment`` (overwritten), one
@@ -153,15 +168,7 @@ def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, mom
     saffman, magnus.
     """
     for p in prange(u.shape[0]):
-        f0, f1, f2, m0, m1, m2 = fluid_load((u[p, 0] - v[p, 0], u[p, 1] - v[p, 1], u[p, 2] - v[p, 2]),
-                                            (vorticity[p, 0], vorticity[p, 1], vorticity[p, 2]),
-                                            (omega[p, 0], omega[p, 1], omega[p, 2]), diameter[p], phi[p], model)
-        force[p, 0] = f0
-        force[p, 1] = f1
-        force[p, 2] = f2
-        moment[p, 0] = m0
-        moment[p, 1] = m1
-        moment[p, 2] = m2
+        fluid_load_one(u, vorticity, v, omega, diameter, phi, model, p, force, moment)
 
 
 def _vec(a, m, name):

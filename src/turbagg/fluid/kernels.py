@@ -83,6 +83,35 @@ def cross_product(uw, out):
                 out[2, i, j, l] = lz
 
 
+@njit(cache=True, inline="always")
+def update_mode(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, i, j, l, kxi, kyj, kzl, e, fac, c_force, kf2):
+    """The update of one retained mode (i, j, l) of :func:`spectral_update`, in place: the body
+    of that loop on every backend.  ``kxi, kyj, kzl`` its wavenumbers, ``e`` its viscous factor
+    exp(-nu k^2 dt)."""
+    scale, dt, dt_ab1, dt_ab2 = fac[3], fac[4], fac[5], fac[6]
+    k2 = kxi * kxi + kyj * kyj + kzl * kzl
+    ux = u_hat[0, i, j, l]
+    uy = u_hat[1, i, j, l]
+    uz = u_hat[2, i, j, l]
+    fx, fy, fz = rhs_mode(kxi, kyj, kzl, k2, scale * f_raw[0, i, j, l], scale * f_raw[1, i, j, l],
+                          scale * f_raw[2, i, j, l], ux, uy, uz, c_force, kf2)
+    nx = advance_mode(e, ux, fx, rhs_prev[0, i, j, l], first, dt, dt_ab1, dt_ab2)
+    ny = advance_mode(e, uy, fy, rhs_prev[1, i, j, l], first, dt, dt_ab1, dt_ab2)
+    nz = advance_mode(e, uz, fz, rhs_prev[2, i, j, l], first, dt, dt_ab1, dt_ab2)
+    if has_fp:
+        px, py, pz = project_mode(kxi, kyj, kzl, k2, fp_hat[0, i, j, l], fp_hat[1, i, j, l],
+                                  fp_hat[2, i, j, l])
+        nx = particle_force_mode(e, dt, nx, px)
+        ny = particle_force_mode(e, dt, ny, py)
+        nz = particle_force_mode(e, dt, nz, pz)
+    u_hat[0, i, j, l] = nx
+    u_hat[1, i, j, l] = ny
+    u_hat[2, i, j, l] = nz
+    rhs_prev[0, i, j, l] = fx
+    rhs_prev[1, i, j, l] = fy
+    rhs_prev[2, i, j, l] = fz
+
+
 @njit(parallel=True, cache=True)
 def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_force, kf2):
     """The whole spectral update of eq. 15 (Dizaji & Marshall), in place, one pass.
@@ -102,7 +131,7 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_fo
     with dt_ab1 = 3/2 dt, dt_ab2 = 1/2 dt.  ``fp_hat`` is only read when ``has_fp``.
     """
     kx, ky, kz, keep_x, keep_y, nz_keep = md
-    ex, ey, ez, scale, dt, dt_ab1, dt_ab2 = fac
+    ex, ey, ez = fac[0], fac[1], fac[2]
     n0, n1, n2 = u_hat.shape[1], u_hat.shape[2], u_hat.shape[3]
     for i in prange(n0):
         kxi = kx[i]
@@ -112,29 +141,8 @@ def spectral_update(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, md, fac, c_fo
             if keep_x[i] and keep_y[j]:
                 lo = nz_keep
                 for l in range(nz_keep):
-                    kzl = kz[l]
-                    k2 = kxi * kxi + kyj * kyj + kzl * kzl
-                    e = exy * ez[l]
-                    ux = u_hat[0, i, j, l]
-                    uy = u_hat[1, i, j, l]
-                    uz = u_hat[2, i, j, l]
-                    fx, fy, fz = rhs_mode(kxi, kyj, kzl, k2, scale * f_raw[0, i, j, l], scale * f_raw[1, i, j, l],
-                                          scale * f_raw[2, i, j, l], ux, uy, uz, c_force, kf2)
-                    nx = advance_mode(e, ux, fx, rhs_prev[0, i, j, l], first, dt, dt_ab1, dt_ab2)
-                    ny = advance_mode(e, uy, fy, rhs_prev[1, i, j, l], first, dt, dt_ab1, dt_ab2)
-                    nz = advance_mode(e, uz, fz, rhs_prev[2, i, j, l], first, dt, dt_ab1, dt_ab2)
-                    if has_fp:
-                        px, py, pz = project_mode(kxi, kyj, kzl, k2, fp_hat[0, i, j, l], fp_hat[1, i, j, l],
-                                                  fp_hat[2, i, j, l])
-                        nx = particle_force_mode(e, dt, nx, px)
-                        ny = particle_force_mode(e, dt, ny, py)
-                        nz = particle_force_mode(e, dt, nz, pz)
-                    u_hat[0, i, j, l] = nx
-                    u_hat[1, i, j, l] = ny
-                    u_hat[2, i, j, l] = nz
-                    rhs_prev[0, i, j, l] = fx
-                    rhs_prev[1, i, j, l] = fy
-                    rhs_prev[2, i, j, l] = fz
+                    update_mode(u_hat, f_raw, rhs_prev, fp_hat, has_fp, first, i, j, l, kxi, kyj, kz[l],
+                                exy * ez[l], fac, c_force, kf2)
             else:
                 lo = 0
             for c in range(3):
