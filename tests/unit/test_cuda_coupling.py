@@ -256,13 +256,12 @@ for s in (*INTERPOLATION_SCHEMES.values(), *SPREADING_KERNELS.values()):
 i1, f1, u8 = np.zeros(4, np.int64), np.zeros(4), np.zeros(4, np.uint8)
 compile_ptx(cuda_coupling.KERNELS["substep_mask"], tuple(map(t, ((i1, i1, f1), (a3, a3, a3, f1), 1.0, 1.0, 1.0, 1.0, u8,
                                                                  i1))), cc=(9, 0))
-compile_ptx(cuda_coupling.KERNELS["cells"], tuple(map(t, (a3, 1.0, 4, i1))), cc=(9, 0))
 compile_ptx(cuda_coupling.KERNELS["phi"], tuple(map(t, ((a3, f1, f1, i1, i1, np.zeros(65, np.int64)), 1.0, 4, True, f1))),
             cc=(9, 0))
 w3 = np.zeros((4, 3, 3))
 compile_ptx(cuda_coupling.KERNELS["spread_nodes"], tuple(map(t, ((i1, np.zeros(513, np.int64), base, w3), a3, 1.0,
                                                                  np.zeros((3, 8, 8, 8))))), cc=(9, 0))
-print("compiled 11 kernels")
+print("compiled 10 kernels")
 """
 
 
@@ -270,4 +269,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles the kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled 11 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 10 kernels" in compile_for_device(PTX_CHECK)

@@ -18,8 +18,14 @@ PAIR_RTOL = 1e-11
 
 @pytest.fixture(scope="module")
 def agglomerated():
+    """:func:`agglomerated_dem`."""
+    return agglomerated_dem()
+
+
+def agglomerated_dem():
     """512 particles in 8 random-tree agglomerates of case 2's material, advanced 3 sub-steps
-    on the CPU with random velocities and spins so that every pair has a live history."""
+    on the CPU with random velocities and spins so that every pair has a live history:
+    (DEMSystem, the collision step)."""
     from turbagg.bench.coupled import tree_agglomerates_state
     from turbagg.config import load_config
     from turbagg.fluid.grid import BOX_LENGTH

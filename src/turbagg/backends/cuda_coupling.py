@@ -14,9 +14,8 @@ on the GPU, one thread per particle:
   (:func:`turbagg.coupling.mts.pair_selection`); both endpoints of an active pair write 1 to
   the mask (equal writes, so no race matters) and the two counts are integer atomic additions
   (exact, so the result does not depend on their order);
-* :func:`make_local_volume_fraction`: the local volume fraction phi: each particle's cell
-  (:func:`turbagg.particles.neighbors.cell_of`), a stable sort by cell in the array
-  library (CuPy sorts integer keys with a radix sort, which is stable), and one thread per
+* :func:`make_local_volume_fraction`: the local volume fraction phi: the particles sorted by
+  cell (:func:`turbagg.backends.cuda_neighbors.cell_sort`), and one thread per
   particle summing its 27 cells (:func:`~turbagg.coupling.volume_fraction.phi_one`) in the
   CPU's order: the same bits;
 * :func:`make_spread_add`: the spreading of point forces onto the grid (eq. 19), deterministic
@@ -44,9 +43,9 @@ from turbagg.coupling.mts import pair_selection
 from turbagg.coupling.stencil import check_positions, locate_axis
 from turbagg.coupling.volume_fraction import R_PHI_FACTOR, cell_images, cells_per_side, check_inputs, phi_one
 from turbagg.fluid.grid import BOX_LENGTH
-from turbagg.particles.neighbors import cell_of
 
 from .cuda_launch import BLOCK, THREADS, blocks as _blocks, blocks3, device_function as _device
+from .cuda_neighbors import cell_sort
 
 __all__ = ["locate", "gather", "gather6_node_major", "fluid_forces_kernel", "substep_mask",
            "make_local_volume_fraction", "make_spread_add", "coupling_kernels"]
@@ -106,12 +105,6 @@ def _substep_mask(pairs, motion, box, dt_p, delta_sep, safety, mask, counts):
         cuda.atomic.add(counts, 0, 1)
 
 
-def _cells(x, box, nc, cell):
-    p = cuda.grid(1)
-    if p < x.shape[0]:
-        cell[p] = cell_of(x[p, 0], x[p, 1], x[p, 2], box, nc)
-
-
 def _phi(by_cell, box, nc, images, phi):
     xs, r3, r_phi, order, cell, start = by_cell
     qi = cuda.grid(1)
@@ -157,8 +150,8 @@ def _spread_nodes(by_base, force, scale, grid):
 
 #: The Python functions of the kernels (the tests compile each to PTX).
 KERNELS = {"fluid_forces": _fluid_forces, "gather": _gather, "gather6_node_major": _gather6,
-           "substep_mask": _substep_mask, "cells": _cells, "phi": _phi, "spread_nodes": _spread_nodes}
-_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _CELLS, _PHI, _SPREAD = (cuda.jit(KERNELS[k]) for k in KERNELS)
+           "substep_mask": _substep_mask, "phi": _phi, "spread_nodes": _spread_nodes}
+_FLUID_FORCES, _GATHER, _GATHER6, _SUBSTEP_MASK, _PHI, _SPREAD = (cuda.jit(KERNELS[k]) for k in KERNELS)
 _LOCATE: dict = {}
 
 
@@ -211,11 +204,7 @@ def make_local_volume_fraction(xp):
         if m < 2:
             return phi
         nc = cells_per_side(float(r_phi.max()), m, box)
-        cell = xp.empty(m, dtype=xp.int64)
-        _CELLS[_blocks(m), THREADS](x, box, nc, cell)
-        order = xp.argsort(cell, kind="stable")
-        start = xp.zeros(nc ** 3 + 1, dtype=xp.int64)
-        start[1:] = xp.cumsum(xp.bincount(cell, minlength=nc ** 3))
+        cell, order, start = cell_sort(xp, x, box, nc)
         r = radius[order]
         by_cell = (xp.ascontiguousarray(x[order]), r * r * r, r_phi, order, cell, start)
         _PHI[_blocks(m), THREADS](by_cell, box, nc, cell_images(nc), phi)

@@ -1,6 +1,7 @@
 """The DEM's ``advance``, ``free_flight`` and split particle step on the cuda backend: the
-collision sub-steps, the hand-over's watch and joins, and the free flight on the device
-(:mod:`turbagg.backends.cuda_particles`); the neighbour list and its history merge on the host.
+collision sub-steps, the hand-over's watch and joins, the rebuilds of the neighbour list
+within them and the free flight on the device (:mod:`turbagg.backends.cuda_particles`,
+:mod:`turbagg.backends.cuda_neighbors`).
 
 :func:`make_advance` returns a function with the contract of
 :func:`turbagg.particles.integrator.advance`, both for held particles as obstacles (every
@@ -10,28 +11,31 @@ DEM-only run) and in free flight with a :class:`~turbagg.particles.boundary.Boun
 step is :func:`turbagg.particles.handover.make_advance_split` of the two.
 
 One call of ``advance``: the list is checked and rebuilt on the host as on the CPU; the
-particles and the contact arrays are copied to the device; the opening evaluation and the
-``k`` sub-steps run there in the CPU's order. Per sub-step: the particle pass (closing kick,
-opening kick, drift, displacement), the rebuild test on the largest displacement (a rebuild
-copies the state and the pair arrays back, rebuilds and merges on the host,
-:func:`turbagg.particles.contacts.rebuild`, and copies the new list up), the watch of the
-boundary pairs at the held partners' free-flight positions (their indices selected on the
+particles, the list and the contact arrays are copied to the device; the opening evaluation
+and the ``k`` sub-steps run there in the CPU's order. Per sub-step: the particle pass (closing
+kick, opening kick, drift, displacement), the rebuild test on the largest displacement (a
+rebuild builds the new list and carries the history and the pair results by key on the
+device, :func:`turbagg.backends.cuda_neighbors.rebuild_pairs`: the CPU's list and rows), the
+watch of the boundary pairs at the held partners' free-flight positions (their indices selected on the
 device in ascending order, as :func:`turbagg.particles.boundary.pairs_with_active` does), the
 joins of the partners found (:func:`turbagg.particles.integrator.join_one`), repeated until no
 new partner is found, and the pair kernel. At the end the state, the history, the pair results
-and the forces come back to the host, where outputs, checkpoints and the next call find them.
+and the forces come back to the host, with the list where it was rebuilt, where outputs,
+checkpoints and the next call find them.
 So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
 same on both backends.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from turbagg.particles import integrator
-from turbagg.particles.contacts import check_scales, rebuild, update_list
+from turbagg.particles.contacts import check_scales, update_list
 from turbagg.particles.records import bodies, pair_arrays, pair_list
 
-from . import cuda_particles
+from . import cuda_neighbors, cuda_particles
 
 __all__ = ["make_advance", "make_free_flight"]
 
@@ -43,15 +47,33 @@ class _Transfer:
         self.xp, self.up_array, self.down_array = entry.xp(), entry.to_device, entry.to_host
 
     def up(self, rec):
+        """A copy of the record or the NeighborList ``rec`` with its arrays on the device."""
+        if dataclasses.is_dataclass(rec):
+            return dataclasses.replace(rec, **self._arrays(rec, self.up_array))
         return type(rec)(*(self.up_array(a) if isinstance(a, np.ndarray) else a for a in rec))
+
+    @staticmethod
+    def _arrays(nl, copy):
+        return {f.name: copy(getattr(nl, f.name)) for f in dataclasses.fields(nl)
+                if not isinstance(getattr(nl, f.name), (int, float))}
 
     def down_state(self, state, b):
         for name in ("x", "v", "omega", "image"):
             getattr(state, name)[...] = self.down_array(getattr(b, name))
 
-    def down_pairs(self, cs, pa):
-        for name in ("hist", "f_pair", "ti_pair", "tj_pair", "force", "torque"):
-            getattr(cs, name)[...] = self.down_array(getattr(pa, name))
+    def down_pairs(self, cs, nl, pa, relisted):
+        """The contact set's arrays from the device ``pa``; where the list was rebuilt on the
+        device (``relisted``), its list ``nl`` and the arrays on it replace the host's."""
+        names = ("hist", "scales", "f_pair", "ti_pair", "tj_pair")
+        if relisted:
+            cs.nlist = dataclasses.replace(nl, **self._arrays(nl, self.down_array))
+            for name in names:
+                setattr(cs, name, self.down_array(getattr(pa, name)))
+        else:
+            for name in names[:1] + names[2:]:
+                getattr(cs, name)[...] = self.down_array(getattr(pa, name))
+        cs.force[...] = self.down_array(pa.force)
+        cs.torque[...] = self.down_array(pa.torque)
 
 
 def _boundary(xp, pl, act):
@@ -86,7 +108,8 @@ def make_advance(entry):
         b = tr.up(bodies(state, *integrator._mass_terms(state, masses)))
         act, disp2 = tr.up_array(active), tr.up_array(np.zeros(n))
         touched = None if watch is None else tr.up_array(watch.touched)
-        pl, pa = tr.up(pair_list(cs.nlist)), tr.up(pair_arrays(cs))
+        nl, relisted = tr.up(cs.nlist), False
+        pl, pa = pair_list(nl), tr.up(pair_arrays(cs))
         law, box = cs.law, state.box
         found = [0, 0]  # boundary pairs in range at the held and at the free-flight positions
 
@@ -108,12 +131,12 @@ def make_advance(entry):
         for s in range(k):
             m2 = cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, s > 0, True, disp2)
             due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
-            if m2 > (0.5 * cs.nlist.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
-                tr.down_state(state, b)
-                tr.down_pairs(cs, pa)
-                rebuild(cs, state)
+            if m2 > (0.5 * nl.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
+                nl, pl, pa = cuda_neighbors.rebuild_pairs(xp, b.x, b.radius, box, nl, pa)
+                relisted = True
+                cs.n_rebuilds += 1
+                cs._since_rebuild = 0
                 rebuilds += 1
-                pl, pa = tr.up(pair_list(cs.nlist)), tr.up(pair_arrays(cs))
                 if watch is not None:
                     boundary = _boundary(xp, pl, act)
             if watch is not None:
@@ -130,7 +153,7 @@ def make_advance(entry):
             evaluate(dt)
         cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, k > 0, False, disp2)
         tr.down_state(state, b)
-        tr.down_pairs(cs, pa)
+        tr.down_pairs(cs, nl, pa, relisted)
         if watch is not None:
             watch.touched[...] = tr.down_array(touched)
             watch.held += found[0]

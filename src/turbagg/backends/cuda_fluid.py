@@ -6,9 +6,9 @@ launches one kernel on the arrays it is given (device arrays, e.g. CuPy's, throu
 array interface; NumPy arrays in numba's CUDA simulator). The point functions are ``njit``
 functions that numba-cuda compiles for the device when a kernel calls them, so the formulas
 exist once; the spectral update calls the CPU kernel's body for one mode
-(:func:`turbagg.fluid.kernels.update_mode`). Per mode the arithmetic is that of the CPU kernel: in the simulator the results
-are the same bits; on a device they agree to round-off (the CUDA compiler may contract a
-multiply and an add into one fused multiply-add).
+(:func:`turbagg.fluid.kernels.update_mode`). Per mode the arithmetic is that of the CPU
+kernel: in the simulator the results are the same bits; on a device they agree to round-off
+(the CUDA compiler may contract a multiply and an add into one fused multiply-add).
 
 Thread layout: ``cuda.grid(3)`` gives (l, j, i), l (the contiguous axis) fastest, so a warp
 reads consecutive memory. The two reductions run one thread per row and finish on the host:

@@ -16,31 +16,32 @@ def empty_history(n_pairs):
     return np.zeros((n_pairs, HIST_SIZE), dtype=np.float64)
 
 
-def match_keys(old_keys, new_keys):
+def match_keys(old_keys, new_keys, xp=np):
     """(pos, found): for each old key (sorted int64) whether it is among the new keys (sorted)
-    and, where found, its row ``pos`` in the new list."""
+    and, where found, its row ``pos`` in the new list (arrays of the library ``xp``, here and
+    below: NumPy, or CuPy on the device)."""
     if old_keys.shape[0] == 0 or new_keys.shape[0] == 0:
-        return np.zeros(old_keys.shape[0], dtype=np.int64), np.zeros(old_keys.shape[0], dtype=bool)
-    pos = np.minimum(np.searchsorted(new_keys, old_keys), new_keys.shape[0] - 1)
+        return xp.zeros(old_keys.shape[0], dtype=xp.int64), xp.zeros(old_keys.shape[0], dtype=bool)
+    pos = xp.minimum(xp.searchsorted(new_keys, old_keys), new_keys.shape[0] - 1)
     return pos, new_keys[pos] == old_keys
 
 
-def carry_rows(old, pos, found, n_new):
+def carry_rows(old, pos, found, n_new, xp=np):
     """Rows of ``old`` (P_old, ...) moved to their new positions (:func:`match_keys`) in an
     array of ``n_new`` rows; rows of pairs new to the list are zero."""
-    new = np.zeros((n_new,) + old.shape[1:], dtype=old.dtype)
+    new = xp.zeros((n_new,) + old.shape[1:], dtype=old.dtype)
     new[pos[found]] = old[found]
     return new
 
 
-def merge_history(old_keys, old_hist, new_keys):
+def merge_history(old_keys, old_hist, new_keys, xp=np):
     """History rows for ``new_keys`` (sorted int64), copied from (old_keys, old_hist) where the
     key exists. Raises ValueError if a bonded old pair has no new row."""
-    pos, found = match_keys(old_keys, new_keys)
-    new_hist = carry_rows(old_hist, pos, found, new_keys.shape[0])
+    pos, found = match_keys(old_keys, new_keys, xp)
+    new_hist = carry_rows(old_hist, pos, found, new_keys.shape[0], xp)
     lost = (~found) & (old_hist[:, H_BONDED] != 0.0)
-    if lost.any():
-        k = int(np.argmax(lost))
+    if bool(lost.any()):
+        k = int(xp.argmax(lost))
         raise ValueError(f"bonded pair key {int(old_keys[k])} dropped from the neighbour list: "
                          "search gap smaller than the contact reach")
     return new_hist

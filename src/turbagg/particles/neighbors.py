@@ -66,54 +66,67 @@ def wrap_cell(c, nc):
     return c
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def scan_row(i, x, radius, box, reach, nc, cell, start, order, row_ptr, pj, fill):
+    """Particle i's partners j > i in range, from the 27 cells around its own: their count
+    (fill False), or (fill True) the partners written to ``pj[row_ptr[i]:]``, sorted, and their
+    count. The body of the cell search on every backend."""
+    c = cell[i]
+    ix = c // (nc * nc)
+    iy = (c // nc) % nc
+    iz = c % nc
+    cnt = 0
+    base = row_ptr[i] if fill else 0
+    for ox in range(-1, 2):
+        jx = wrap_cell(ix + ox, nc)
+        for oy in range(-1, 2):
+            jy = wrap_cell(iy + oy, nc)
+            for oz in range(-1, 2):
+                cc = (jx * nc + jy) * nc + wrap_cell(iz + oz, nc)
+                for q in range(start[cc], start[cc + 1]):
+                    j = order[q]
+                    if j > i and _close(x, radius, box, reach, i, j):
+                        if fill:
+                            pj[base + cnt] = j
+                        cnt += 1
+    if fill:
+        for a in range(base + 1, base + cnt):  # insertion sort: rows are short
+            v = pj[a]
+            b = a - 1
+            while b >= base and pj[b] > v:
+                pj[b + 1] = pj[b]
+                b -= 1
+            pj[b + 1] = v
+    return cnt
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def scan_all_row(i, x, radius, box, reach, row_ptr, pj, fill):
+    """:func:`scan_row` over all j > i, for boxes too small for a 3x3x3 cell grid."""
+    cnt = 0
+    base = row_ptr[i] if fill else 0
+    for j in range(i + 1, x.shape[0]):
+        if _close(x, radius, box, reach, i, j):
+            if fill:
+                pj[base + cnt] = j
+            cnt += 1
+    return cnt
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _scan_cells(x, radius, box, reach, nc, cell, start, order, counts, row_ptr, pj, fill):
     """Pass 1 (fill == False) counts each particle's partners j > i; pass 2 writes them, sorted."""
-    n = x.shape[0]
-    for i in numba.prange(n):
-        c = cell[i]
-        ix = c // (nc * nc)
-        iy = (c // nc) % nc
-        iz = c % nc
-        cnt = 0
-        base = row_ptr[i] if fill else 0
-        for ox in range(-1, 2):
-            jx = wrap_cell(ix + ox, nc)
-            for oy in range(-1, 2):
-                jy = wrap_cell(iy + oy, nc)
-                for oz in range(-1, 2):
-                    cc = (jx * nc + jy) * nc + wrap_cell(iz + oz, nc)
-                    for q in range(start[cc], start[cc + 1]):
-                        j = order[q]
-                        if j > i and _close(x, radius, box, reach, i, j):
-                            if fill:
-                                pj[base + cnt] = j
-                            cnt += 1
-        if fill:
-            row = pj[base:base + cnt]
-            for a in range(1, cnt):  # insertion sort: rows are short
-                v = row[a]
-                b = a - 1
-                while b >= 0 and row[b] > v:
-                    row[b + 1] = row[b]
-                    b -= 1
-                row[b + 1] = v
-        else:
+    for i in numba.prange(x.shape[0]):
+        cnt = scan_row(i, x, radius, box, reach, nc, cell, start, order, row_ptr, pj, fill)
+        if not fill:
             counts[i] = cnt
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _scan_all(x, radius, box, reach, counts, row_ptr, pj, fill):
-    """All-pairs version for boxes too small for a 3x3x3 cell grid."""
-    n = x.shape[0]
-    for i in numba.prange(n):
-        cnt = 0
-        base = row_ptr[i] if fill else 0
-        for j in range(i + 1, n):
-            if _close(x, radius, box, reach, i, j):
-                if fill:
-                    pj[base + cnt] = j
-                cnt += 1
+    """All-pairs version of :func:`_scan_cells`."""
+    for i in numba.prange(x.shape[0]):
+        cnt = scan_all_row(i, x, radius, box, reach, row_ptr, pj, fill)
         if not fill:
             counts[i] = cnt
 
@@ -214,6 +227,19 @@ class NeighborList:
         return self.pi.shape[0]
 
 
+def list_geometry(n, r_max, box, gap, skin):
+    """(reach, nc) of the list of ``n`` particles of largest radius ``r_max``: the reach
+    gap + skin beyond contact, and the cells per side of the search (nc < 3: all pairs).
+    Cells are no smaller than the cutoff 2 r_max + reach, and no more than about 2 per
+    particle: in a dilute gas finer cells only add empty cells to scan."""
+    if gap < 0 or skin <= 0:
+        raise ValueError(f"need gap >= 0 and skin > 0, got gap={gap}, skin={skin}")
+    reach = float(gap + skin)
+    cutoff = 2.0 * r_max + reach
+    nc = min(int(box // cutoff), max(3, int(math.ceil((2.0 * n) ** (1.0 / 3.0))))) if n else 0
+    return reach, nc
+
+
 def build_neighbor_list(x, radius, box, gap, skin):
     """Build the pair list for wrapped positions ``x`` (N, 3) and radii (N,).
 
@@ -223,13 +249,7 @@ def build_neighbor_list(x, radius, box, gap, skin):
     x = np.ascontiguousarray(x, dtype=np.float64)
     radius = np.ascontiguousarray(radius, dtype=np.float64)
     n = x.shape[0]
-    if gap < 0 or skin <= 0:
-        raise ValueError(f"need gap >= 0 and skin > 0, got gap={gap}, skin={skin}")
-    reach = float(gap + skin)
-    cutoff = 2.0 * float(radius.max(initial=0.0)) + reach
-    # Cells no smaller than the cutoff, and no more cells than about 2 per particle: in a dilute
-    # gas finer cells only add empty cells to scan.
-    nc = min(int(box // cutoff), max(3, int(math.ceil((2.0 * n) ** (1.0 / 3.0))))) if n else 0
+    reach, nc = list_geometry(n, float(radius.max(initial=0.0)), box, gap, skin)
     counts = np.zeros(n, dtype=np.int64)
     row_ptr = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(0, dtype=np.int64)
