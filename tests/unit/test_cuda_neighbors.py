@@ -1,6 +1,6 @@
 """The neighbour list and its rebuild on the cuda backend against the CPU's: the same pairs in
-the same order, and the same rows carried by key (bit for bit: integer work, copies, and the
-pairs' radius-only constants from the same compiled expressions)."""
+the same order, and the same rows carried by key (bit for bit: integer work and copies; the
+pairs' radius-only constants are the CPU's own, computed on the host)."""
 import copy
 
 import numpy as np
@@ -29,6 +29,20 @@ def test_the_device_list_is_the_cpus(cuda_backend, box, n):
     got = cuda_neighbors.build_neighbor_list(cuda_backend.xp, dev(x), dev(r), box, 0.001, 0.004)
     assert (want.n_cells >= 3) == (box == 1.0) and want.n_pairs > 50
     assert np.diff(want.row_ptr).min() == 0  # rows without pairs
+    _lists_equal(got, want, host)
+
+
+@pytest.mark.parametrize("n", [0, 1, 40])
+def test_a_list_without_pairs(cuda_backend, n):
+    """No particles, one, and a gas too dilute for any pair: an empty list, every row empty."""
+    from turbagg.backends import cuda_neighbors
+
+    x = np.random.default_rng(4).random((n, 3)) * 10.0
+    r = np.full(n, 0.01)
+    want = build_neighbor_list(x, r, 10.0, 0.001, 0.004)
+    dev, host = cuda_backend.to_device, cuda_backend.to_host
+    got = cuda_neighbors.build_neighbor_list(cuda_backend.xp, dev(x), dev(r), 10.0, 0.001, 0.004)
+    assert want.n_pairs == 0 and got.n_pairs == 0
     _lists_equal(got, want, host)
 
 
@@ -61,7 +75,9 @@ def test_the_device_rebuild_carries_the_cpus_rows(cuda_backend, bonded_cluster):
     pa = type(pa)(*(dev(a) for a in pa))
     old_pairs = cs.nlist.n_pairs
     rebuild(cs, state)
-    new, pl, arrays = cuda_neighbors.rebuild_pairs(xp, dev(state.x), dev(state.radius), state.box, nl, pa)
+    scales_of = cuda_neighbors.scales_on_host(state.radius, cs.law.params, host, dev)
+    new, pl, arrays = cuda_neighbors.rebuild_pairs(xp, dev(state.x), dev(state.radius), state.box, cs.gap, cs.skin,
+                                                   nl, pa, scales_of)
     assert new.n_pairs != old_pairs  # the list changed
     _lists_equal(new, cs.nlist, host)
     np.testing.assert_array_equal(host(pl.pi), cs.nlist.pi)
@@ -76,7 +92,8 @@ def test_the_device_rebuild_carries_the_cpus_rows(cuda_backend, bonded_cluster):
         setattr(nl2, name, dev(getattr(nl2, name)))
     pa2 = type(arrays)(*(dev(host(a)) for a in arrays))
     with pytest.raises(ValueError, match="bonded pair key"):
-        cuda_neighbors.rebuild_pairs(xp, dev(state.x), dev(state.radius), state.box, nl2, pa2)
+        cuda_neighbors.rebuild_pairs(xp, dev(state.x), dev(state.radius), state.box, cs.gap, cs.skin, nl2, pa2,
+                                     scales_of)
     with pytest.raises(ValueError, match="bonded pair key"):
         rebuild(cs, state)
 
@@ -95,7 +112,6 @@ compile_ptx(k["cells"], tuple(map(t, (a3, 1.0, 4, i1))), cc=(9, 0))
 compile_ptx(k["scan_cells"], tuple(map(t, ((a3, f1, i1, np.zeros(65, np.int64), i1, np.zeros(5, np.int64), i1), 1.0,
                                            0.1, 4, True, i1))), cc=(9, 0))
 compile_ptx(k["scan_all"], tuple(map(t, ((a3, f1, np.zeros(5, np.int64), i1), 1.0, 0.1, True, i1))), cc=(9, 0))
-compile_ptx(k["scales"], tuple(map(t, ((f1, i1, i1, np.zeros(12), np.zeros((4, 4))),))), cc=(9, 0))
 print("compiled", len(k), "kernels")
 """
 
@@ -104,4 +120,4 @@ def test_kernels_compile_for_a_device():
     """Types and compiles every kernel to PTX for compute capability 9.0 (no GPU needed)."""
     from conftest import compile_for_device
 
-    assert "compiled 4 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 3 kernels" in compile_for_device(PTX_CHECK)

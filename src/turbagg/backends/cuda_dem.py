@@ -15,11 +15,12 @@ particles, the list and the contact arrays are copied to the device; the opening
 and the ``k`` sub-steps run there in the CPU's order. Per sub-step: the particle pass (closing
 kick, opening kick, drift, displacement), the rebuild test on the largest displacement (a
 rebuild builds the new list and carries the history and the pair results by key on the
-device, :func:`turbagg.backends.cuda_neighbors.rebuild_pairs`: the CPU's list and rows), the
-watch of the boundary pairs at the held partners' free-flight positions (their indices selected on the
-device in ascending order, as :func:`turbagg.particles.boundary.pairs_with_active` does), the
-joins of the partners found (:func:`turbagg.particles.integrator.join_one`), repeated until no
-new partner is found, and the pair kernel. At the end the state, the history, the pair results
+device, :func:`turbagg.backends.cuda_neighbors.rebuild_pairs`: the CPU's list and rows; the
+pairs' constants are computed on the host), the watch of the boundary pairs at the held
+partners' free-flight positions (their indices selected on the device in ascending order, as
+:func:`turbagg.particles.boundary.pairs_with_active` does), the joins of the partners found
+(:func:`turbagg.particles.integrator.join_one`), repeated until no new partner is found, and
+the pair kernel. At the end the state, the history, the pair results
 and the forces come back to the host, with the list where it was rebuilt, where outputs,
 checkpoints and the next call find them.
 So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
@@ -111,6 +112,7 @@ def make_advance(entry):
         nl, relisted = tr.up(cs.nlist), False
         pl, pa = pair_list(nl), tr.up(pair_arrays(cs))
         law, box = cs.law, state.box
+        scales_of = cuda_neighbors.scales_on_host(state.radius, law.params, tr.down_array, tr.up_array)
         found = [0, 0]  # boundary pairs in range at the held and at the free-flight positions
 
         def evaluate(step_dt):
@@ -132,7 +134,8 @@ def make_advance(entry):
             m2 = cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, s > 0, True, disp2)
             due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
             if m2 > (0.5 * nl.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
-                nl, pl, pa = cuda_neighbors.rebuild_pairs(xp, b.x, b.radius, box, nl, pa)
+                nl, pl, pa = cuda_neighbors.rebuild_pairs(xp, b.x, b.radius, box, cs.gap, cs.skin, nl, pa,
+                                                          scales_of)
                 relisted = True
                 cs.n_rebuilds += 1
                 cs._since_rebuild = 0

@@ -1,7 +1,6 @@
-"""How the CUDA backend launches its kernels: the launch shapes, the lowering of an ``njit``
-point function for a kernel, and of the primitives the CPU lowers with NumPy functions that
-numba-cuda lacks (one fact each, shared by :mod:`.cuda_fluid`, :mod:`.cuda_particles`,
-:mod:`.cuda_neighbors` and :mod:`.cuda_coupling`).
+"""How the CUDA backend launches its kernels: the launch shapes, and the lowering of an
+``njit`` point function for a kernel (one fact each, shared by :mod:`.cuda_fluid`,
+:mod:`.cuda_particles`, :mod:`.cuda_neighbors` and :mod:`.cuda_coupling`).
 
 One thread per item (particle, pair or grid point): :data:`THREADS` per block of a 1-D launch,
 :data:`BLOCK` for a launch over a 3-D grid (the fastest index along x, to coalesce).
@@ -9,8 +8,6 @@ One thread per item (particle, pair or grid point): :data:`THREADS` per block of
 from __future__ import annotations
 
 from numba import config
-
-from turbagg.particles.contact._vec import cube_root
 
 __all__ = ["THREADS", "BLOCK", "blocks", "blocks3", "device_function"]
 
@@ -37,12 +34,3 @@ def device_function(fn):
     (Arrays inside a tuple or record argument reach the kernel as NumPy arrays in the
     simulator, so a point function given only those may stay compiled.)"""
     return fn.py_func if config.ENABLE_CUDASIM else fn
-
-
-if not config.ENABLE_CUDASIM:  # the simulator runs point functions as Python: np.cbrt itself
-    from numba.cuda import libdevice
-    from numba.extending import overload
-
-    @overload(cube_root, target="cuda")
-    def _cube_root_cuda(x):
-        return lambda x: libdevice.cbrt(x)

@@ -13,23 +13,25 @@
   sum, and the transpose (each particle's pairs as j) a stable sort of the pairs by j. The
   pairs are those of the CPU and in its order: the same list, bit for bit.
 * :func:`rebuild_pairs`: :func:`turbagg.particles.contacts.rebuild` for the device arrays of a
-  sub-step loop. The new list, the pairs' radius-only constants
-  (:func:`turbagg.particles.contact.compose.pair_scales_one`), and the history and pair results
-  carried by key (:func:`turbagg.particles.history.merge_history`, :func:`carry_rows` in the
-  array library) stay on the device.
+  sub-step loop. The new list and the history and pair results carried by key
+  (:func:`turbagg.particles.history.merge_history`, :func:`carry_rows` in the array library)
+  stay on the device. The pairs' radius-only constants are computed on the host
+  (:func:`scales_on_host`): the JKR contact radius a0 takes a cube root, and libdevice's
+  ``cbrt`` is not libm's, so device constants would differ from the CPU's in the last bit.
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import cuda
 
-from turbagg.particles.contact.compose import pair_scales_one
+from turbagg.particles.contact.compose import pair_scales
 from turbagg.particles.history import carry_rows, match_keys, merge_history
 from turbagg.particles.neighbors import NeighborList, cell_of, list_geometry, scan_all_row, scan_row
 from turbagg.particles.records import PairArrays, pair_list
 
 from .cuda_launch import THREADS, blocks as _blocks, device_function
 
-__all__ = ["cell_sort", "build_neighbor_list", "rebuild_pairs", "KERNELS"]
+__all__ = ["cell_sort", "build_neighbor_list", "scales_on_host", "rebuild_pairs", "KERNELS"]
 
 _scan_row, _scan_all_row = device_function(scan_row), device_function(scan_all_row)
 
@@ -58,16 +60,9 @@ def _scan_all(lists, box, reach, fill, counts):
             counts[i] = cnt
 
 
-def _scales(arrays):
-    radius, pi, pj, params, out = arrays
-    k = cuda.grid(1)
-    if k < pi.shape[0]:
-        pair_scales_one(k, radius, pi, pj, params, out)
-
-
 #: The Python functions of the kernels (the tests compile each to PTX).
-KERNELS = {"cells": _cells, "scan_cells": _scan_cells, "scan_all": _scan_all, "scales": _scales}
-_CELLS, _SCAN_CELLS, _SCAN_ALL, _SCALES = (cuda.jit(KERNELS[k]) for k in KERNELS)
+KERNELS = {"cells": _cells, "scan_cells": _scan_cells, "scan_all": _scan_all}
+_CELLS, _SCAN_CELLS, _SCAN_ALL = (cuda.jit(KERNELS[k]) for k in KERNELS)
 
 
 def cell_sort(xp, x, box: float, nc: int):
@@ -106,24 +101,37 @@ def build_neighbor_list(xp, x, radius, box: float, gap: float, skin: float) -> N
     pi = xp.searchsorted(row_ptr[1:], xp.arange(pj.shape[0], dtype=xp.int64), side="right")  # the row of each pair
     col_pair = xp.argsort(pj, kind="stable")
     col_ptr = xp.zeros(n + 1, dtype=xp.int64)
-    col_ptr[1:] = xp.cumsum(xp.bincount(pj, minlength=n))
+    if pj.shape[0]:  # CuPy's bincount refuses an empty input
+        col_ptr[1:] = xp.cumsum(xp.bincount(pj, minlength=n))
     return NeighborList(pi, pj, pi * n + pj, row_ptr, col_ptr, col_pair, x.copy(), float(gap), float(skin), nc)
 
 
-def rebuild_pairs(xp, x, radius, box: float, nlist: NeighborList, pa: PairArrays):
-    """The rebuild of :func:`turbagg.particles.contacts.rebuild` on the device: the new list
-    for the positions ``x`` and radii ``radius`` (device arrays) with the gap and skin of
-    ``nlist``, and the PairArrays on it. The history, f_pair, ti_pair and tj_pair of the pairs
-    in both lists are carried by key (new pairs start at zero), the scales are computed, and
-    force and torque are ``pa``'s. Returns (new list, its PairList, the new PairArrays); raises
-    ValueError if a bonded pair left the list (as on the CPU)."""
-    new = build_neighbor_list(xp, x, radius, box, nlist.gap, nlist.skin)
-    p = new.n_pairs
+def scales_on_host(radius, params, to_host, to_device):
+    """``scales_of(pi, pj)``: the (P, 4) radius-only constants of the device pairs (pi, pj),
+    computed on the host by :func:`~turbagg.particles.contact.compose.pair_scales` from the host
+    radii ``radius`` and the law's ``params``, and copied to the device (module docstring)."""
+
+    def scales_of(pi, pj):
+        out = np.empty((pi.shape[0], 4))
+        pair_scales(radius, to_host(pi), to_host(pj), params, out)
+        return to_device(out)
+
+    return scales_of
+
+
+def rebuild_pairs(xp, x, radius, box: float, gap: float, skin: float, nlist: NeighborList, pa: PairArrays,
+                  scales_of):
+    """The rebuild of :func:`turbagg.particles.contacts.rebuild` on the device: the list for the
+    positions ``x`` and radii ``radius`` (device arrays) with the contact set's ``gap`` and
+    ``skin``, replacing ``nlist``, and the PairArrays on it. The history, f_pair, ti_pair and
+    tj_pair of the pairs in both lists are carried by key (new pairs start at zero), the
+    scales come from ``scales_of`` (:func:`scales_on_host`), and force and torque are
+    ``pa``'s. Returns (new list, its PairList, the new PairArrays); raises ValueError if a
+    bonded pair left the list (as on the CPU)."""
+    new = build_neighbor_list(xp, x, radius, box, gap, skin)
     hist = merge_history(nlist.keys, pa.hist, new.keys, xp)
     pos, found = match_keys(nlist.keys, new.keys, xp)
-    f_pair, ti_pair, tj_pair = (carry_rows(a, pos, found, p, xp) for a in (pa.f_pair, pa.ti_pair, pa.tj_pair))
-    scales = xp.empty((p, 4))
-    if p:
-        _SCALES[_blocks(p), THREADS]((radius, new.pi, new.pj, pa.params, scales))
-    arrays = PairArrays(pa.params, hist, scales, f_pair, ti_pair, tj_pair, pa.force, pa.torque)
+    f_pair, ti_pair, tj_pair = (carry_rows(a, pos, found, new.n_pairs, xp)
+                                for a in (pa.f_pair, pa.ti_pair, pa.tj_pair))
+    arrays = PairArrays(pa.params, hist, scales_of(new.pi, new.pj), f_pair, ti_pair, tj_pair, pa.force, pa.torque)
     return new, pair_list(new), arrays

@@ -6,26 +6,12 @@ the hot loop. Each helper has the obvious NumPy equivalent, used by :mod:`..refe
 import math
 
 import numba
-import numpy as np
-from numba.extending import overload
 
 # LLVM fast-math subset for the contact point functions: fused multiply-add (contract),
 # x / y as x * (1 / y) (arcp) and no signed zeros (nsz). No reassociation and no NaN/inf
 # assumptions: the results stay deterministic and independent of the thread count; they differ
 # from strict IEEE evaluation (and from the NumPy reference) in the last bits only.
 FASTMATH = {"contract", "arcp", "nsz"}
-
-
-def cube_root(x):
-    """x^(1/3) of a float (negative x too): a primitive each target lowers, ``np.cbrt`` on the
-    CPU (below) and libdevice's ``cbrt`` on a CUDA device (:mod:`turbagg.backends.cuda_launch`),
-    where numba-cuda has no ``np.cbrt``."""
-    return np.cbrt(x)
-
-
-@overload(cube_root, target="cpu")
-def _cube_root_cpu(x):
-    return lambda x: np.cbrt(x)
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)

@@ -176,26 +176,20 @@ def make_pair_function(normal_fn, damping_fn, sliding_fn, rolling_fn, twisting_f
     return pair, pair_scaled
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy", fastmath=FASTMATH)
-def pair_scales_one(k, radius, pi, pj, params, out):
-    """Row k of :func:`pair_scales` (its body on every backend)."""
-    ri = radius[pi[k]]
-    rj = radius[pj[k]]
-    r_eff = ri * rj / (ri + rj)
-    f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
-    out[k, 0] = r_eff
-    out[k, 1] = f_c
-    out[k, 2] = a0
-    out[k, 3] = delta_c
-
-
 @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
 def pair_scales(radius, pi, pj, params, out):
     """Radius-only constants of each listed pair, out (P, 4) = (r_eff, F_c, a0, delta_c), with
     the same expressions as ``pair`` (so cached and on-the-fly values are bit-identical).
     Computed at every neighbour-list build (radii are fixed during a run)."""
     for k in numba.prange(pi.shape[0]):
-        pair_scales_one(k, radius, pi, pj, params, out)
+        ri = radius[pi[k]]
+        rj = radius[pj[k]]
+        r_eff = ri * rj / (ri + rj)
+        f_c, a0, delta_c = jkr_scales(r_eff, params[P_E_EFF], params[P_SURFACE_ENERGY])
+        out[k, 0] = r_eff
+        out[k, 1] = f_c
+        out[k, 2] = a0
+        out[k, 3] = delta_c
 
 
 def make_pair_one(pair_scaled, cached):

@@ -18,8 +18,9 @@ Units: any consistent set (the code runs in the paper's dimensionless units).
 import math
 
 import numba
+import numpy as np
 
-from ._vec import FASTMATH, cube_root
+from ._vec import FASTMATH
 from .model import Model
 
 SIXTH_ROOT = 6.0 ** (1.0 / 3.0)  # 6^(1/3) of eq. 10
@@ -42,7 +43,7 @@ def jkr_scales(r_eff, e_eff, surface_energy):
     if surface_energy <= 0.0:
         return 0.0, 0.0, 0.0
     f_c = 3.0 * math.pi * surface_energy * r_eff
-    a0 = cube_root(9.0 * math.pi * surface_energy * r_eff * r_eff / e_eff)
+    a0 = np.cbrt(9.0 * math.pi * surface_energy * r_eff * r_eff / e_eff)
     delta_c = a0 * a0 / (2.0 * SIXTH_ROOT * r_eff)
     return f_c, a0, delta_c
 
