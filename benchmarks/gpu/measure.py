@@ -91,7 +91,8 @@ def coupling_pieces(repeats: int = 20, n: int = 128, n_side: int = 36) -> dict:
     """The coupling kernels of turbagg.backends.cuda_coupling at the full case 2's size
     (46,656 particles in the agglomerated-tree positions of ``bench coupled``, 128³ grid), each
     timed alone: median seconds per call (the coupled stepper calls them through
-    ``cuda_coupling.coupling_kernels``, which adds the particle arrays' copies)."""
+    ``cuda_coupling.coupling_kernels``, on device arrays; it copies the particle state up and the
+    fluid load back once per particle step)."""
     from turbagg.backends import cuda_coupling, get_backend
     from turbagg.bench.coupled import tree_agglomerates_state
     from turbagg.coupling.forces import FluidForceParams

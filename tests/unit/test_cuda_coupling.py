@@ -152,13 +152,12 @@ def test_spreading_matches_the_cpu(cuda_backend, kernel):
     np.testing.assert_allclose(shuffled, got, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
-def _cradle_run(backend, steps=4):
+def _cradle_stepper(backend):
     """Two-way coupled steps of the Newton's-cradle triples of test_coupling_handover in a
     random 8³ flow (lagrange4 interpolation, crowding, lift, Roma spreading; n_p = 4, n_c = 10,
-    adaptive sub-stepping with the exact hand-over) on ``backend``."""
-    from types import SimpleNamespace
-
-    from test_coupling_handover import ADHESIVE, _cradles, _momentum
+    adaptive sub-stepping with the exact hand-over) on ``backend``: (fluid state, particles,
+    stepper)."""
+    from test_coupling_handover import ADHESIVE, _cradles
 
     from turbagg.coupling.settings import CouplingSettings
     from turbagg.coupling.stepper import CoupledStepper
@@ -172,6 +171,18 @@ def _cradle_run(backend, steps=4):
     ps = _cradles()
     stepper = CoupledStepper(solver, DEMSystem(ps, ADHESIVE, backend=backend),
                              CouplingSettings(mode="two-way", particle_substeps=4, collision_substeps=10))
+    return fs, ps, stepper
+
+
+def _cradle_run(backend, steps=4):
+    """:func:`_cradle_stepper` run ``steps`` fluid steps: the particles, the fluid's u_hat, the
+    hand-over counts and the momentum drift relative to the particles' initial momentum."""
+    from types import SimpleNamespace
+
+    from test_coupling_handover import _cradles, _momentum
+
+    fs, ps, stepper = _cradle_stepper(backend)
+
     def momentum():
         return _momentum(SimpleNamespace(u_hat=backend.to_host(fs.u_hat)), ps)
 
@@ -200,6 +211,44 @@ def test_coupled_steps_match_the_cpu(cuda_backend):
     np.testing.assert_array_equal(a.image, b.image)
     for want, got in ((a.x, b.x), (a.v, b.v), (a.omega, b.omega), (ua, ub)):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_a_particle_step_copies_the_state_once(cuda_backend, on_simulator):
+    """The per-particle arithmetic of a coupled step runs on the device: the coupling kernels
+    copy nothing, and per particle step the stepper copies x, v and Omega up and the fluid
+    load (F, M) down, with the selection's inputs (the listed pairs, the accelerations) up and
+    its mask down; once per fluid step the radii up and the impulse's sum down. Counted as the
+    calls of the entry's ``to_device`` and ``to_host``, by calling module."""
+    import sys
+    from collections import Counter
+
+    from turbagg.backends import Backend
+    from turbagg.backends.cuda import CudaEntry
+
+    if not on_simulator:
+        pytest.skip("counts the simulator entry's copies")
+    calls = Counter()
+
+    class Counting(CudaEntry):
+        def to_device(self, a):
+            calls["up", sys._getframe(1).f_globals["__name__"]] += 1
+            return super().to_device(a)
+
+        def to_host(self, a):
+            calls["down", sys._getframe(1).f_globals["__name__"]] += 1
+            return super().to_host(a)
+
+    fs, _, stepper = _cradle_stepper(Backend("cuda", Counting(np, np.fft)))
+    calls.clear()
+    steps = 2
+    for _ in range(steps):
+        stepper.step(fs)
+    n_p = stepper.n_p
+    want = {("up", "turbagg.coupling.stepper"): 1 + 7 * n_p,  # radii; x, v, Omega, pi, pj, bonded, accel
+            ("down", "turbagg.coupling.stepper"): 1 + 3 * n_p}  # the impulse's sum; F, M, the mask
+    assert {k: v for k, v in calls.items() if k[1] in ("turbagg.coupling.stepper", "turbagg.backends.cuda_coupling",
+                                                          "turbagg.coupling.momentum")} == \
+        {k: v * steps for k, v in want.items()}
 
 
 #: A coupled run of the demo preset small enough for the simulator: 27 particles in an 8³ flow,

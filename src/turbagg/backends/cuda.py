@@ -7,15 +7,17 @@ either is missing it raises ImportError, which the seam turns into a BackendErro
 exits with status 2). Nothing falls back to the CPU.
 
 What runs here: the fluid, the DEM (:mod:`.cuda_dem`: the collision sub-steps, the free
-flight and the hand-over's watch and joins on the device, the neighbour list on the host) and
+flight, the hand-over's watch and joins and the neighbour list's rebuilds inside the sub-steps on
+the device; the list check at a call's start on the host) and
 the coupling (:mod:`.cuda_coupling`: interpolation, local volume fraction, fluid forces, the
 multiple-time-step selection and the spreading on the device).
 
 The fluid's state lives on the device for the whole run; copies to the host happen only for
 diagnostics samples, output fields and checkpoints. The particles' state and contact set come
-back to the host at the end of each DEM call (:mod:`.cuda_dem`), and each coupling call copies
-its particle arrays to the device and its results back (the next step of the GPU work keeps
-them on the device). Checkpoints stay NumPy, so a checkpoint written on one backend resumes
+back to the host at the end of each DEM call (:mod:`.cuda_dem`). The coupling works on device
+arrays: the coupled stepper copies x, v and Omega up once per particle step and the fluid load
+back once (:mod:`turbagg.coupling.stepper`); the next step of the GPU work keeps the particle
+state and the contact set on the device between the DEM's calls too. Checkpoints stay NumPy, so a checkpoint written on one backend resumes
 on the other.
 
 Tests run this entry without a GPU: :class:`CudaEntry` takes its array namespace and FFT

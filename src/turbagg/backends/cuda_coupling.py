@@ -28,9 +28,9 @@ on the GPU, one thread per particle:
   summed in index order, so a run is reproducible.
 
 :func:`coupling_kernels` gives the coupled stepper (:mod:`turbagg.coupling.stepper`) these
-kernels with the signatures of the CPU functions: the particle state stays on the host between
-the DEM's calls for now (:mod:`turbagg.backends.cuda_dem`), so each call copies its particle
-arrays to the device and its results back; the grid fields stay on the device.
+kernels with the signatures of the CPU functions on device arrays, grid and particle arrays
+alike; they copy nothing. The particle state stays on the host between the DEM's calls for now
+(:mod:`turbagg.backends.cuda_dem`): the stepper copies it up once per particle step.
 """
 from __future__ import annotations
 
@@ -239,59 +239,47 @@ def make_spread_add(xp):
 
 def coupling_kernels(entry):
     """The :class:`~turbagg.backends.CouplingKernels` of the cuda entry ``entry``, with the
-    signatures of the CPU functions: the grid fields and the spreading grid live on the device,
-    and the particle arrays, which the DEM keeps on the host between its calls
-    (:mod:`turbagg.backends.cuda_dem`), travel to the device and their results back to the
-    host in each call (the inputs are checked on the host by the CPU's own checks)."""
+    signatures of the CPU functions on the entry's arrays: the grid fields, the particle
+    arrays and the results all live on the device, and nothing is copied (the coupled stepper
+    copies the particle state up once per particle step, :mod:`turbagg.coupling.stepper`). The
+    inputs are checked on the device by the CPU's own checks, given the array library.
+    ``flow_at_particles`` (snapshots) returns NumPy arrays, as on the CPU."""
     from functools import partial
 
     from turbagg.backends import CouplingKernels
     from turbagg.coupling import interpolation
     from turbagg.coupling.forces import check_force_inputs
 
-    xp, up, down = entry.xp(), entry.to_device, entry.to_host
+    xp, down = entry.xp(), entry.to_host
     phi_on_device, spread_on_device = make_local_volume_fraction(xp), make_spread_add(xp)
 
     def interpolate(fields, x, scheme, out=None):
         st = interpolation.get_scheme(scheme)
         interpolation.check_fields(fields)
-        x = check_positions(x)
+        x = check_positions(x, xp)
         n, m, nc = fields.shape[1], x.shape[0], fields.shape[0]
-        out = interpolation.check_out(out, m, nc)
+        out = interpolation.check_out(out, m, nc, xp)
         base, w = xp.empty((m, 3), dtype=xp.int64), xp.empty((m, 3, st.width))
-        locate(up(x), n, st, base, w)
-        vals = xp.empty((m, nc))
+        locate(x, n, st, base, w)
         nm = xp.moveaxis(fields, 0, -1)
         if nc == 6 and nm.flags.c_contiguous:  # the stepper's [u; omega]
-            gather6_node_major(nm, base, w, vals)
+            gather6_node_major(nm, base, w, out)
         else:  # component-major memory (a copy for other layouts: snapshots, not the step)
-            gather(xp.ascontiguousarray(fields), base, w, vals)
-        out[...] = down(vals)
+            gather(xp.ascontiguousarray(fields), base, w, out)
         return out
+
+    def interpolate_to_host(fields, x, scheme):
+        return down(interpolate(fields, x, scheme))
 
     def fluid_forces(params, u, vorticity, v, omega, diameter, phi=None, force=None, moment=None):
         u, vorticity, v, omega, diameter, phi, force, moment = check_force_inputs(
-            params, u, vorticity, v, omega, diameter, phi, force, moment)
-        f_dev, m_dev = up(force), up(moment)
-        fluid_forces_kernel(up(u), up(vorticity), up(v), up(omega), up(diameter), up(phi), params.model(), f_dev,
-                            m_dev)
-        force[...] = down(f_dev)
-        moment[...] = down(m_dev)
+            params, u, vorticity, v, omega, diameter, phi, force, moment, xp)
+        fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, params.model(), force, moment)
         return force, moment
 
-    def local_volume_fraction(x, radius, r_phi_factor=R_PHI_FACTOR, box=BOX_LENGTH):
-        return down(phi_on_device(up(check_positions(x)), up(np.asarray(radius, dtype=np.float64)), r_phi_factor,
-                                  box))
-
-    def select(pi, pj, bonded, x, v, accel, radius, box, dt_p, delta_sep, safety, mask):
-        mask_dev = up(mask)
-        counts = substep_mask(up(pi), up(pj), up(bonded), up(x), up(v), up(accel), up(radius), box, dt_p, delta_sep,
-                              safety, mask_dev)
-        mask[...] = down(mask_dev)
-        return counts
-
     def spread_add(grid, x, force, kernel="roma", scale=1.0):
-        return spread_on_device(grid, up(check_positions(x)), up(np.asarray(force, dtype=np.float64)), kernel, scale)
+        return spread_on_device(grid, check_positions(x, xp), xp.ascontiguousarray(force, dtype=xp.float64), kernel,
+                                scale)
 
     def store_pair(phys_a, phys_b, fields_nm, comp):
         fields_nm[..., comp] = phys_a
@@ -302,9 +290,9 @@ def coupling_kernels(entry):
 
     return CouplingKernels(
         interpolate=interpolate,
-        flow_at_particles=partial(interpolation.flow_at_particles, interpolate=interpolate,
+        flow_at_particles=partial(interpolation.flow_at_particles, interpolate=interpolate_to_host,
                                   gradient_row=partial(interpolation.velocity_gradient_row, xp=xp)),
         fluid_forces=fluid_forces,
-        local_volume_fraction=local_volume_fraction, substep_mask=select, store_pair=store_pair,
+        local_volume_fraction=phi_on_device, substep_mask=substep_mask, store_pair=store_pair,
         spread_add=spread_add, fill_zero=fill_zero,
     )

@@ -171,34 +171,40 @@ def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, mom
         fluid_load_one(u, vorticity, v, omega, diameter, phi, model, p, force, moment)
 
 
-def _vec(a, m, name):
-    a = np.ascontiguousarray(a, dtype=np.float64)
+def _vec(a, m, name, xp):
+    a = xp.ascontiguousarray(a, dtype=xp.float64)
     if a.shape != (m, 3):
         raise ValueError(f"{name} must have shape ({m}, 3), got {a.shape}")
     return a
 
 
+def _per_particle(a, m, xp):
+    """``a`` (a scalar or (M,)) as a C-contiguous float64 (M,) array of ``xp`` (a new array
+    where ``a`` is broadcast, so never a read-only view)."""
+    a = xp.asarray(a, dtype=xp.float64)
+    return xp.ascontiguousarray(a) if a.shape == (m,) else xp.broadcast_to(a, (m,)).copy()
+
+
 def check_force_inputs(params: FluidForceParams, u, vorticity, v, omega, diameter, phi=None, force=None,
-                       moment=None):
-    """The inputs of :func:`fluid_forces` checked and made C-contiguous float64 (NumPy), with
-    ``phi`` None as zeros and missing outputs allocated; returns them in the same order."""
-    u = np.ascontiguousarray(u, dtype=np.float64)
+                       moment=None, xp=np):
+    """The inputs of :func:`fluid_forces` checked and made C-contiguous float64 arrays of the
+    library ``xp``, with ``phi`` None as zeros and missing outputs allocated; returns them in
+    the same order."""
+    u = xp.ascontiguousarray(u, dtype=xp.float64)
     m = u.shape[0]
-    u = _vec(u, m, "u")
-    vorticity = _vec(vorticity, m, "vorticity")
-    v = _vec(v, m, "v")
-    omega = _vec(omega, m, "omega")
-    diameter = np.ascontiguousarray(np.broadcast_to(diameter, (m,)), dtype=np.float64)
-    if phi is None:
-        phi = np.zeros(m)
-    phi = np.ascontiguousarray(np.broadcast_to(phi, (m,)), dtype=np.float64)
-    if params.drag and params.crowding and m and not (phi.min() >= 0.0 and phi.max() < 1.0):
+    u = _vec(u, m, "u", xp)
+    vorticity = _vec(vorticity, m, "vorticity", xp)
+    v = _vec(v, m, "v", xp)
+    omega = _vec(omega, m, "omega", xp)
+    diameter = _per_particle(diameter, m, xp)
+    phi = xp.zeros(m) if phi is None else _per_particle(phi, m, xp)
+    if params.drag and params.crowding and m and not (float(phi.min()) >= 0.0 and float(phi.max()) < 1.0):
         raise ValueError(f"local volume fraction must lie in [0, 1) for the crowding "
-                         f"correction, got range [{phi.min()}, {phi.max()}]")
-    force = np.empty((m, 3)) if force is None else force
-    moment = np.empty((m, 3)) if moment is None else moment
+                         f"correction, got range [{float(phi.min())}, {float(phi.max())}]")
+    force = xp.empty((m, 3)) if force is None else force
+    moment = xp.empty((m, 3)) if moment is None else moment
     for a, name in ((force, "force"), (moment, "moment")):
-        if a.shape != (m, 3) or a.dtype != np.float64 or not a.flags.c_contiguous:
+        if a.shape != (m, 3) or a.dtype != xp.float64 or not a.flags.c_contiguous:
             raise ValueError(f"{name} must be C-contiguous float64 ({m}, 3)")
     return u, vorticity, v, omega, diameter, phi, force, moment
 

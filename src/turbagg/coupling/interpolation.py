@@ -86,10 +86,11 @@ def interpolate(fields: np.ndarray, x: np.ndarray, scheme: str,
     return out
 
 
-def check_out(out, m: int, nc: int) -> np.ndarray:
-    """The output of :func:`interpolate`: ``out`` checked, or a new (M, c) float64 array."""
+def check_out(out, m: int, nc: int, xp=np):
+    """The output of :func:`interpolate`: ``out`` checked, or a new (M, c) float64 array of
+    the library ``xp``."""
     if out is None:
-        return np.empty((m, nc), dtype=np.float64)
+        return xp.empty((m, nc), dtype=xp.float64)
     if out.shape != (m, nc) or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out must be C-contiguous float64 of shape {(m, nc)}")
     return out

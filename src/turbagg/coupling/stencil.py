@@ -68,12 +68,13 @@ class Stencil:
         return np.arange(self.width, dtype=np.float64) - self.half
 
 
-def check_positions(x) -> np.ndarray:
-    """Positions as C-contiguous float64 (M, 3), finite (ValueError otherwise)."""
-    x = np.ascontiguousarray(x, dtype=np.float64)
+def check_positions(x, xp=np):
+    """Positions as C-contiguous float64 (M, 3) arrays of the library ``xp``, finite
+    (ValueError otherwise)."""
+    x = xp.ascontiguousarray(x, dtype=xp.float64)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"positions must have shape (M, 3), got {x.shape}")
-    if not np.isfinite(x).all():
+    if not bool(xp.isfinite(x).all()):
         raise ValueError("positions must be finite")
     return x
 

@@ -100,6 +100,14 @@ get_state/set_state. The look-ahead check may rebuild the DEM neighbour list or 
 reach contributes exact zeros to the contact sums), so a restarted run with the original skin
 stays bit-for-bit.
 
+Where the arrays live: the grid fields and the per-particle arithmetic of a particle step
+(u and omega at the centres, phi, the fluid force and torque, the slip, the impulse and the
+spreading positions) are arrays of the fluid's backend (``solver.xp``: NumPy on the CPU, the
+device's on a GPU), and the coupling kernels take and return them.  The particle state and the
+contact set are the DEM's, on the host between its calls: per particle step the stepper copies
+x, v and Omega to the device once and the fluid load (F, M) back once, and the selection's
+inputs up and its mask back (on the CPU every copy is the array itself, so nothing is copied).
+
 Why 6 fields and not the 12 ``[u; grad u]``: the fluid forces need u and omega only, so the
 step does half the transforms, gathers half the data and holds half the grid memory; the rate
 of deformation D (snapshots, paper eq. 31) comes from ``flow_at_particles`` in
@@ -228,7 +236,7 @@ class CoupledStepper:
         if self.two_way:
             self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers, self._spreading())
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
-        self._alloc_particles(n)
+        self._alloc_particles(dem.n_particles)
 
     def _spreading(self):
         """The reaction's spreading (:class:`.momentum.Reaction`): None, the backend's."""
@@ -240,13 +248,16 @@ class CoupledStepper:
     # ------------------------------------------------------------------ buffers
     def _alloc_particles(self, m):
         self._m = m
-        self._flow = np.empty((m, 6))
-        self._u, self._w = np.empty((m, 3)), np.empty((m, 3))
-        self._force, self._moment = np.empty((m, 3)), np.empty((m, 3))
-        self._impulse, self._tmp = np.empty((m, 3)), np.empty((m, 3))
-        self._slip, self._accel = np.empty((m, 3)), np.empty((m, 3))
-        self._x_spread = np.empty((m, 3))
+        xp = self._xp  # the per-particle arithmetic of a particle step, on the fluid's device
+        self._flow = xp.empty((m, 6))
+        self._u, self._w = xp.empty((m, 3)), xp.empty((m, 3))
+        self._force, self._moment = xp.empty((m, 3)), xp.empty((m, 3))
+        self._impulse, self._tmp = xp.empty((m, 3)), xp.empty((m, 3))
+        self._slip = xp.empty((m, 3))
+        self._x_spread = xp.empty((m, 3))
+        self._accel = np.empty((m, 3))  # the selection's, on the host with the contact set
         self._mask = np.empty(m, dtype=np.uint8)
+        self._mask_dev = self._up(self._mask)  # the selection's output (the mask itself on the CPU)
 
     def _check_shape(self, fluid_state):
         u = fluid_state.u_hat
@@ -275,11 +286,20 @@ class CoupledStepper:
         return self._phys1
 
     def _sample(self, x):
-        """u, omega at x from the current fields, into the particle buffers."""
+        """u, omega at x (the backend's array) from the current fields, into the particle
+        buffers."""
         self._ck.interpolate(self._fields, x, self.interpolation, out=self._flow)
-        np.copyto(self._u, self._flow[:, :3])
-        np.copyto(self._w, self._flow[:, 3:])
+        self._xp.copyto(self._u, self._flow[:, :3])
+        self._xp.copyto(self._w, self._flow[:, 3:])
         return self._u, self._w
+
+    def _up(self, a):
+        """The backend's array of the host array ``a`` (``a`` itself on the CPU)."""
+        return self.solver.backend.to_device(a)
+
+    def _down(self, a):
+        """The host array of the backend's array ``a`` (``a`` itself on the CPU)."""
+        return self.solver.backend.to_host(a)
 
     # ------------------------------------------------------------------ public
     def init_particles_from_fluid(self, fluid_state) -> None:
@@ -288,9 +308,9 @@ class CoupledStepper:
         self._check_fluid(fluid_state)
         self._build_fields(fluid_state)
         s = self.dem.state
-        u, w = self._sample(s.x)
-        s.v[...] = u
-        s.omega[...] = 0.5 * w
+        u, w = self._sample(self._up(s.x))
+        s.v[...] = self._down(u)
+        s.omega[...] = 0.5 * self._down(w)
 
     def init_particles_at_rest(self) -> None:
         """Set v = 0 and Omega = 0 (``coupling.initial_velocity = "rest"``)."""
@@ -308,7 +328,7 @@ class CoupledStepper:
         """
         self._check_fluid(fluid_state)
         s = self.dem.state
-        flow = self._ck.flow_at_particles(fluid_state.u_hat, s.x, self.interpolation, self._backward)
+        flow = self._ck.flow_at_particles(fluid_state.u_hat, self._up(s.x), self.interpolation, self._backward)
         return {"u_fluid": flow.u, "vorticity_fluid": flow.omega, "strain_rate": flow.s,
                 "slip": s.v - flow.u}
 
@@ -318,9 +338,11 @@ class CoupledStepper:
         timing = self._opening(fluid_state)
         s, cs = self.dem.state, self.dem.contacts
         clock = time.perf_counter
+        xp, up, down = self._xp, self._up, self._down
         m = s.n
         dt_p = self.dt_p
-        diameter = 2.0 * s.radius
+        radius = up(s.radius)
+        diameter = 2.0 * radius
         masses = self._pk.mass_terms(s)  # once per fluid step, for the n_p selections and advances
         mass = masses[0]
         force, moment, impulse = self._force, self._moment, self._impulse
@@ -332,32 +354,34 @@ class CoupledStepper:
         phi = None
         held = self.phi_update == "fluid_step"
         for k in range(self.n_p):
-            if self.two_way and k == mid:
-                np.copyto(self._x_spread, s.x)
             t0 = clock()
-            u, w = self._sample(s.x)
+            x, v = up(s.x), up(s.v)  # the state on the fluid's device, once per particle step
+            if self.two_way and k == mid:
+                xp.copyto(self._x_spread, x)
+            u, w = self._sample(x)
             t1 = clock()
             if self.drag_crowding and not (held and k > 0):
-                phi = self._ck.local_volume_fraction(s.x, s.radius, self.phi_radius_factor)
-            self._ck.fluid_forces(self.params, u, w, s.v, s.omega, diameter, phi, force=force,
+                phi = self._ck.local_volume_fraction(x, radius, self.phi_radius_factor)
+            self._ck.fluid_forces(self.params, u, w, v, up(s.omega), diameter, phi, force=force,
                                   moment=moment)
-            np.subtract(u, s.v, out=self._slip)
-            diss += float(np.einsum("ij,ij->", force, self._slip))
-            power += float(np.einsum("ij,ij->", force, s.v))
-            np.multiply(force, dt_p, out=self._tmp)
+            xp.subtract(u, v, out=self._slip)
+            diss += float(xp.einsum("ij,ij->", force, self._slip))
+            power += float(xp.einsum("ij,ij->", force, v))
+            xp.multiply(force, dt_p, out=self._tmp)
             impulse += self._tmp
+            f_ext, m_ext = down(force), down(moment)  # the fluid load, held over the DEM's call
             t2 = clock()
             if self.substepping == "all":
                 n_sub = m
                 if m:
-                    self._pk.advance(s, None, self.n_c, self.dt_c, force, moment, cs, masses,
+                    self._pk.advance(s, None, self.n_c, self.dt_c, f_ext, m_ext, cs, masses,
                                      reuse_forces=k > 0)
             else:
-                n_sub, forced, n_late = self._select(s, cs, force, mass)
+                n_sub, forced, n_late = self._select(s, cs, f_ext, mass, (x, v, radius))
                 rebuilds += forced
                 late += n_late
                 sub = self._mask.view(np.bool_)
-                res = self._pk.advance_split(s, sub, self.n_c, dt_p, force, moment, cs, masses,
+                res = self._pk.advance_split(s, sub, self.n_c, dt_p, f_ext, m_ext, cs, masses,
                                     reuse_forces=k > 0, handover=self.handover)
                 for key, name in HANDOVER_STATS.items():
                     counts[key] += res[name]
@@ -374,7 +398,8 @@ class CoupledStepper:
             f_p_hat = self._reaction.force_hat(self._x_spread, impulse)
             timing["spreading"] += clock() - t0
         self._closing(fluid_state, f_p_hat, timing)
-        return self._statistics(frac / self.n_p, diss, power, impulse.sum(axis=0), rebuilds, late, counts, timing)
+        return self._statistics(frac / self.n_p, diss, power, down(impulse.sum(axis=0)), rebuilds, late, counts,
+                                timing)
 
     def _opening(self, fluid_state) -> dict:
         """The start of a step: the state checked and the fields built; the step's timing."""
@@ -407,9 +432,10 @@ class CoupledStepper:
         }
 
     # ------------------------------------------------------------------ pieces of a step
-    def _select(self, s, cs, force, mass):
+    def _select(self, s, cs, force, mass, on_device):
         """Fill self._mask with the particles to sub-step (.mts); returns (count, forced
-        rebuilds, late contacts)."""
+        rebuilds, late contacts). ``force`` and the contact set are the host's, ``on_device``
+        the backend's (x, v, radius) of the step."""
         accel = self._accel
         np.divide(force, mass[:, None], out=accel)
         c_s, dt_p = self.margin_safety, self.dt_p
@@ -418,9 +444,14 @@ class CoupledStepper:
         # (c_s = 1) at least, whatever margin the selection uses
         rebuilt, widened = self._pk.cover_flight(cs, s, s.v, accel, dt_p, max(c_s, 1.0), self.delta_sep)
         self.skin_widenings += int(widened)
+        up = self._up
         pi, pj, bonded = self._pk.listed_pairs(cs)
-        _, late = self._ck.substep_mask(pi, pj, bonded, s.x, s.v, accel, s.radius, s.box, dt_p, self.delta_sep, c_s,
-                                   self._mask)
+        x, v, radius = on_device
+        mask = self._mask_dev
+        _, late = self._ck.substep_mask(up(pi), up(pj), up(bonded), x, v, up(accel), radius, s.box, dt_p,
+                                        self.delta_sep, c_s, mask)
+        if mask is not self._mask:
+            self._mask[...] = self._down(mask)
         if not self._pk.evaluated(cs):  # a fresh system: its overlapping pairs were never evaluated
             late = 0
         return int(np.count_nonzero(self._mask)), int(rebuilt), int(late)
