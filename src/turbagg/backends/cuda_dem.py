@@ -20,7 +20,10 @@ pairs' constants are computed on the host), the watch of the boundary pairs at t
 partners' free-flight positions (their indices selected on the device in ascending order, as
 :func:`turbagg.particles.boundary.pairs_with_active` does), the joins of the partners found
 (:func:`turbagg.particles.integrator.join_one`), repeated until no new partner is found, and
-the pair kernel. At the end the state, the history, the pair results
+the pair kernel. A partner not yet sub-stepped is marked only by a hit at its free-flight
+position, and every marked partner joins before the sub-step's pair kernel, so a watch with no
+such hit (nearly every sub-step) skips the search for new partners and its synchronisation:
+the device is read twice per sub-step, for the largest displacement and for the watch's counts. At the end the state, the history, the pair results
 and the forces come back to the host, with the list where it was rebuilt, where outputs,
 checkpoints and the next call find them.
 So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
@@ -121,10 +124,14 @@ def make_advance(entry):
             cs._since_rebuild += 1
 
         def look(boundary, t):
-            if boundary.shape[0]:
-                h, g = cuda_particles.partner_hits(boundary, pl, act, b, ld, box, t, obstacles, touched, xp)
-                found[0] += h
-                found[1] += g
+            """The watch at sub-step time t; returns the partners' hits at their free-flight
+            positions (in flight, each such hit marks a partner not yet sub-stepped)."""
+            if not boundary.shape[0]:
+                return 0
+            h, g = cuda_particles.partner_hits(boundary, pl, act, b, ld, box, t, obstacles, touched, xp)
+            found[0] += h
+            found[1] += g
+            return g
 
         if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
             evaluate(0.0)
@@ -144,15 +151,15 @@ def make_advance(entry):
                     boundary = _boundary(xp, pl, act)
             if watch is not None:
                 t = (s + 1) * dt  # the drift of sub-step s is done; its pair evaluation is not
-                look(boundary, t)
-                while not obstacles:  # join the partners found, then watch the pairs they bring
+                hits = look(boundary, t)
+                while hits and not obstacles:  # join the partners found, then watch the pairs they bring
                     new = xp.flatnonzero((touched != 0) & (act == 0))
                     if new.shape[0] == 0:
                         break
                     cuda_particles.join(new, b, ld, t, dt, box)
                     act[new] = 1
                     boundary = _boundary(xp, pl, act)
-                    look(boundary, t)
+                    hits = look(boundary, t)
             evaluate(dt)
         cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, k > 0, False, disp2)
         tr.down_state(state, b)

@@ -24,8 +24,8 @@ the launch configuration. The contact law is compiled with the CPU's fast-math s
 expressions run in plain IEEE arithmetic, so the pair results agree with the CPU's to round-off;
 the particle pass has no fast-math and gives the CPU's bits from the same pair results.
 
-:mod:`turbagg.backends.cuda_dem` drives them (the neighbour list and the history merge stay on
-the host for now). These kernels are checked against the CPU ones
+:mod:`turbagg.backends.cuda_dem` drives them, with the neighbour list rebuilt on the device by
+:mod:`turbagg.backends.cuda_neighbors`. These kernels are checked against the CPU ones
 (tests/unit/test_cuda_particles.py) and timed on a device by benchmarks/gpu/measure.py.
 """
 from __future__ import annotations
