@@ -24,6 +24,10 @@ if compgen -G ".whl/*.whl" >/dev/null; then
         && export PYTHONPATH="$PYTHONPATH:/tmp/site" || exit 1
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1 | tee "$out/nvidia-smi.txt"
+python3 -c "from importlib.metadata import version as v
+for p in ('numpy', 'cupy-cuda13x', 'cupy-cuda12x', 'numba', 'numba-cuda'):
+    try: print(p, v(p))
+    except Exception: print(p, 'absent')" 2>&1 | tee "$out/versions.txt"
 NUMBA_ENABLE_CUDASIM=0 timeout 180 python3 -m pytest -q -p no:cacheprovider tests/unit/test_cuda_*.py \
     2>&1 | tee "$out/cuda_tests.log"
 NUMBA_ENABLE_CUDASIM=0 timeout 290 python3 benchmarks/gpu/measure.py "$out/gpu.json" 2>&1 | tee "$out/measure.log"

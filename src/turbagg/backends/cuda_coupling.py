@@ -223,6 +223,8 @@ def make_spread_add(xp):
         st = get_kernel(kernel)
         n = grid.shape[1]
         m = x.shape[0]
+        if m == 0:  # nothing to spread (and CuPy's bincount refuses an empty input)
+            return grid
         base = xp.empty((m, 3), dtype=xp.int64)
         w = xp.empty((m, 3, st.width))
         locate(x, n, st, base, w)
@@ -278,8 +280,8 @@ def coupling_kernels(entry):
         return force, moment
 
     def spread_add(grid, x, force, kernel="roma", scale=1.0):
-        return spread_on_device(grid, check_positions(x, xp), xp.ascontiguousarray(force, dtype=xp.float64), kernel,
-                                scale)
+        return spread_on_device(grid, check_positions(x, xp), xp.ascontiguousarray(xp.asarray(force), dtype=xp.float64),
+                                kernel, scale)
 
     def store_pair(phys_a, phys_b, fields_nm, comp):
         fields_nm[..., comp] = phys_a

@@ -172,7 +172,7 @@ def fluid_forces_kernel(u, vorticity, v, omega, diameter, phi, model, force, mom
 
 
 def _vec(a, m, name, xp):
-    a = xp.ascontiguousarray(a, dtype=xp.float64)
+    a = xp.ascontiguousarray(xp.asarray(a), dtype=xp.float64)
     if a.shape != (m, 3):
         raise ValueError(f"{name} must have shape ({m}, 3), got {a.shape}")
     return a
@@ -190,7 +190,7 @@ def check_force_inputs(params: FluidForceParams, u, vorticity, v, omega, diamete
     """The inputs of :func:`fluid_forces` checked and made C-contiguous float64 arrays of the
     library ``xp``, with ``phi`` None as zeros and missing outputs allocated; returns them in
     the same order."""
-    u = xp.ascontiguousarray(u, dtype=xp.float64)
+    u = xp.ascontiguousarray(xp.asarray(u), dtype=xp.float64)
     m = u.shape[0]
     u = _vec(u, m, "u", xp)
     vorticity = _vec(vorticity, m, "vorticity", xp)

@@ -71,7 +71,7 @@ class Stencil:
 def check_positions(x, xp=np):
     """Positions as C-contiguous float64 (M, 3) arrays of the library ``xp``, finite
     (ValueError otherwise)."""
-    x = xp.ascontiguousarray(x, dtype=xp.float64)
+    x = xp.ascontiguousarray(xp.asarray(x), dtype=xp.float64)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"positions must have shape (M, 3), got {x.shape}")
     if not bool(xp.isfinite(x).all()):

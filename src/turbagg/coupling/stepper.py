@@ -89,7 +89,7 @@ forces and velocities at the start of each particle step; box volume ``V = (2 pi
                          impulse, statistics), ``collisions`` (selection, DEM advance with the
                          watch of the pairs between sub-stepped and free particles, free
                          flight), ``spreading`` (spreading and the 3 forward FFTs); their sum
-                         is the step.
+                         is the step.  On a GPU each clock read waits for the device first.
 
 State: the stepper keeps no state from one step to the next (fields, forces and the selection
 are rebuilt every step from the fluid state and the DEM system), so a checkpoint of the fluid
@@ -293,6 +293,12 @@ class CoupledStepper:
         self._xp.copyto(self._w, self._flow[:, 3:])
         return self._u, self._w
 
+    def _clock(self) -> float:
+        """``time.perf_counter()`` once the work queued on the device is done, so that each
+        phase's time is its own (a GPU runs kernels after their launch returns)."""
+        self.solver.backend.synchronize()
+        return time.perf_counter()
+
     def _up(self, a):
         """The backend's array of the host array ``a`` (``a`` itself on the CPU)."""
         return self.solver.backend.to_device(a)
@@ -337,7 +343,7 @@ class CoupledStepper:
         step statistics."""
         timing = self._opening(fluid_state)
         s, cs = self.dem.state, self.dem.contacts
-        clock = time.perf_counter
+        clock = self._clock
         xp, up, down = self._xp, self._up, self._down
         m = s.n
         dt_p = self.dt_p
@@ -365,8 +371,8 @@ class CoupledStepper:
             self._ck.fluid_forces(self.params, u, w, v, up(s.omega), diameter, phi, force=force,
                                   moment=moment)
             xp.subtract(u, v, out=self._slip)
-            diss += float(xp.einsum("ij,ij->", force, self._slip))
-            power += float(xp.einsum("ij,ij->", force, v))
+            diss += xp.einsum("ij,ij->", force, self._slip)  # summed where they live, read once
+            power += xp.einsum("ij,ij->", force, v)
             xp.multiply(force, dt_p, out=self._tmp)
             impulse += self._tmp
             f_ext, m_ext = down(force), down(moment)  # the fluid load, held over the DEM's call
@@ -398,23 +404,23 @@ class CoupledStepper:
             f_p_hat = self._reaction.force_hat(self._x_spread, impulse)
             timing["spreading"] += clock() - t0
         self._closing(fluid_state, f_p_hat, timing)
-        return self._statistics(frac / self.n_p, diss, power, down(impulse.sum(axis=0)), rebuilds, late, counts,
-                                timing)
+        return self._statistics(frac / self.n_p, float(diss), float(power), down(impulse.sum(axis=0)), rebuilds,
+                                late, counts, timing)
 
     def _opening(self, fluid_state) -> dict:
         """The start of a step: the state checked and the fields built; the step's timing."""
         self._check_fluid(fluid_state)
         timing = dict.fromkeys(TIMING_KEYS, 0.0)
-        t0 = time.perf_counter()
+        t0 = self._clock()
         self._build_fields(fluid_state)
-        timing["interpolation"] += time.perf_counter() - t0
+        timing["interpolation"] += self._clock() - t0
         return timing
 
     def _closing(self, fluid_state, f_p_hat, timing) -> None:
         """The end of a step: the fluid step with the reaction ``f_p_hat`` (None one-way)."""
-        t0 = time.perf_counter()
+        t0 = self._clock()
         self.solver.step(fluid_state, f_p_hat, fields_ready=True)
-        timing["fluid"] += time.perf_counter() - t0
+        timing["fluid"] += self._clock() - t0
         self.dem.time += self.dt_f
 
     def _statistics(self, frac, diss, power, impulse, rebuilds, late, counts, timing) -> dict:

@@ -52,8 +52,13 @@ def shell_spectrum(grid: Grid, u_hat: np.ndarray, weights=None, shell=None, xp=n
     ``u_hat`` lives; e(k) comes back in that library. ``n_shells``: at least this many shells
     (a block of the spectrum, whose shells a distributed run adds up over its ranks).
     """
-    e = mode_energy(grid, u_hat, weights)
     shell = grid.shell_index() if shell is None else shell
+    return shell_sums(mode_energy(grid, u_hat, weights), shell, n_shells, xp)
+
+
+def shell_sums(e, shell, n_shells: int = 0, xp=np) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` and the sums ``e(k)`` of the modal energies ``e`` over the shells ``shell`` (the
+    same shape; :func:`shell_spectrum`), at least ``n_shells`` of them."""
     spec = xp.bincount(shell.ravel(), weights=e.ravel(), minlength=n_shells)
     return np.arange(spec.shape[0], dtype=np.float64), spec
 

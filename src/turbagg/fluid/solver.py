@@ -176,7 +176,7 @@ class FluidSolver:
         self._out_plan = None  # full c2r for output of arbitrary fields, planned on demand
         self._fields_of = None  # (id(state), step) whose [u; omega] _phys holds
         self._diag_cache = None
-        self._shell = None  # the grid's shell indices on the backend's arrays, for spectrum()
+        self._shell = None  # the grid's shell indices (host) and their count, for spectrum()
         self._finite_idx = None  # the local indices of check_finite's low-wavenumber block
 
     # ------------------------------------------------------------------ state handling
@@ -290,7 +290,7 @@ class FluidSolver:
         if has_fp:
             if f_p_hat.shape != u_hat.shape:
                 raise ValueError(f"f_p_hat must have shape {u_hat.shape}, got {f_p_hat.shape}")
-            fp = self.xp.ascontiguousarray(f_p_hat, dtype=u_hat.dtype)
+            fp = self.xp.ascontiguousarray(self.xp.asarray(f_p_hat), dtype=u_hat.dtype)
         else:
             fp = self._fhat  # placeholder, not read (an array no other argument aliases that is written)
         c_force = self.grid.real_dtype.type(self.forcing_coefficient(state))
@@ -345,7 +345,7 @@ class FluidSolver:
         spec, phys, run = self._out_plan
         m = fields_hat.shape[0]
         out = self.xp.empty((m,) + self.layout.real_shape, dtype=self.grid.real_dtype)
-        fields_hat = self.backend.to_device(fields_hat)
+        fields_hat = self.xp.asarray(fields_hat)  # a device array is not copied
         for c in range(m):
             spec[...] = fields_hat[c]
             run()
@@ -385,15 +385,18 @@ class FluidSolver:
         return diag.kinetic_energy(self.grid, self._gather(state.u_hat))
 
     def spectrum(self, state: FluidState) -> tuple[np.ndarray, np.ndarray]:
-        """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q (NumPy; the sums run
-        where the state lives)."""
+        """Shell spectrum (k, e(k)), k = 0 .. round(sqrt(3) N/2), sum e = q (NumPy). The modal
+        energies are computed where the state lives and summed into shells on the host: a
+        GPU's weighted ``bincount`` adds with atomics, in an order that changes from run to
+        run, and the host's sums are the same bits on every backend's modal energies."""
         _, _, weights = self._diagnostic_arrays()
         if self._shell is None:
             shell = self.grid.shell_index()
-            self._shell = (self.backend.to_device(self.layout.local(shell)), int(shell.max()) + 1)
+            self._shell = (self.layout.local(shell), int(shell.max()) + 1)
         shell, n_shells = self._shell
-        k, e = diag.shell_spectrum(self.grid, state.u_hat, weights, shell, self.xp, n_shells)
-        return k, self.layout.sum(self.to_host(e))
+        e = self.to_host(diag.mode_energy(self.grid, state.u_hat, weights))
+        k, e = diag.shell_sums(e, shell, n_shells)
+        return k, self.layout.sum(e)
 
     def diagnostics(self, state: FluidState) -> dict:
         """q, epsilon, u0, l0, lambda, eta, re_lambda, re_lambda_q, t_l, tau_eta, u_eta, e_low,
