@@ -7,9 +7,9 @@ either is missing it raises ImportError, which the seam turns into a BackendErro
 exits with status 2). Nothing falls back to the CPU.
 
 What runs here: the fluid, the DEM (:mod:`.cuda_dem`: the collision sub-steps, the free
-flight, the hand-over's watch and joins and the neighbour list's rebuilds inside the sub-steps on
-the device; the list check at a call's start on the host) and
-the coupling (:mod:`.cuda_coupling`: interpolation, local volume fraction, fluid forces, the
+flight, the hand-over's watch and joins and the neighbour list's rebuilds inside the sub-steps
+on the device; the list check at a call's start on the host) and the coupling
+(:mod:`.cuda_coupling`: interpolation, local volume fraction, fluid forces, the
 multiple-time-step selection and the spreading on the device).
 
 The fluid's state lives on the device for the whole run; copies to the host happen only for
@@ -17,8 +17,8 @@ diagnostics samples, output fields and checkpoints. The particles' state and con
 back to the host at the end of each DEM call (:mod:`.cuda_dem`). The coupling works on device
 arrays: the coupled stepper copies x, v and Omega up once per particle step and the fluid load
 back once (:mod:`turbagg.coupling.stepper`); the next step of the GPU work keeps the particle
-state and the contact set on the device between the DEM's calls too. Checkpoints stay NumPy, so a checkpoint written on one backend resumes
-on the other.
+state and the contact set on the device between the DEM's calls too. Checkpoints stay NumPy,
+so a checkpoint written on one backend resumes on the other.
 
 Tests run this entry without a GPU: :class:`CudaEntry` takes its array namespace and FFT
 module, so ``CudaEntry(numpy, numpy.fft)`` under numba's CUDA simulator

@@ -23,9 +23,10 @@ partners' free-flight positions (their indices selected on the device in ascendi
 the pair kernel. A partner not yet sub-stepped is marked only by a hit at its free-flight
 position, and every marked partner joins before the sub-step's pair kernel, so a watch with no
 such hit (nearly every sub-step) skips the search for new partners and its synchronisation:
-the device is read twice per sub-step, for the largest displacement and for the watch's counts. At the end the state, the history, the pair results
-and the forces come back to the host, with the list where it was rebuilt, where outputs,
-checkpoints and the next call find them.
+the device is read twice per sub-step, for the largest displacement and for the watch's
+counts. At the end the state, the history, the pair results and the forces come back to the
+host, with the list where it was rebuilt, where outputs, checkpoints and the next call find
+them.
 So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
 same on both backends.
 """
