@@ -42,24 +42,21 @@ def kinetic_energy(grid: Grid, u_hat: np.ndarray) -> float:
     return float(mode_energy(grid, u_hat).sum())
 
 
-def shell_spectrum(grid: Grid, u_hat: np.ndarray, weights=None, shell=None, xp=np,
-                   n_shells: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Shell-summed spectrum: ``k = 0, 1, .., k_max`` (float) and ``e(k)`` with sum e = q.
+def shell_spectrum(grid: Grid, u_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Shell-summed spectrum of the NumPy spectrum ``u_hat``: ``k = 0, 1, .., k_max`` (float)
+    and ``e(k)`` with sum e = q.
 
-    Shell k holds the modes with ``round(|k|) == k``; k = 0 is the mean flow. ``weights``,
-    ``shell`` (the grid's counting weights and shell indices) and ``xp``: the array library of
-    ``u_hat`` and its copies of them (the grid's NumPy ones when None), so the sums run where
-    ``u_hat`` lives; e(k) comes back in that library. ``n_shells``: at least this many shells
-    (a block of the spectrum, whose shells a distributed run adds up over its ranks).
+    Shell k holds the modes with ``round(|k|) == k``; k = 0 is the mean flow
+    (``FluidSolver.spectrum`` sums a backend's modal energies with :func:`shell_sums`).
     """
-    shell = grid.shell_index() if shell is None else shell
-    return shell_sums(mode_energy(grid, u_hat, weights), shell, n_shells, xp)
+    return shell_sums(mode_energy(grid, u_hat), grid.shell_index())
 
 
-def shell_sums(e, shell, n_shells: int = 0, xp=np) -> tuple[np.ndarray, np.ndarray]:
-    """``k`` and the sums ``e(k)`` of the modal energies ``e`` over the shells ``shell`` (the
-    same shape; :func:`shell_spectrum`), at least ``n_shells`` of them."""
-    spec = xp.bincount(shell.ravel(), weights=e.ravel(), minlength=n_shells)
+def shell_sums(e: np.ndarray, shell: np.ndarray, n_shells: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` and the sums ``e(k)`` of the modal energies ``e`` (NumPy) over the shell indices
+    ``shell`` (the same shape; :func:`shell_spectrum`), at least ``n_shells`` of them (a block
+    of the spectrum, whose shells a distributed run adds up over its ranks)."""
+    spec = np.bincount(shell.ravel(), weights=e.ravel(), minlength=n_shells)
     return np.arange(spec.shape[0], dtype=np.float64), spec
 
 
