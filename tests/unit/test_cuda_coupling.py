@@ -3,6 +3,8 @@ location and weights of every interpolation and spreading stencil, the interpola
 the fluid force and torque with every model switch (including particles in still fluid, zero
 vorticity, and without slip, Re_p = 0). The arithmetic is the same, so in the simulator the
 results are the same bits (round-off on a device)."""
+import copy
+
 import numpy as np
 import pytest
 
@@ -213,12 +215,13 @@ def test_coupled_steps_match_the_cpu(cuda_backend):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
-def test_a_particle_step_copies_the_state_once(cuda_backend, on_simulator):
-    """The per-particle arithmetic of a coupled step runs on the device: the coupling kernels
-    copy nothing, and per particle step the stepper copies x, v and Omega up and the fluid
-    load (F, M) down, with the selection's inputs (the listed pairs, the accelerations) up and
-    its mask down; once per fluid step the radii up and the impulse's sum down. Counted as the
-    calls of the entry's ``to_device`` and ``to_host``, by calling module."""
+def test_a_fluid_step_copies_the_particles_once(cuda_backend, on_simulator):
+    """The particles stay on the device for a whole fluid step: the DEM's state and contact
+    set go up once when the stepper holds them (``hold``) and come back once at the step's end
+    (``settle``), with the list only in steps that rebuilt it; the stepper copies nothing but
+    the impulse's sum back, and the coupling kernels copy nothing. Counted as the calls of the
+    entry's ``to_device`` and ``to_host``, by calling module, against one hold and settle of
+    the same particles counted alone."""
     import sys
     from collections import Counter
 
@@ -238,17 +241,34 @@ def test_a_particle_step_copies_the_state_once(cuda_backend, on_simulator):
             calls["down", sys._getframe(1).f_globals["__name__"]] += 1
             return super().to_host(a)
 
-    fs, _, stepper = _cradle_stepper(Backend("cuda", Counting(np, np.fft)))
+    backend = Backend("cuda", Counting(np, np.fft))
+    fs, ps, stepper = _cradle_stepper(backend)
+    pk, cs, dem = backend.particles, stepper.dem.contacts, "turbagg.backends.cuda_dem"
+
+    def one(relist):
+        """The cuda_dem copies (up, down) of one hold and settle, with a rebuild or not."""
+        held = pk.hold(ps.copy(), copy.copy(cs), pk.mass_terms(ps))
+        if relist:
+            held.relist()
+        calls.clear()
+        held.settle()
+        down = calls["down", dem]
+        calls.clear()
+        pk.hold(ps, cs, pk.mass_terms(ps))
+        return calls["up", dem], down
+
+    (up1, down1), (_, down_relisted) = one(False), one(True)
+    assert down_relisted > down1
     calls.clear()
-    steps = 2
-    for _ in range(steps):
+    want = Counter()
+    for _ in range(3):
+        before = cs.n_rebuilds
         stepper.step(fs)
-    n_p = stepper.n_p
-    want = {("up", "turbagg.coupling.stepper"): 1 + 7 * n_p,  # radii; x, v, Omega, pi, pj, bonded, accel
-            ("down", "turbagg.coupling.stepper"): 1 + 3 * n_p}  # the impulse's sum; F, M, the mask
-    assert {k: v for k, v in calls.items() if k[1] in ("turbagg.coupling.stepper", "turbagg.backends.cuda_coupling",
-                                                          "turbagg.coupling.momentum")} == \
-        {k: v * steps for k, v in want.items()}
+        want["up", dem] += up1
+        want["down", dem] += down_relisted if cs.n_rebuilds > before else down1
+        want["down", "turbagg.coupling.stepper"] += 1  # the impulse's sum
+    assert {k: v for k, v in calls.items() if k[1] in (dem, "turbagg.coupling.stepper", "turbagg.backends.cuda_coupling",
+                                                       "turbagg.coupling.momentum")} == want
 
 
 #: A coupled run of the demo preset small enough for the simulator: 27 particles in an 8³ flow,

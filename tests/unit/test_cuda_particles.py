@@ -97,16 +97,44 @@ def test_pair_kernel_and_particle_pass_match_the_cpu(cuda_backend, on_simulator,
     assert m2_gpu == pytest.approx(m2_cpu, rel=1e-14) and m2_cpu > 0
 
 
+def _split_steps(be, ps, dem, f_ext, handover, via):
+    """Two split particle steps of 40 sub-steps of the cradles on the backend ``be``, through
+    its ``advance_split`` (``via="call"``) or one held set (``"held"``, as the coupled stepper
+    takes a fluid step: held once, settled once); their (counts, sub-stepped mask)."""
+    from test_coupling_handover import _first_two
+
+    pk, events = be.particles, []
+    held = pk.hold(ps, dem.contacts, pk.mass_terms(ps)) if via == "held" else None
+    up = be.to_device
+    for step in range(2):
+        sub = _first_two(ps.n)
+        if held is None:
+            res = pk.advance_split(ps, sub, 40, 5e-4, f_ext, None, dem.contacts, reuse_forces=step > 0,
+                                   handover=handover)
+        else:
+            mask = up(sub.view(np.uint8))
+            res = held.advance_split(mask, 40, 5e-4, up(f_ext), up(np.zeros_like(f_ext)), reuse_forces=step > 0,
+                                     handover=handover)
+            sub = be.to_host(mask).view(np.bool_)
+            assert res.pop("substepped") == np.count_nonzero(sub)
+        events.append((res, sub.copy()))
+    if held is not None:
+        held.settle()
+    return events
+
+
+@pytest.mark.parametrize("via", ["call", "held"])
 @pytest.mark.parametrize("handover", ["join", "count"])
 @pytest.mark.parametrize("skin", [0.5, 0.002], ids=["no-rebuild", "rebuilds"])
-def test_split_particle_step_matches_the_cpu(cuda_backend, handover, skin):
+def test_split_particle_step_matches_the_cpu(cuda_backend, handover, skin, via):
     """Two split particle steps of the Newton's-cradle triples of test_coupling_handover (A and
     B sub-stepped, C outside; in the second step every B is pushed into its C) on both
     backends: the watch, the joins in flight (or, with "count", the events counted against
-    obstacles), the list rebuilds inside the sub-steps with the small skin, and the free flight.
-    The events and the bonds must be the same; the states agree to the pair law's round-off
-    (PAIR_RTOL of the largest entry, grown over 80 sub-steps: 1e-9)."""
-    from test_coupling_handover import RAD, _dem_cradles, _first_two
+    obstacles), the list rebuilds inside the sub-steps with the small skin, and the free flight;
+    through ``advance_split`` and through the held set, whose list check at each call's start
+    runs on the device. The events and the bonds must be the same; the states agree to the pair
+    law's round-off (PAIR_RTOL of the largest entry, grown over 80 sub-steps: 1e-9)."""
+    from test_coupling_handover import RAD, _dem_cradles
 
     from turbagg.backends import get_backend
 
@@ -115,13 +143,7 @@ def test_split_particle_step_matches_the_cpu(cuda_backend, handover, skin):
         ps, dem = _dem_cradles(skin * RAD)
         f_ext = np.zeros((ps.n, 3))
         f_ext[:, 2] = 1e-3 * ps.mass
-        events = []
-        for step in range(2):
-            sub = _first_two(ps.n)
-            res = be.particles.advance_split(ps, sub, 40, 5e-4, f_ext, None, dem.contacts, reuse_forces=step > 0,
-                                             handover=handover)
-            events.append((res, sub.copy()))
-        runs[name] = (ps, dem, events)
+        runs[name] = (ps, dem, _split_steps(be, ps, dem, f_ext, handover, via))
     (a, da, ea), (b, db, eb) = runs["cpu"], runs["cuda"]
     for (ra, sa), (rb, sb) in zip(ea, eb):
         assert ra == rb
@@ -160,7 +182,9 @@ ld_ext = Loads(f3, f3, True)
 args = {"gather_kick_drift": (pl, pa, b, ld, act, 1.0, 1.0, True, True, f1),
         "free_flight": (b, ld_ext, act, 1.0, 1.0),
         "partner_hits": (i1, pl, act, b, ld_ext, 1.0, 1.0, False, act, i1),
-        "join": (i1, b, ld_ext, 1.0, 1.0, 1.0)}
+        "join": (i1, b, ld_ext, 1.0, 1.0, 1.0),
+        "displacement": ((f3, f3), act, 1.0, f1),
+        "lookahead": ((f3, f3, f3, f3), 1.0, 1.0, 1.0, np.zeros((4, 2)))}
 for name, kernel in cuda_particles.KERNELS.items():
     compile_ptx(kernel, tuple(map(t, args[name])), cc=(9, 0))
 print("compiled", 1 + len(cuda_particles.KERNELS), "kernels")
@@ -173,4 +197,42 @@ def test_kernels_compile_for_a_device():
     the CUDA target cannot compile)."""
     from conftest import compile_for_device
 
-    assert "compiled 5 kernels" in compile_for_device(PTX_CHECK)
+    assert "compiled 7 kernels" in compile_for_device(PTX_CHECK)
+
+
+def test_the_held_set_looks_ahead_and_relists_as_the_cpu(cuda_backend, agglomerated):
+    """The look-ahead of the multiple-time-step loop (``cover_flight``) and the list check at a
+    DEM call's start on the device (the cuda backend's held set) against the CPU's, from the
+    agglomerated state: the same decisions (no rebuild for a short flight; for a long one a
+    rebuild with the skin widened; a rebuild once a particle moved past half the skin) and,
+    settled, the same list, skin, history and state. The maxima are of the same squares and
+    roots, so the decisions are the CPU's also at the threshold."""
+    import copy
+
+    from turbagg.backends import get_backend
+    from turbagg.particles.contacts import update_list
+
+    dem, _ = agglomerated
+    n, box = dem.state.n, dem.state.box
+    accel = np.random.default_rng(2).standard_normal((n, 3))
+    margin = dem.contacts.law.separation_gap(dem.state.radius)
+    runs = {}
+    for name, be in (("cpu", get_backend("cpu")), ("cuda", cuda_backend)):
+        state, cs = copy.deepcopy(dem.state), copy.deepcopy(dem.contacts)
+        pk, up = be.particles, be.to_device
+        held = pk.hold(state, cs, pk.mass_terms(state))
+        out = [held.cover_flight(up(accel), 1e-6, 1.0, margin), held.cover_flight(up(accel), 0.2, 1.0, margin)]
+        moved = held.x[:5] + up(np.array([0.6 * cs.skin, 0.0, 0.0]))
+        held.x[:5] = moved % box
+        act = np.ones(n, np.uint8)
+        out.append(update_list(cs, state, act) if name == "cpu" else held.update_list(up(act)))
+        held.settle()
+        runs[name] = (state, cs, out)
+    (sa, ca, oa), (sb, cb, ob) = runs["cpu"], runs["cuda"]
+    assert oa == [(False, False), (True, True), True] and ob == oa
+    assert cb.skin == ca.skin and cb.n_rebuilds == ca.n_rebuilds
+    np.testing.assert_array_equal(cb.nlist.keys, ca.nlist.keys)
+    np.testing.assert_array_equal(cb.nlist.x_ref, ca.nlist.x_ref)
+    for name in ("hist", "scales", "f_pair"):
+        np.testing.assert_array_equal(getattr(cb, name), getattr(ca, name), err_msg=name)
+    np.testing.assert_array_equal(sb.x, sa.x)

@@ -50,15 +50,16 @@ class CouplingKernels:
 class ParticleKernels:
     """What the DEM offers the runs and the coupling (``turbagg.particles``): advance,
     mass_terms (:mod:`~turbagg.particles.integrator`), advance_split
-    (:mod:`~turbagg.particles.handover`); and on a contact set, cover_flight, listed_pairs and
-    evaluated (:mod:`~turbagg.particles.contacts`)."""
+    (:mod:`~turbagg.particles.handover`); evaluated, on a contact set
+    (:mod:`~turbagg.particles.contacts`); and hold(state, contacts, masses), the particles as
+    the coupled stepper holds them for a fluid step, in the backend's arrays
+    (:class:`turbagg.particles.held.HeldSet`)."""
 
     advance: Callable
     mass_terms: Callable
     advance_split: Callable
-    cover_flight: Callable
-    listed_pairs: Callable
     evaluated: Callable
+    hold: Callable
 
 
 class Backend:

@@ -92,11 +92,14 @@ def coupling():
 
 
 def particles():
+    from functools import partial
+
     from turbagg.backends import ParticleKernels
     from turbagg.particles import contacts, integrator
     from turbagg.particles.handover import advance_split
+    from turbagg.particles.held import HeldSet
 
     return ParticleKernels(
         advance=integrator.advance, mass_terms=integrator.mass_terms, advance_split=advance_split,
-        cover_flight=contacts.cover_flight, listed_pairs=contacts.listed_pairs, evaluated=contacts.evaluated,
+        evaluated=contacts.evaluated, hold=partial(HeldSet, integrator.advance, advance_split),
     )

@@ -7,18 +7,18 @@ either is missing it raises ImportError, which the seam turns into a BackendErro
 exits with status 2). Nothing falls back to the CPU.
 
 What runs here: the fluid, the DEM (:mod:`.cuda_dem`: the collision sub-steps, the free
-flight, the hand-over's watch and joins and the neighbour list's rebuilds inside the sub-steps
-on the device; the list check at a call's start on the host) and the coupling
-(:mod:`.cuda_coupling`: interpolation, local volume fraction, fluid forces, the
-multiple-time-step selection and the spreading on the device).
+flight, the hand-over's watch and joins, the neighbour list's checks and rebuilds, and the
+look-ahead of the multiple-time-step loop) and the coupling (:mod:`.cuda_coupling`:
+interpolation, local volume fraction, fluid forces, the multiple-time-step selection and the
+spreading).
 
 The fluid's state lives on the device for the whole run; copies to the host happen only for
-diagnostics samples, output fields and checkpoints. The particles' state and contact set come
-back to the host at the end of each DEM call (:mod:`.cuda_dem`). The coupling works on device
-arrays: the coupled stepper copies x, v and Omega up once per particle step and the fluid load
-back once (:mod:`turbagg.coupling.stepper`); the next step of the GPU work keeps the particle
-state and the contact set on the device between the DEM's calls too. Checkpoints stay NumPy,
-so a checkpoint written on one backend resumes on the other.
+diagnostics samples, output fields and checkpoints. The particles' state and contact set stay
+on the device for a coupled fluid step (``hold``, :class:`.cuda_dem.DeviceSet`): they go up
+once at its start and come back once at its end, and the coupling works on the same device
+arrays (:mod:`turbagg.coupling.stepper`). A DEM call from outside the stepper holds and
+settles them around its sub-steps. Checkpoints stay NumPy, so a checkpoint written on one
+backend resumes on the other.
 
 Tests run this entry without a GPU: :class:`CudaEntry` takes its array namespace and FFT
 module, so ``CudaEntry(numpy, numpy.fft)`` under numba's CUDA simulator
@@ -94,7 +94,7 @@ class CudaEntry:
 
     def particles(self):
         from turbagg.backends import ParticleKernels
-        from turbagg.backends.cuda_dem import make_advance, make_free_flight
+        from turbagg.backends.cuda_dem import DeviceSet, make_advance, make_free_flight
         from turbagg.particles import contacts, integrator
         from turbagg.particles.handover import make_advance_split
 
@@ -102,7 +102,7 @@ class CudaEntry:
         return ParticleKernels(
             advance=advance, mass_terms=integrator.mass_terms,
             advance_split=make_advance_split(advance, make_free_flight(self)),
-            cover_flight=contacts.cover_flight, listed_pairs=contacts.listed_pairs, evaluated=contacts.evaluated,
+            evaluated=contacts.evaluated, hold=partial(DeviceSet, self),
         )
 
 

@@ -1,34 +1,39 @@
-"""The DEM's ``advance``, ``free_flight`` and split particle step on the cuda backend: the
-collision sub-steps, the hand-over's watch and joins, the rebuilds of the neighbour list
-within them and the free flight on the device (:mod:`turbagg.backends.cuda_particles`,
+"""The DEM on the cuda backend: the particles held on the device for a coupled fluid step
+(:class:`DeviceSet`), and ``advance``, ``free_flight`` and the split particle step for every
+other caller. The collision sub-steps, the hand-over's watch and joins, the rebuilds of the
+neighbour list and the free flight run on the device (:mod:`turbagg.backends.cuda_particles`,
 :mod:`turbagg.backends.cuda_neighbors`).
 
+:class:`DeviceSet` is the cuda backend's :class:`turbagg.particles.held.HeldSet` (``hold`` of
+the entry's particle kernels): made, it copies the state, the list and the contact arrays to
+the device; its look-ahead (:func:`turbagg.particles.contacts.cover_flight`, each particle's
+:func:`~turbagg.particles.neighbors.flight_reach` on the device and the two maxima read
+back), its list check at a call's start (:func:`~turbagg.particles.contacts.update_list`, the
+displacements on the device), its listed pairs and its split step work on those arrays; and
+:meth:`DeviceSet.settle` copies the state, the history, the pair results and the forces back
+to the host, with the list where it was rebuilt. The contact set's counters (evaluations,
+rebuilds, the skin) stay on the host. So between fluid steps the ContactSet and the
+ParticleState are the CPU's, and a checkpoint is the same on both backends.
 :func:`make_advance` returns a function with the contract of
 :func:`turbagg.particles.integrator.advance`, both for held particles as obstacles (every
-DEM-only run) and in free flight with a :class:`~turbagg.particles.boundary.BoundaryWatch`
-(the exact hand-over of the multiple-time-step loop, :mod:`turbagg.particles.handover`);
-:func:`make_free_flight` that of :func:`~turbagg.particles.integrator.free_flight`. The split
-step is :func:`turbagg.particles.handover.make_advance_split` of the two.
+DEM-only run) and in free flight with a :class:`~turbagg.particles.boundary.BoundaryWatch`:
+the list check on the host, then one hold, the sub-steps and one settle.
+:func:`make_free_flight` has the contract of :func:`~turbagg.particles.integrator.free_flight`;
+the split step of those two is :func:`turbagg.particles.handover.make_advance_split`.
 
-One call of ``advance``: the list is checked and rebuilt on the host as on the CPU; the
-particles, the list and the contact arrays are copied to the device; the opening evaluation
-and the ``k`` sub-steps run there in the CPU's order. Per sub-step: the particle pass (closing
-kick, opening kick, drift, displacement), the rebuild test on the largest displacement (a
-rebuild builds the new list and carries the history and the pair results by key on the
-device, :func:`turbagg.backends.cuda_neighbors.rebuild_pairs`: the CPU's list and rows; the
-pairs' constants are computed on the host), the watch of the boundary pairs at the held
-partners' free-flight positions (their indices selected on the device in ascending order, as
-:func:`turbagg.particles.boundary.pairs_with_active` does), the joins of the partners found
-(:func:`turbagg.particles.integrator.join_one`), repeated until no new partner is found, and
-the pair kernel. A partner not yet sub-stepped is marked only by a hit at its free-flight
-position, and every marked partner joins before the sub-step's pair kernel, so a watch with no
-such hit (nearly every sub-step) skips the search for new partners and its synchronisation:
-the device is read twice per sub-step, for the largest displacement and for the watch's
-counts. At the end the state, the history, the pair results and the forces come back to the
-host, with the list where it was rebuilt, where outputs, checkpoints and the next call find
-them.
-So between calls the ContactSet and the ParticleState are the CPU's, and a checkpoint is the
-same on both backends.
+The sub-steps (:func:`_substeps`), in the CPU's order: the opening evaluation, then per
+sub-step the particle pass (closing kick, opening kick, drift, displacement), the rebuild test
+on the largest displacement (a rebuild builds the new list and carries the history and the
+pair results by key on the device, :func:`turbagg.backends.cuda_neighbors.rebuild_pairs`: the
+CPU's list and rows; the pairs' constants are computed on the host), the watch of the boundary
+pairs at the held partners' free-flight positions (their indices selected on the device in
+ascending order, as :func:`turbagg.particles.boundary.pairs_with_active` does), the joins of
+the partners found (:func:`turbagg.particles.integrator.join_one`), repeated until no new
+partner is found, and the pair kernel. A partner not yet sub-stepped is marked only by a hit at
+its free-flight position, and every marked partner joins before the sub-step's pair kernel, so
+a watch with no such hit (nearly every sub-step) skips the search for new partners and its
+synchronisation: the device is read twice per sub-step, for the largest displacement and for
+the watch's counts.
 """
 from __future__ import annotations
 
@@ -37,12 +42,15 @@ import dataclasses
 import numpy as np
 
 from turbagg.particles import integrator
-from turbagg.particles.contacts import check_scales, update_list
-from turbagg.particles.records import bodies, pair_arrays, pair_list
+from turbagg.particles.contact.compose import H_BONDED
+from turbagg.particles.contacts import check_scales, cover, update_list
+from turbagg.particles.handover import HANDOVER
+from turbagg.particles.held import HeldSet
+from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
 
 from . import cuda_neighbors, cuda_particles
 
-__all__ = ["make_advance", "make_free_flight"]
+__all__ = ["DeviceSet", "make_advance", "make_free_flight"]
 
 
 class _Transfer:
@@ -86,10 +94,157 @@ def _boundary(xp, pl, act):
     return xp.flatnonzero((act[pl.pi] != 0) != (act[pl.pj] != 0))
 
 
+class DeviceSet(HeldSet):
+    """The particles ``state`` and their ``contacts`` on the device of the cuda entry
+    ``entry``, with the mass terms ``masses`` (:class:`turbagg.particles.held.HeldSet`, whose
+    methods these are on the device; module docstring).
+
+    Made, it copies the state (as :class:`~turbagg.particles.records.Bodies`), the list and the
+    contact arrays up; :meth:`settle` copies the state, the history, the pair results and the
+    forces back, with the list where it was rebuilt. In between the host's arrays are stale;
+    the contact set's counters (evaluations, rebuilds, the skin) stay on the host and are
+    current."""
+
+    def __init__(self, entry, state, contacts, masses):
+        super().__init__(None, None, state, contacts, masses)
+        tr = self._tr = _Transfer(entry)
+        self.xp = tr.xp
+        check_scales(contacts)
+        self.b = tr.up(bodies(state, *masses))
+        self.nl, self.relisted = tr.up(contacts.nlist), False
+        self.pl, self.pa = pair_list(self.nl), tr.up(pair_arrays(contacts))
+        self._disp2 = self.xp.zeros(state.n)
+        self._reach = self.xp.zeros((state.n, 2))
+        self._scales_of = cuda_neighbors.scales_on_host(state.radius, contacts.law.params, tr.down_array,
+                                                        tr.up_array)
+
+    x = property(lambda self: self.b.x)
+    v = property(lambda self: self.b.v)
+    omega = property(lambda self: self.b.omega)
+    radius = property(lambda self: self.b.radius)
+    mass = property(lambda self: self.b.mass)
+
+    # -- the list -------------------------------------------------------------------------
+    def relist(self) -> None:
+        """Rebuild the list on the device with the contact set's gap and skin, carrying the
+        history and the pair results (:func:`turbagg.particles.contacts.rebuild`)."""
+        cs = self.contacts
+        self.nl, self.pl, self.pa = cuda_neighbors.rebuild_pairs(self.xp, self.b.x, self.b.radius, self.state.box,
+                                                                 cs.gap, cs.skin, self.nl, self.pa, self._scales_of)
+        self.relisted = True
+        cs.n_rebuilds += 1
+        cs._since_rebuild = 0
+
+    def update_list(self, act) -> bool:
+        """:func:`turbagg.particles.contacts.update_list` for the active mask ``act``."""
+        cs = self.contacts
+        due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
+        if due or cuda_particles.max_displacement(self.b.x, self.pl.x_ref, self.state.box, act,
+                                                  self._disp2) > 0.5 * self.nl.skin:
+            self.relist()
+            return True
+        return False
+
+    def cover_flight(self, accel, dt_p: float, safety: float, margin: float) -> tuple[bool, bool]:
+        total, reach = cuda_particles.lookahead(self.b.x, self.pl.x_ref, self.b.v, accel, self.state.box, dt_p,
+                                                safety, self._reach)
+        return cover(self.contacts, total, reach, margin, self.relist)
+
+    def listed_pairs(self):
+        return self.nl.pi, self.nl.pj, self.xp.ascontiguousarray(self.pa.hist[:, H_BONDED])
+
+    # -- the steps ------------------------------------------------------------------------
+    def advance_all(self, n_c: int, dt_c: float, f_ext, m_ext, reuse_forces: bool = False) -> None:
+        act = self.xp.ones(self.state.n, dtype=np.uint8)
+        self.update_list(act)
+        _substeps(self, act, Loads(f_ext, m_ext, True), n_c, dt_c, True, None, reuse_forces, [0, 0])
+
+    def advance_split(self, sub, n_c: int, dt_p: float, f_ext, m_ext, reuse_forces: bool = False,
+                      handover: str = "join") -> dict:
+        if handover not in HANDOVER:
+            raise ValueError(f"handover must be one of {sorted(HANDOVER)}, got {handover!r}")
+        xp, n = self.xp, self.state.n
+        ld = Loads(f_ext, m_ext, True)
+        out = {"rebuilds": 0, "added": 0, "frozen_contacts": 0, "missed_contacts": 0}
+        n_sub = int(xp.count_nonzero(sub))
+        if n_sub:
+            join = handover == "join"
+            act, touched, found = sub.copy(), xp.zeros(n, dtype=np.uint8), [0, 0]
+            rebuilds = int(self.update_list(act))
+            out["rebuilds"] = rebuilds + _substeps(self, act, ld, n_c, dt_p / n_c, not join, touched, reuse_forces,
+                                                   found)
+            if join:
+                out["added"] = int(xp.count_nonzero(touched))
+                sub |= touched
+                n_sub += out["added"]
+            else:
+                out["frozen_contacts"], out["missed_contacts"] = found
+        if n_sub < n:
+            cuda_particles.free_flight(self.b, ld, (sub == 0).astype(np.uint8), dt_p, self.state.box)
+        out["substepped"] = n_sub
+        return out
+
+    def settle(self) -> None:
+        """Copy the state and the contact set back to the host (see the class)."""
+        self._tr.down_state(self.state, self.b)
+        self._tr.down_pairs(self.contacts, self.nl, self.pa, self.relisted)
+
+
+def _substeps(d, act, ld, k, dt, obstacles, touched, reuse_forces, found) -> int:
+    """``k`` sub-steps of ``dt`` of the active particles ``act`` of the DeviceSet ``d`` under the
+    loads ``ld`` (device arrays; module docstring), the held particles as obstacles or, with
+    ``touched`` (uint8 (N,), on the device), in flight and watched; ``found`` += the boundary
+    pairs in range at the held and at the free-flight positions. Returns the rebuilds."""
+    xp, cs, box = d.xp, d.contacts, d.state.box
+    law, rebuilds = cs.law, 0
+
+    def evaluate(step_dt):
+        cuda_particles.pairs(law, d.b, box, d.pl, act, d.pa, step_dt, obstacles)
+        cs.n_evaluations += 1
+        cs._since_rebuild += 1
+
+    def look(boundary, t):
+        """The watch at sub-step time t; returns the partners' hits at their free-flight
+        positions (in flight, each such hit marks a partner not yet sub-stepped)."""
+        if not boundary.shape[0]:
+            return 0
+        h, g = cuda_particles.partner_hits(boundary, d.pl, act, d.b, ld, box, t, obstacles, touched, xp)
+        found[0] += h
+        found[1] += g
+        return g
+
+    if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
+        evaluate(0.0)
+    cs.current = False
+    watch = touched is not None
+    boundary = _boundary(xp, d.pl, act) if watch else None
+    for s in range(k):
+        m2 = cuda_particles.gather_kick_drift(d.pl, d.pa, d.b, ld, act, dt, box, s > 0, True, d._disp2)
+        due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
+        if m2 > (0.5 * d.nl.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
+            d.relist()
+            rebuilds += 1
+            if watch:
+                boundary = _boundary(xp, d.pl, act)
+        if watch:
+            t = (s + 1) * dt  # the drift of sub-step s is done; its pair evaluation is not
+            hits = look(boundary, t)
+            while hits and not obstacles:  # join the partners found, then watch the pairs they bring
+                new = xp.flatnonzero((touched != 0) & (act == 0))
+                if new.shape[0] == 0:
+                    break
+                cuda_particles.join(new, d.b, ld, t, dt, box)
+                act[new] = 1
+                boundary = _boundary(xp, d.pl, act)
+                hits = look(boundary, t)
+        evaluate(dt)
+    cuda_particles.gather_kick_drift(d.pl, d.pa, d.b, ld, act, dt, box, k > 0, False, d._disp2)
+    cs.current = True
+    return rebuilds
+
+
 def make_advance(entry):
     """``advance`` on the arrays of the cuda entry ``entry`` (module docstring)."""
-    tr = _Transfer(entry)
-    xp = tr.xp
 
     def advance(state, subset, k, dt, f_ext, m_ext, contacts, masses=None, reuse_forces=False, held="obstacles",
                 watch=None):
@@ -103,73 +258,21 @@ def make_advance(entry):
         obstacles = held == "obstacles"
         if not obstacles and watch is None:
             raise ValueError('held="flight" needs a watch (BoundaryWatch) to report the particles that joined')
-        k, n, cs = int(k), state.n, contacts
+        n, cs = state.n, contacts
         if watch is not None and watch.touched.shape != (n,):
             raise ValueError(f"watch must be a BoundaryWatch for {n} particles")
         active = integrator.active_mask(n, subset)
-        ld = tr.up(integrator._external_loads(f_ext, m_ext, n))
+        loads = integrator._external_loads(f_ext, m_ext, n)
         rebuilds = int(update_list(cs, state, active))
-        check_scales(cs)
-        b = tr.up(bodies(state, *integrator._mass_terms(state, masses)))
-        act, disp2 = tr.up_array(active), tr.up_array(np.zeros(n))
-        touched = None if watch is None else tr.up_array(watch.touched)
-        nl, relisted = tr.up(cs.nlist), False
-        pl, pa = pair_list(nl), tr.up(pair_arrays(cs))
-        law, box = cs.law, state.box
-        scales_of = cuda_neighbors.scales_on_host(state.radius, law.params, tr.down_array, tr.up_array)
-        found = [0, 0]  # boundary pairs in range at the held and at the free-flight positions
-
-        def evaluate(step_dt):
-            cuda_particles.pairs(law, b, box, pl, act, pa, step_dt, obstacles)
-            cs.n_evaluations += 1
-            cs._since_rebuild += 1
-
-        def look(boundary, t):
-            """The watch at sub-step time t; returns the partners' hits at their free-flight
-            positions (in flight, each such hit marks a partner not yet sub-stepped)."""
-            if not boundary.shape[0]:
-                return 0
-            h, g = cuda_particles.partner_hits(boundary, pl, act, b, ld, box, t, obstacles, touched, xp)
-            found[0] += h
-            found[1] += g
-            return g
-
-        if not (reuse_forces and cs.current):  # forces at the current state, springs frozen
-            evaluate(0.0)
-        cs.current = False
-        boundary = None if watch is None else _boundary(xp, pl, act)
-        for s in range(k):
-            m2 = cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, s > 0, True, disp2)
-            due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
-            if m2 > (0.5 * nl.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
-                nl, pl, pa = cuda_neighbors.rebuild_pairs(xp, b.x, b.radius, box, cs.gap, cs.skin, nl, pa,
-                                                          scales_of)
-                relisted = True
-                cs.n_rebuilds += 1
-                cs._since_rebuild = 0
-                rebuilds += 1
-                if watch is not None:
-                    boundary = _boundary(xp, pl, act)
-            if watch is not None:
-                t = (s + 1) * dt  # the drift of sub-step s is done; its pair evaluation is not
-                hits = look(boundary, t)
-                while hits and not obstacles:  # join the partners found, then watch the pairs they bring
-                    new = xp.flatnonzero((touched != 0) & (act == 0))
-                    if new.shape[0] == 0:
-                        break
-                    cuda_particles.join(new, b, ld, t, dt, box)
-                    act[new] = 1
-                    boundary = _boundary(xp, pl, act)
-                    hits = look(boundary, t)
-            evaluate(dt)
-        cuda_particles.gather_kick_drift(pl, pa, b, ld, act, dt, box, k > 0, False, disp2)
-        tr.down_state(state, b)
-        tr.down_pairs(cs, nl, pa, relisted)
+        d = DeviceSet(entry, state, cs, integrator._mass_terms(state, masses))
+        up = d._tr.up_array
+        touched, found = None if watch is None else up(watch.touched), [0, 0]
+        rebuilds += _substeps(d, up(active), d._tr.up(loads), int(k), dt, obstacles, touched, reuse_forces, found)
+        d.settle()
         if watch is not None:
-            watch.touched[...] = tr.down_array(touched)
+            watch.touched[...] = d._tr.down_array(touched)
             watch.held += found[0]
             watch.flight += found[1]
-        cs.current = True
         return rebuilds
 
     return advance

@@ -30,14 +30,18 @@ the particle pass has no fast-math and gives the CPU's bits from the same pair r
 """
 from __future__ import annotations
 
+import math
+
 from numba import cuda
 
 from turbagg.particles.boundary import partner_hit
 from turbagg.particles.integrator import free_flight_one, join_one, pass_one
+from turbagg.particles.neighbors import displacement2, flight_reach
 
 from .cuda_launch import THREADS, blocks as _blocks, device_function
 
-__all__ = ["pair_kernel", "pairs", "gather_kick_drift", "substep", "free_flight", "partner_hits", "join"]
+__all__ = ["pair_kernel", "pairs", "gather_kick_drift", "substep", "free_flight", "partner_hits", "join",
+           "max_displacement", "lookahead"]
 
 _PAIR_KERNELS: dict = {}
 
@@ -63,6 +67,7 @@ def pair_kernel(law):
 
 
 _partner_hit, _pass_one = device_function(partner_hit), device_function(pass_one)
+_displacement2, _flight_reach = device_function(displacement2), device_function(flight_reach)
 
 
 def _gather_kick_drift_kernel(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
@@ -102,11 +107,28 @@ def _join_kernel(idx, b, ld, t, dt, box):
         join_one(idx[q], b.x, b.v, b.omega, b.image, b.inv_m, b.inv_i, f_ext, m_ext, has_ext, t, dt, box)
 
 
+# the positions and velocities travel in a tuple: the simulator then leaves them NumPy arrays,
+# which the point functions' compiled helpers take (cuda_launch.device_function)
+def _displacement_kernel(where, active, box, disp2):
+    p = cuda.grid(1)
+    if p < disp2.shape[0]:
+        x, x_ref = where
+        disp2[p] = _displacement2(x, x_ref, p, box) if active[p] != 0 else 0.0
+
+
+def _lookahead_kernel(motion, box, dt_p, safety, out):
+    p = cuda.grid(1)
+    if p < out.shape[0]:
+        x, x_ref, v, accel = motion
+        out[p, 0], out[p, 1] = _flight_reach(x, x_ref, v, accel, p, box, dt_p, safety)
+
+
 #: The Python functions of the kernels with fixed argument types (the tests compile each to PTX;
 #: the pair kernel is made per contact law, :func:`pair_kernel`).
 KERNELS = {"gather_kick_drift": _gather_kick_drift_kernel, "free_flight": _free_flight_kernel,
-           "partner_hits": _partner_hits_kernel, "join": _join_kernel}
-_GATHER, _FREE_FLIGHT, _PARTNER_HITS, _JOIN = (cuda.jit(KERNELS[k]) for k in KERNELS)
+           "partner_hits": _partner_hits_kernel, "join": _join_kernel, "displacement": _displacement_kernel,
+           "lookahead": _lookahead_kernel}
+_GATHER, _FREE_FLIGHT, _PARTNER_HITS, _JOIN, _DISPLACEMENT, _LOOKAHEAD = (cuda.jit(KERNELS[k]) for k in KERNELS)
 
 
 def gather_kick_drift(pl, pa, b, ld, active, dt, box, close_kick, drift, disp2):
@@ -148,3 +170,24 @@ def partner_hits(boundary, pl, active, b, ld, box, t, obstacles, touched, xp):
 def join(idx, b, ld, t, dt, box):
     """See :func:`turbagg.particles.integrator.join_in_flight` (device arrays)."""
     _JOIN[_blocks(idx.shape[0]), THREADS](idx, b, ld, t, dt, box)
+
+
+def max_displacement(x, x_ref, box, active, disp2):
+    """:func:`turbagg.particles.neighbors.max_displacement` on the device, the squared
+    displacements into the (N,) buffer ``disp2``; the maximum is read back (the list check at
+    a call's start). The maximum of the same squares is the CPU's, bit for bit."""
+    if x.shape[0] == 0:
+        return 0.0
+    _DISPLACEMENT[_blocks(x.shape[0]), THREADS]((x, x_ref), active, box, disp2)
+    return math.sqrt(float(disp2.max()))
+
+
+def lookahead(x, x_ref, v, accel, box, dt_p, safety, out):
+    """:func:`turbagg.particles.neighbors.lookahead` on the device, each particle's
+    :func:`~turbagg.particles.neighbors.flight_reach` into the (N, 2) buffer ``out``; the two
+    maxima are read back together."""
+    if x.shape[0] == 0:
+        return 0.0, 0.0
+    _LOOKAHEAD[_blocks(x.shape[0]), THREADS]((x, x_ref, v, accel), box, dt_p, safety, out)
+    total, reach = (float(m) for m in out.max(axis=0).tolist())
+    return total, reach

@@ -58,7 +58,7 @@ from turbagg.coupling.mts import substep_mask
 from turbagg.particles import integrator
 from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, covering_skin
+from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, cover
 from turbagg.particles.history import carry_rows, empty_history, match_keys, merge_history
 from turbagg.particles.neighbors import build_neighbor_list, lookahead, needs_rebuild
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
@@ -380,13 +380,7 @@ class DistributedDEM:
                                  self.box, dt_p, safety)
         both = np.array([total, reach])
         self.comm.Allreduce(MPI.IN_PLACE, both, op=MPI.MAX)
-        due, skin = covering_skin(float(both[0]), float(both[1]), self.gap, self.skin, margin)
-        if not due:
-            return False, False
-        widened = skin != self.skin
-        self.skin = skin
-        self._redistribute()
-        return True, widened
+        return cover(self, float(both[0]), float(both[1]), margin, self._redistribute)
 
     def substep_mask(self, accel, dt_p: float, delta_sep: float, safety: float):
         """:func:`turbagg.coupling.mts.substep_mask` on the ranks: the owned particles (bool,

@@ -39,6 +39,7 @@ and pair arrays (for the redo), and one broadcast per rank of its particles' and
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import numba
 import numpy as np
@@ -46,6 +47,7 @@ import numpy as np
 from turbagg.particles import integrator
 from turbagg.particles.boundary import BoundaryWatch
 from turbagg.particles.handover import advance_split as serial_split, check_split
+from turbagg.particles.held import HeldSet
 
 __all__ = ["particle_kernels", "share_clusters"]
 
@@ -96,7 +98,8 @@ def particle_kernels(comm):
         return {"rebuilds": 0, "added": added, "frozen_contacts": 0, "missed_contacts": 0}
 
     advance_split.redone = 0
-    return replace(cpu.particles(), advance_split=advance_split)
+    return replace(cpu.particles(), advance_split=advance_split,
+                   hold=partial(HeldSet, integrator.advance, advance_split))
 
 
 def share_clusters(pi, pj, sub, size: int) -> np.ndarray:

@@ -101,12 +101,15 @@ reach contributes exact zeros to the contact sums), so a restarted run with the 
 stays bit-for-bit.
 
 Where the arrays live: the grid fields and the per-particle arithmetic of a particle step
-(u and omega at the centres, phi, the fluid force and torque, the slip, the impulse and the
-spreading positions) are arrays of the fluid's backend (``solver.xp``: NumPy on the CPU, the
-device's on a GPU), and the coupling kernels take and return them.  The particle state and the
-contact set are the DEM's, on the host between its calls: per particle step the stepper copies
-x, v and Omega to the device once and the fluid load (F, M) back once, and the selection's
-inputs up and its mask back (on the CPU every copy is the array itself, so nothing is copied).
+(u and omega at the centres, phi, the fluid force and torque, the slip, the impulse, the
+spreading positions, the accelerations and the selection's mask) are arrays of the fluid's
+backend (``solver.xp``: NumPy on the CPU, the device's on a GPU), and the coupling kernels take
+and return them.  The particles are held in the same arrays for the whole fluid step
+(``backend.particles.hold``, :class:`turbagg.particles.held.HeldSet`): the stepper reads x, v
+and Omega from the held set, which also looks ahead, lists the pairs and advances the split
+set, and settles the state and the contact set back into the DEM system at the step's end (on
+the CPU the held set is the DEM's own arrays, so nothing is copied; on a GPU they go up and
+come back once per fluid step).
 
 Why 6 fields and not the 12 ``[u; grad u]``: the fluid forces need u and omega only, so the
 step does half the transforms, gathers half the data and holds half the grid memory; the rate
@@ -255,9 +258,8 @@ class CoupledStepper:
         self._impulse, self._tmp = xp.empty((m, 3)), xp.empty((m, 3))
         self._slip = xp.empty((m, 3))
         self._x_spread = xp.empty((m, 3))
-        self._accel = np.empty((m, 3))  # the selection's, on the host with the contact set
-        self._mask = np.empty(m, dtype=np.uint8)
-        self._mask_dev = self._up(self._mask)  # the selection's output (the mask itself on the CPU)
+        self._accel = xp.empty((m, 3))  # the selection's
+        self._mask = xp.empty(m, dtype=np.uint8)  # the selection's output, grown by the hand-over
 
     def _check_shape(self, fluid_state):
         u = fluid_state.u_hat
@@ -344,13 +346,15 @@ class CoupledStepper:
         timing = self._opening(fluid_state)
         s, cs = self.dem.state, self.dem.contacts
         clock = self._clock
-        xp, up, down = self._xp, self._up, self._down
+        xp = self._xp
         m = s.n
         dt_p = self.dt_p
-        radius = up(s.radius)
+        # the particles in the fluid's arrays for the whole fluid step (turbagg.particles.held)
+        t0 = clock()
+        ps = self._pk.hold(s, cs, self._pk.mass_terms(s))
+        timing["collisions"] += clock() - t0
+        radius = ps.radius
         diameter = 2.0 * radius
-        masses = self._pk.mass_terms(s)  # once per fluid step, for the n_p selections and advances
-        mass = masses[0]
         force, moment, impulse = self._force, self._moment, self._impulse
         impulse.fill(0.0)
         frac = diss = power = 0.0
@@ -361,42 +365,41 @@ class CoupledStepper:
         held = self.phi_update == "fluid_step"
         for k in range(self.n_p):
             t0 = clock()
-            x, v = up(s.x), up(s.v)  # the state on the fluid's device, once per particle step
+            x, v = ps.x, ps.v
             if self.two_way and k == mid:
                 xp.copyto(self._x_spread, x)
             u, w = self._sample(x)
             t1 = clock()
             if self.drag_crowding and not (held and k > 0):
                 phi = self._ck.local_volume_fraction(x, radius, self.phi_radius_factor)
-            self._ck.fluid_forces(self.params, u, w, v, up(s.omega), diameter, phi, force=force,
-                                  moment=moment)
+            self._ck.fluid_forces(self.params, u, w, v, ps.omega, diameter, phi, force=force, moment=moment)
             xp.subtract(u, v, out=self._slip)
             diss += xp.einsum("ij,ij->", force, self._slip)  # summed where they live, read once
             power += xp.einsum("ij,ij->", force, v)
             xp.multiply(force, dt_p, out=self._tmp)
             impulse += self._tmp
-            f_ext, m_ext = down(force), down(moment)  # the fluid load, held over the DEM's call
-            t2 = clock()
+            t2 = clock()  # the fluid load (force, moment) is held over the DEM's call
             if self.substepping == "all":
                 n_sub = m
                 if m:
-                    self._pk.advance(s, None, self.n_c, self.dt_c, f_ext, m_ext, cs, masses,
-                                     reuse_forces=k > 0)
+                    ps.advance_all(self.n_c, self.dt_c, force, moment, reuse_forces=k > 0)
             else:
-                n_sub, forced, n_late = self._select(s, cs, f_ext, mass, (x, v, radius))
+                forced, n_late = self._select(ps, force)
                 rebuilds += forced
                 late += n_late
-                sub = self._mask.view(np.bool_)
-                res = self._pk.advance_split(s, sub, self.n_c, dt_p, f_ext, m_ext, cs, masses,
-                                    reuse_forces=k > 0, handover=self.handover)
+                res = ps.advance_split(self._mask, self.n_c, dt_p, force, moment, reuse_forces=k > 0,
+                                       handover=self.handover)
                 for key, name in HANDOVER_STATS.items():
                     counts[key] += res[name]
-                n_sub = int(np.count_nonzero(sub))
+                n_sub = res["substepped"]
             frac += n_sub / m if m else 0.0
             t3 = clock()
             timing["interpolation"] += t1 - t0
             timing["fluid_forces"] += t2 - t1
             timing["collisions"] += t3 - t2
+        t0 = clock()
+        ps.settle()
+        timing["collisions"] += clock() - t0
 
         f_p_hat = None
         if self.two_way:
@@ -404,7 +407,7 @@ class CoupledStepper:
             f_p_hat = self._reaction.force_hat(self._x_spread, impulse)
             timing["spreading"] += clock() - t0
         self._closing(fluid_state, f_p_hat, timing)
-        return self._statistics(frac / self.n_p, float(diss), float(power), down(impulse.sum(axis=0)), rebuilds,
+        return self._statistics(frac / self.n_p, float(diss), float(power), self._down(impulse.sum(axis=0)), rebuilds,
                                 late, counts, timing)
 
     def _opening(self, fluid_state) -> dict:
@@ -438,27 +441,20 @@ class CoupledStepper:
         }
 
     # ------------------------------------------------------------------ pieces of a step
-    def _select(self, s, cs, force, mass, on_device):
-        """Fill self._mask with the particles to sub-step (.mts); returns (count, forced
-        rebuilds, late contacts). ``force`` and the contact set are the host's, ``on_device``
-        the backend's (x, v, radius) of the step."""
+    def _select(self, ps, force):
+        """Fill self._mask with the particles of the held set ``ps`` to sub-step (.mts) under
+        the fluid force ``force``; returns (forced rebuilds, late contacts)."""
         accel = self._accel
-        np.divide(force, mass[:, None], out=accel)
+        self._xp.divide(force, ps.mass[:, None], out=accel)
         c_s, dt_p = self.margin_safety, self.dt_p
         # the list must cover every particle's free flight over the step, for the selection and
         # for the hand-over's watch (turbagg.particles.handover): with the kinematic bound itself
         # (c_s = 1) at least, whatever margin the selection uses
-        rebuilt, widened = self._pk.cover_flight(cs, s, s.v, accel, dt_p, max(c_s, 1.0), self.delta_sep)
+        rebuilt, widened = ps.cover_flight(accel, dt_p, max(c_s, 1.0), self.delta_sep)
         self.skin_widenings += int(widened)
-        up = self._up
-        pi, pj, bonded = self._pk.listed_pairs(cs)
-        x, v, radius = on_device
-        mask = self._mask_dev
-        _, late = self._ck.substep_mask(up(pi), up(pj), up(bonded), x, v, up(accel), radius, s.box, dt_p,
-                                        self.delta_sep, c_s, mask)
-        if mask is not self._mask:
-            self._mask[...] = self._down(mask)
-        if not self._pk.evaluated(cs):  # a fresh system: its overlapping pairs were never evaluated
+        pi, pj, bonded = ps.listed_pairs()
+        _, late = self._ck.substep_mask(pi, pj, bonded, ps.x, ps.v, accel, ps.radius, self.dem.box, dt_p,
+                                        self.delta_sep, c_s, self._mask)
+        if not self._pk.evaluated(self.dem.contacts):  # a fresh system: its overlapping pairs were never evaluated
             late = 0
-        return int(np.count_nonzero(self._mask)), int(rebuilt), int(late)
-
+        return int(rebuilt), int(late)

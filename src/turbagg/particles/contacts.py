@@ -147,12 +147,20 @@ def cover_flight(cs, state, v, accel, dt, safety, margin):
     :data:`SKIN_GROWTH` (2 max s_i + margin - gap) when it is below 2 max s_i + margin - gap.
     Neither changes a result. Returns (rebuilt, widened)."""
     total, reach = lookahead(state.x, cs.nlist.x_ref, v, accel, state.box, dt, safety)
-    due, skin = covering_skin(total, reach, cs.gap, cs.skin, margin)
+    return cover(cs, total, reach, margin, lambda: rebuild(cs, state))
+
+
+def cover(holder, total: float, reach: float, margin: float, relist) -> tuple[bool, bool]:
+    """The step of :func:`cover_flight` after its look-ahead, for ``holder`` (anything with the
+    list's ``gap`` and a settable ``skin``: a ContactSet, a device or distributed twin): when
+    :func:`covering_skin` asks for it, set the skin and call ``relist()``. Returns (rebuilt,
+    widened)."""
+    due, skin = covering_skin(total, reach, holder.gap, holder.skin, margin)
     if not due:
         return False, False
-    widened = skin != cs.skin
-    cs.skin = skin
-    rebuild(cs, state)
+    widened = skin != holder.skin
+    holder.skin = skin
+    relist()
     return True, widened
 
 

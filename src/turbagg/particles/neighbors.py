@@ -175,20 +175,28 @@ def max_displacement(x, x_ref, box, active):
     return math.sqrt(m)
 
 
+@numba.njit(cache=True, inline="always")
+def flight_reach(x, x_ref, v, accel, p, box, dt_p, safety):
+    """(d_p + s_p, s_p) of particle p: its displacement d_p since the list build (``x_ref``)
+    and the reach ``s_p = safety (|v_p| + |a_p| dt_p / 2) dt_p`` of its flight
+    x + v t + a t^2/2, t <= dt_p (the point function of :func:`lookahead`)."""
+    vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
+    am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
+                   + accel[p, 2] * accel[p, 2])
+    s = safety * (vm + 0.5 * am * dt_p) * dt_p
+    return math.sqrt(displacement2(x, x_ref, p, box)) + s, s
+
+
 @numba.njit(cache=True, parallel=True)
 def lookahead(x, x_ref, v, accel, box, dt_p, safety):
-    """(max_i (d_i + s_i), max_i s_i): displacement d_i since the list build (``x_ref``) plus
-    the reach ``s_i = safety (|v_i| + |a_i| dt_p / 2) dt_p`` of a flight x + v t + a t^2/2,
-    t <= dt_p (the list check of :func:`turbagg.particles.contacts.cover_flight`)."""
+    """(max_i (d_i + s_i), max_i s_i) of :func:`flight_reach` over the particles (the list
+    check of :func:`turbagg.particles.contacts.cover_flight`)."""
     tot = 0.0
     reach = 0.0
     for p in numba.prange(x.shape[0]):
-        vm = math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
-        am = math.sqrt(accel[p, 0] * accel[p, 0] + accel[p, 1] * accel[p, 1]
-                       + accel[p, 2] * accel[p, 2])
-        s = safety * (vm + 0.5 * am * dt_p) * dt_p
+        t, s = flight_reach(x, x_ref, v, accel, p, box, dt_p, safety)
         reach = max(reach, s)
-        tot = max(tot, math.sqrt(displacement2(x, x_ref, p, box)) + s)
+        tot = max(tot, t)
     return tot, reach
 
 
