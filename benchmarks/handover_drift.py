@@ -65,6 +65,7 @@ def main(argv=None):
             t0 = time.perf_counter()
             stats = st.step(fs)
             step_s = time.perf_counter() - t0
+            st.settle()  # the particles where momentum() reads them
             after = momentum()
             row = [fs.t, np.abs(after - p0).max() / scale, np.abs(after - before).max() / scale]
             row += [stats[k] for k in COLUMNS[3:8]] + [st.dem.n_bonded(), step_s,

@@ -194,6 +194,7 @@ def _cradle_run(backend, steps=4):
         stats = stepper.step(fs)
         for k in counts:
             counts[k] += stats[k]
+    stepper.settle()
     scale = float((ps.mass * np.linalg.norm(_cradles().v, axis=1)).sum())
     return ps, backend.to_host(fs.u_hat), counts, float(np.abs(momentum() - p0).max()) / scale
 
@@ -215,13 +216,14 @@ def test_coupled_steps_match_the_cpu(cuda_backend):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
-def test_a_fluid_step_copies_the_particles_once(cuda_backend, on_simulator):
-    """The particles stay on the device for a whole fluid step: the DEM's state and contact
-    set go up once when the stepper holds them (``hold``) and come back once at the step's end
-    (``settle``), with the list only in steps that rebuilt it; the stepper copies nothing but
-    the impulse's sum back, and the coupling kernels copy nothing. Counted as the calls of the
-    entry's ``to_device`` and ``to_host``, by calling module, against one hold and settle of
-    the same particles counted alone."""
+def test_the_particles_cross_once_between_settles(cuda_backend, on_simulator):
+    """The particles stay on the device from one fluid step to the next: the DEM's state and
+    contact set go up once, when the stepper first holds them (``hold``), and come back once,
+    when it settles them (``settle``, before the run's outputs), with the list only if it was
+    rebuilt in between; the stepper copies nothing else but each step's impulse sum back, and
+    the coupling kernels copy nothing. Counted as the calls of the entry's ``to_device`` and
+    ``to_host``, by calling module, against one hold and settle of the same particles counted
+    alone."""
     import sys
     from collections import Counter
 
@@ -247,28 +249,29 @@ def test_a_fluid_step_copies_the_particles_once(cuda_backend, on_simulator):
 
     def one(relist):
         """The cuda_dem copies (up, down) of one hold and settle, with a rebuild or not."""
+        calls.clear()
         held = pk.hold(ps.copy(), copy.copy(cs), pk.mass_terms(ps))
+        up = calls["up", dem]
         if relist:
             held.relist()
         calls.clear()
         held.settle()
-        down = calls["down", dem]
-        calls.clear()
-        pk.hold(ps, cs, pk.mass_terms(ps))
-        return calls["up", dem], down
+        return up, calls["down", dem]
 
     (up1, down1), (_, down_relisted) = one(False), one(True)
     assert down_relisted > down1
+    watched = (dem, "turbagg.coupling.stepper", "turbagg.backends.cuda_coupling", "turbagg.coupling.momentum")
     calls.clear()
-    want = Counter()
-    for _ in range(3):
-        before = cs.n_rebuilds
+    before, steps = cs.n_rebuilds, 3
+    for _ in range(steps):
         stepper.step(fs)
-        want["up", dem] += up1
-        want["down", dem] += down_relisted if cs.n_rebuilds > before else down1
-        want["down", "turbagg.coupling.stepper"] += 1  # the impulse's sum
-    assert {k: v for k, v in calls.items() if k[1] in (dem, "turbagg.coupling.stepper", "turbagg.backends.cuda_coupling",
-                                                       "turbagg.coupling.momentum")} == want
+    assert {k: v for k, v in calls.items() if k[1] in watched} == \
+        {("up", dem): up1, ("down", "turbagg.coupling.stepper"): steps}  # the impulse sums
+    calls.clear()
+    stepper.settle()
+    stepper.settle()  # settled: nothing more to copy
+    assert {k: v for k, v in calls.items() if k[1] in watched} == \
+        {("down", dem): down_relisted if cs.n_rebuilds > before else down1}
 
 
 #: A coupled run of the demo preset small enough for the simulator: 27 particles in an 8³ flow,
@@ -284,7 +287,8 @@ def test_coupled_checkpoints_move_between_backends(cuda_backend, monkeypatch, tm
     """``run.backend = "cuda"`` runs a coupled case end to end (timeseries, spectra, snapshots,
     checkpoints), and a coupled run checkpointed halfway on one backend and resumed on the other
     ends where the CPU run ends: fluid and particles to round-off, 1e-12 of each state's largest
-    entry (the FFT libraries differ; test_cuda_fluid), the step count exactly."""
+    entry (the FFT libraries differ; test_cuda_fluid), the step count exactly, and so does each
+    timeseries sample of the particles (their contact counts exactly)."""
     import turbagg.backends as backends
     from turbagg import Simulation
     from turbagg.io.checkpoint import read_checkpoint
@@ -299,6 +303,18 @@ def test_coupled_checkpoints_move_between_backends(cuda_backend, monkeypatch, tm
     for key in ("fluid/u_hat", "fluid/rhs_prev", "particles/x", "particles/v", "particles/omega"):
         np.testing.assert_allclose(moved[key], whole[key], rtol=0, atol=1e-12 * np.abs(whole[key]).max(), err_msg=key)
     assert np.abs(whole["particles/v"]).max() > 0.1  # particles moving with a live flow
+    # every sample of the particles is of the state the steps left (settled before each output)
+    from turbagg.io.h5 import read_timeseries
+    from turbagg.run.particles import DEM_SERIES
+
+    tw, tm = (read_timeseries(tmp_path / d / "run.h5") for d in ("whole", "moved"))
+    np.testing.assert_array_equal(tm["t"], tw["t"])
+    for key in DEM_SERIES[:2] + ("momentum_particles", "momentum_fluid"):
+        want = np.asarray(tw[key])
+        np.testing.assert_allclose(tm[key], want, rtol=0, atol=1e-12 * np.abs(want).max(), err_msg=key)
+    for key in DEM_SERIES[2:4]:
+        np.testing.assert_array_equal(tm[key], tw[key], err_msg=key)
+    assert np.ptp(np.asarray(tw["kinetic_energy"])) > 0  # the samples differ from one another
 
 
 PTX_CHECK = r"""

@@ -14,9 +14,10 @@ spreading).
 
 The fluid's state lives on the device for the whole run; copies to the host happen only for
 diagnostics samples, output fields and checkpoints. The particles' state and contact set stay
-on the device for a coupled fluid step (``hold``, :class:`.cuda_dem.DeviceSet`): they go up
-once at its start and come back once at its end, and the coupling works on the same device
-arrays (:mod:`turbagg.coupling.stepper`). A DEM call from outside the stepper holds and
+on the device between a coupled run's outputs (``hold``, :class:`.cuda_dem.DeviceSet`): they
+go up once after an output and come back once before the next (the run settles them,
+:meth:`turbagg.coupling.stepper.CoupledStepper.settle`), and the coupling works on the same
+device arrays (:mod:`turbagg.coupling.stepper`). A DEM call from outside the stepper holds and
 settles them around its sub-steps. Checkpoints stay NumPy, so a checkpoint written on one
 backend resumes on the other.
 

@@ -1,4 +1,4 @@
-"""The DEM on the cuda backend: the particles held on the device for a coupled fluid step
+"""The DEM on the cuda backend: the particles held on the device by the coupled stepper
 (:class:`DeviceSet`), and ``advance``, ``free_flight`` and the split particle step for every
 other caller. The collision sub-steps, the hand-over's watch and joins, the rebuilds of the
 neighbour list and the free flight run on the device (:mod:`turbagg.backends.cuda_particles`,
@@ -12,8 +12,9 @@ back), its list check at a call's start (:func:`~turbagg.particles.contacts.upda
 displacements on the device), its listed pairs and its split step work on those arrays; and
 :meth:`DeviceSet.settle` copies the state, the history, the pair results and the forces back
 to the host, with the list where it was rebuilt. The contact set's counters (evaluations,
-rebuilds, the skin) stay on the host. So between fluid steps the ContactSet and the
-ParticleState are the CPU's, and a checkpoint is the same on both backends.
+rebuilds, the skin) stay on the host. So once settled (before every output and checkpoint of
+a run) the ContactSet and the ParticleState are the CPU's, and a checkpoint is the same on
+both backends.
 :func:`make_advance` returns a function with the contract of
 :func:`turbagg.particles.integrator.advance`, both for held particles as obstacles (every
 DEM-only run) and in free flight with a :class:`~turbagg.particles.boundary.BoundaryWatch`:

@@ -184,6 +184,7 @@ def _time_state(cfg, solver, state, fluid_state, mode, steps, warmup, substeppin
         totals.append(time.perf_counter() - t0)
         splits.append([stats["timing"].get(k, 0.0) for k in TIMING_KEYS])
         sub.append(stats["substepped_fraction"])
+    stepper.settle()  # the particles back where dem reads them (a copy from a GPU; untimed, as a run's outputs)
     split = dict(zip(TIMING_KEYS, np.median(np.array(splits), axis=0).tolist()))
     split["other"] = max(0.0, float(np.median(totals)) - sum(split.values()))
     out = {"step_s": float(np.median(totals)), "split_s": split, "substepped_fraction": float(np.mean(sub)),

@@ -91,8 +91,9 @@ forces and velocities at the start of each particle step; box volume ``V = (2 pi
                          flight), ``spreading`` (spreading and the 3 forward FFTs); their sum
                          is the step.  On a GPU each clock read waits for the device first.
 
-State: the stepper keeps no state from one step to the next (fields, forces and the selection
-are rebuilt every step from the fluid state and the DEM system), so a checkpoint of the fluid
+State: the stepper keeps no state from one step to the next but the particles it holds
+(fields, forces and the selection are rebuilt every step from the fluid state and the DEM
+system, and :meth:`~CoupledStepper.settle` writes the held particles back), so a checkpoint of the fluid
 state (u_hat, rhs_prev, t, step), the particle state and the DEM contact history continues
 bit-for-bit in a fresh stepper (tests/unit/test_coupling_stepper.py); there is no
 get_state/set_state. The look-ahead check may rebuild the DEM neighbour list or widen its skin
@@ -104,12 +105,15 @@ Where the arrays live: the grid fields and the per-particle arithmetic of a part
 (u and omega at the centres, phi, the fluid force and torque, the slip, the impulse, the
 spreading positions, the accelerations and the selection's mask) are arrays of the fluid's
 backend (``solver.xp``: NumPy on the CPU, the device's on a GPU), and the coupling kernels take
-and return them.  The particles are held in the same arrays for the whole fluid step
+and return them.  The particles are held in the same arrays from step to step
 (``backend.particles.hold``, :class:`turbagg.particles.held.HeldSet`): the stepper reads x, v
 and Omega from the held set, which also looks ahead, lists the pairs and advances the split
-set, and settles the state and the contact set back into the DEM system at the step's end (on
-the CPU the held set is the DEM's own arrays, so nothing is copied; on a GPU they go up and
-come back once per fluid step).
+set.  :meth:`~CoupledStepper.settle` writes the state and the contact set back into the DEM
+system; the run calls it before its outputs, checkpoints, callbacks and the API's reads
+(:meth:`turbagg.run.part.Part.settle`), and the stepper before it reads the particles itself.
+On the CPU the held set is the DEM's own arrays, so nothing is copied; on a GPU the particles
+go up once after each settle and come back at the next one, so between two outputs no
+per-particle or per-pair array crosses.
 
 Why 6 fields and not the 12 ``[u; grad u]``: the fluid forces need u and omega only, so the
 step does half the transforms, gathers half the data and holds half the grid memory; the rate
@@ -239,6 +243,7 @@ class CoupledStepper:
         if self.two_way:
             self._reaction = Reaction(solver, self.kernel, self.dt_f, self.rho_f, workers, self._spreading())
         self.skin_widenings = 0  # times the look-ahead widened the DEM skin (see _select)
+        self._held = None  # the particles as held between steps (see settle)
         self._alloc_particles(dem.n_particles)
 
     def _spreading(self):
@@ -246,7 +251,25 @@ class CoupledStepper:
         return None
 
     def before_checkpoint(self) -> None:
-        """Called before the run writes a checkpoint; one process keeps nothing to settle."""
+        """Called before the run writes a checkpoint: the particles settled (:meth:`settle`)."""
+        self.settle()
+
+    def settle(self) -> None:
+        """Write the particles held since the last settle back into the DEM system's state and
+        contact set (:meth:`turbagg.particles.held.HeldSet.settle`: a copy from the device on a
+        GPU, nothing on the CPU), for whoever reads them next; the next step holds them again."""
+        if self._held is not None:
+            self._held.settle()
+            self._held = None
+
+    def _hold(self):
+        """The particles held for a step: those of the steps before, unless the DEM system's
+        state or contact set was replaced since, or settled."""
+        s, cs, ps = self.dem.state, self.dem.contacts, self._held
+        if ps is not None and (ps.state is not s or ps.contacts is not cs):
+            self.settle()
+            ps = None
+        return ps if ps is not None else self._pk.hold(s, cs, self._pk.mass_terms(s))
 
     # ------------------------------------------------------------------ buffers
     def _alloc_particles(self, m):
@@ -269,7 +292,8 @@ class CoupledStepper:
 
     def _check_fluid(self, fluid_state):
         self._check_shape(fluid_state)
-        if self.dem.state.n != self._m:
+        if self.dem.state.n != self._m:  # a new particle set: what was held is not its own
+            self._held = None
             self._alloc_particles(self.dem.state.n)
 
     # ------------------------------------------------------------------ fields
@@ -313,6 +337,7 @@ class CoupledStepper:
     def init_particles_from_fluid(self, fluid_state) -> None:
         """Set v = u(X) and Omega = omega(X)/2 at the particle centres (physics.md [choice]:
         particles start moving and spinning with the fluid)."""
+        self.settle()
         self._check_fluid(fluid_state)
         self._build_fields(fluid_state)
         s = self.dem.state
@@ -322,6 +347,7 @@ class CoupledStepper:
 
     def init_particles_at_rest(self) -> None:
         """Set v = 0 and Omega = 0 (``coupling.initial_velocity = "rest"``)."""
+        self.settle()
         s = self.dem.state
         s.v[...] = 0.0
         s.omega[...] = 0.0
@@ -333,7 +359,9 @@ class CoupledStepper:
         with D the rate of deformation (paper eq. 31, Fig. 9b);  slip (N, 3) v - u.  Built from
         the 12 fields ``[u; grad u]``, one row ``[u_i; grad u_i]`` at a time (12 planned inverse
         FFTs; 4 N^3 float64 arrays held at once, ~67 MB at N = 128; not on the per-step path).
+        The particles are settled first (:meth:`settle`).
         """
+        self.settle()
         self._check_fluid(fluid_state)
         s = self.dem.state
         flow = self._ck.flow_at_particles(fluid_state.u_hat, self._up(s.x), self.interpolation, self._backward)
@@ -344,14 +372,13 @@ class CoupledStepper:
         """Advance fluid and particles by one fluid step dt_f (module docstring); returns the
         step statistics."""
         timing = self._opening(fluid_state)
-        s, cs = self.dem.state, self.dem.contacts
         clock = self._clock
         xp = self._xp
-        m = s.n
+        m = self.dem.state.n
         dt_p = self.dt_p
-        # the particles in the fluid's arrays for the whole fluid step (turbagg.particles.held)
+        # the particles in the fluid's arrays, from step to step until settled (turbagg.particles.held)
         t0 = clock()
-        ps = self._pk.hold(s, cs, self._pk.mass_terms(s))
+        ps = self._hold()
         timing["collisions"] += clock() - t0
         radius = ps.radius
         diameter = 2.0 * radius
@@ -397,9 +424,7 @@ class CoupledStepper:
             timing["interpolation"] += t1 - t0
             timing["fluid_forces"] += t2 - t1
             timing["collisions"] += t3 - t2
-        t0 = clock()
-        ps.settle()
-        timing["collisions"] += clock() - t0
+        self._held = ps
 
         f_p_hat = None
         if self.two_way:

@@ -1,4 +1,4 @@
-"""A DEM system's particles as the coupled stepper holds them for one fluid step.
+"""A DEM system's particles as the coupled stepper holds them from step to step.
 
 The multiple-time-step loop (:mod:`turbagg.coupling.stepper`) takes ``n_p`` particle steps per
 fluid step, and each reads the particles' state, looks ahead along their flight
@@ -6,10 +6,10 @@ fluid step, and each reads the particles' state, looks ahead along their flight
 listed pairs and advances the split set (:mod:`turbagg.particles.handover`). A backend's
 ``hold(state, contacts, masses)`` (:class:`turbagg.backends.ParticleKernels`) gives the loop
 one object for all of that, which keeps the state and the contact set in the backend's arrays
-for the whole fluid step; :meth:`HeldSet.settle` at the step's end writes them back into the
+from step to step; :meth:`HeldSet.settle` writes them back into the
 :class:`~turbagg.particles.state.ParticleState` and the
-:class:`~turbagg.particles.contacts.ContactSet`, where outputs, checkpoints and the next step
-find them.
+:class:`~turbagg.particles.contacts.ContactSet`, where outputs and checkpoints find them (the
+stepper settles before every output, :meth:`turbagg.coupling.stepper.CoupledStepper.settle`).
 
 :class:`HeldSet` is the CPU's: its arrays are the state's and the contact set's own, so nothing
 is copied and settling does nothing. The CUDA backend's twin holds them on the device
@@ -25,7 +25,7 @@ __all__ = ["HeldSet"]
 
 
 class HeldSet:
-    """The particles ``state`` and their ``contacts`` for one fluid step, with the mass terms
+    """The particles ``state`` and their ``contacts`` as held by the coupled stepper, with the mass terms
     ``masses`` = (m, 1/m, 1/I) (:func:`turbagg.particles.integrator.mass_terms`), stepped by the
     backend's ``advance`` and ``advance_split`` (:mod:`turbagg.particles.integrator`,
     :mod:`turbagg.particles.handover`).

@@ -146,6 +146,12 @@ class CoupledPart(Part):
                                  agglomerate_labels(system.n_particles, bonded).astype(np.int64))
         return out
 
+    def settle(self) -> None:
+        """The particles the stepper holds on the device back into the DEM system
+        (:meth:`turbagg.coupling.stepper.CoupledStepper.settle`)."""
+        if self.stepper is not None:
+            self.stepper.settle()
+
     def checkpoint(self) -> dict[str, np.ndarray]:
         self.stepper.before_checkpoint()
         return {"coupling/accumulated": self._acc.copy(),

@@ -9,7 +9,8 @@ empty default of :class:`Part`.
 
 Lifecycle: ``__init__`` builds the machinery and checks the config (cheap, and before anything
 long runs); then exactly one of :meth:`Part.start` (a new run) or :meth:`Part.restore` (from a
-checkpoint); then :meth:`Part.step` (the driver only) and the outputs.
+checkpoint); then :meth:`Part.step` (the driver only) and the outputs, each preceded by
+:meth:`Part.settle`.
 """
 from __future__ import annotations
 
@@ -66,6 +67,11 @@ class Part:
     def velocity_field(self) -> np.ndarray | None:
         """The physical velocity field for ``fields.h5`` (only when :attr:`writes_fields`)."""
         return None
+
+    def settle(self) -> None:
+        """Bring state that the part keeps elsewhere between its steps (on a device) back to
+        where its outputs, checkpoints and readers find it; the run calls it before any of
+        those."""
 
     def checkpoint(self) -> dict[str, np.ndarray]:
         """Everything :meth:`restore` needs to continue bit for bit. On MPI ranks the arrays

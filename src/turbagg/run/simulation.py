@@ -130,7 +130,9 @@ class Simulation:
         self._at_step()
 
     def part(self, name: str):
-        """The part called ``name`` ("fluid", "particles", "coupling") of this run."""
+        """The part called ``name`` ("fluid", "particles", "coupling") of this run, its state
+        settled (:meth:`turbagg.run.part.Part.settle`) so that it may be read."""
+        self._settle()
         for part in self.parts:
             if part.name == name:
                 return part
@@ -336,6 +338,7 @@ class Simulation:
                     self._checkpoint(attrs, clock)
                     break
         finally:
+            self._settle()
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
             if bar is not None:
@@ -349,7 +352,14 @@ class Simulation:
     def _call_back(self) -> None:
         for schedule, fn in self._callbacks:
             if schedule.due(self.step):
+                self._settle()
                 fn(self)
+
+    def _settle(self) -> None:
+        """Every part's state where its readers find it (before outputs, checkpoints, callbacks
+        and the API's reads; :meth:`turbagg.run.part.Part.settle`)."""
+        for part in self.parts:
+            part.settle()
 
     def _request_stop(self, signum, frame) -> None:
         if self._stop_requested:  # a second Ctrl-C: stop at once
@@ -422,6 +432,8 @@ class Simulation:
     def _output(self, writer: RunWriter, every_ts: StepSchedule, every_spec: StepSchedule,
                 every_snap: StepSchedule, force=False) -> None:
         last = self.step == self._target
+        if force or last or any(e.due(self.step) for e in (every_ts, every_spec, every_snap, self._every_field)):
+            self._settle()
         if force or last or every_ts.due(self.step):
             row: dict[str, Any] = {"t": self.t}
             for part in self.parts:
@@ -458,6 +470,7 @@ class Simulation:
             self._write(self.out / "run.xdmf", lambda: write_xdmf(self.out))
 
     def _checkpoint(self, attrs: dict[str, str], clock: _Clock) -> None:
+        self._settle()
         arrays: dict[str, np.ndarray] = {}
         for part in self.parts:
             msg = part.check_state(self.step, self.t)
