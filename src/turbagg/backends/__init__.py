@@ -52,7 +52,7 @@ class ParticleKernels:
     mass_terms (:mod:`~turbagg.particles.integrator`), advance_split
     (:mod:`~turbagg.particles.handover`); evaluated, on a contact set
     (:mod:`~turbagg.particles.contacts`); and hold(state, contacts, masses), the particles as
-    the coupled stepper holds them for a fluid step, in the backend's arrays
+    the coupled stepper holds them between two settles, in the backend's arrays
     (:class:`turbagg.particles.held.HeldSet`)."""
 
     advance: Callable

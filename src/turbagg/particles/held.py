@@ -25,9 +25,9 @@ __all__ = ["HeldSet"]
 
 
 class HeldSet:
-    """The particles ``state`` and their ``contacts`` as held by the coupled stepper, with the mass terms
-    ``masses`` = (m, 1/m, 1/I) (:func:`turbagg.particles.integrator.mass_terms`), stepped by the
-    backend's ``advance`` and ``advance_split`` (:mod:`turbagg.particles.integrator`,
+    """The particles ``state`` and their ``contacts`` as the coupled stepper holds them, with
+    the mass terms ``masses`` = (m, 1/m, 1/I) (:func:`turbagg.particles.integrator.mass_terms`),
+    stepped by the backend's ``advance`` and ``advance_split`` (:mod:`turbagg.particles.integrator`,
     :mod:`turbagg.particles.handover`).
 
     Attributes x, v, omega (N, 3), radius and mass (N,) are the arrays the loop computes with;
