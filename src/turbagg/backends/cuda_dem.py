@@ -44,7 +44,7 @@ import numpy as np
 
 from turbagg.particles import integrator
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import check_scales, cover, update_list
+from turbagg.particles.contacts import check_scales, cover, scheduled_rebuild, update_list
 from turbagg.particles.handover import HANDOVER
 from turbagg.particles.held import HeldSet
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
@@ -138,10 +138,9 @@ class DeviceSet(HeldSet):
 
     def update_list(self, act) -> bool:
         """:func:`turbagg.particles.contacts.update_list` for the active mask ``act``."""
-        cs = self.contacts
-        due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
-        if due or cuda_particles.max_displacement(self.b.x, self.pl.x_ref, self.state.box, act,
-                                                  self._disp2) > 0.5 * self.nl.skin:
+        half_skin = 0.5 * self.nl.skin
+        if scheduled_rebuild(self.contacts) or cuda_particles.max_displacement(
+                self.b.x, self.pl.x_ref, self.state.box, act, self._disp2) > half_skin:
             self.relist()
             return True
         return False
@@ -221,8 +220,7 @@ def _substeps(d, act, ld, k, dt, obstacles, touched, reuse_forces, found) -> int
     boundary = _boundary(xp, d.pl, act) if watch else None
     for s in range(k):
         m2 = cuda_particles.gather_kick_drift(d.pl, d.pa, d.b, ld, act, dt, box, s > 0, True, d._disp2)
-        due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
-        if m2 > (0.5 * d.nl.skin) ** 2 or due:  # the skin the list was built with (neighbors.py)
+        if m2 > (0.5 * d.nl.skin) ** 2 or scheduled_rebuild(cs):  # the skin the list was built with (neighbors.py)
             d.relist()
             rebuilds += 1
             if watch:

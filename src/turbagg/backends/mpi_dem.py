@@ -58,7 +58,7 @@ from turbagg.coupling.mts import substep_mask
 from turbagg.particles import integrator
 from turbagg.particles.boundary import held_partner_hits, pairs_with_active
 from turbagg.particles.contact.compose import H_BONDED
-from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, cover
+from turbagg.particles.contacts import ContactSet, adopt_list, check_scales, cover, scheduled_rebuild
 from turbagg.particles.history import carry_rows, empty_history, match_keys, merge_history
 from turbagg.particles.neighbors import build_neighbor_list, lookahead, needs_rebuild
 from turbagg.particles.records import Loads, bodies, pair_arrays, pair_list
@@ -312,7 +312,7 @@ class DistributedDEM:
         ``mask``, default all) that moved more than half the skin (``d2_max``: the largest
         squared displacement after a drift, else measured here)."""
         cs = self.cs
-        if cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every:
+        if scheduled_rebuild(cs):
             return True
         if d2_max is None:
             moved = needs_rebuild(cs.nlist, self.local.x, self.box, self.active if mask is None else mask)

@@ -185,10 +185,15 @@ def evaluated(cs):
     return cs.n_evaluations > 0
 
 
+def scheduled_rebuild(cs) -> bool:
+    """Whether the schedule asks for a rebuild: ``rebuild_every`` force evaluations since the
+    last one (0: never)."""
+    return cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
+
+
 def update_list(cs, state, active):
     """Rebuild if the schedule or the skin criterion asks for it. Returns True if rebuilt."""
-    due = cs.rebuild_every > 0 and cs._since_rebuild >= cs.rebuild_every
-    if due or needs_rebuild(cs.nlist, state.x, state.box, active):
+    if scheduled_rebuild(cs) or needs_rebuild(cs.nlist, state.x, state.box, active):
         rebuild(cs, state)
         return True
     return False
